@@ -1,0 +1,93 @@
+"""The root configuration: one model composed of each module's, loaded in one place.
+
+Precedence (lowest first): defaults, the YAML file, environment variables named
+``MASLAM__<SECTION>__<FIELD>`` (values parsed as YAML scalars), e.g.
+``MASLAM__SIM__LIDAR_BEAMS=180``.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+import yaml
+from pydantic import Field, ValidationError
+
+from maslam.decision.config import DecisionConfig
+from maslam.planning.config import PlanningConfig
+from maslam.sim.config import SimConfig
+from maslam.slam.config import SlamConfig, StrictModel
+from maslam.slam.errors import ConfigError
+from maslam.structure.config import StructureConfig
+
+ENV_PREFIX = "MASLAM__"
+
+
+class EvalConfig(StrictModel):
+    coverage_thresholds: tuple[float, float] = Field(
+        (0.75, 0.93), description="'mostly' and 'essentially' completed fractions"
+    )
+    max_time_s: float = Field(1800.0, gt=0, description="robot-time limit of one run")
+
+
+class MaslamConfig(StrictModel):
+    slam: SlamConfig = Field(default_factory=SlamConfig)
+    structure: StructureConfig = Field(default_factory=StructureConfig)
+    planning: PlanningConfig = Field(default_factory=PlanningConfig)
+    sim: SimConfig = Field(default_factory=SimConfig)
+    decision: DecisionConfig = Field(default_factory=DecisionConfig)
+    eval: EvalConfig = Field(default_factory=EvalConfig)
+
+    def to_yaml(self) -> str:
+        return yaml.safe_dump(self.model_dump(mode="json"), sort_keys=False)
+
+
+def load_config(
+    path: str | Path | None = None, env: Mapping[str, str] | None = None
+) -> MaslamConfig:
+    """Defaults, then ``path`` (YAML), then ``MASLAM__*`` environment overrides."""
+    data: dict[str, Any] = {}
+    source = "defaults"
+    if path is not None:
+        p = Path(path)
+        source = str(p)
+        if not p.is_file():
+            raise ConfigError(f"{p}: config file not found")
+        try:
+            loaded = yaml.safe_load(p.read_text())
+        except yaml.YAMLError as e:
+            mark = getattr(e, "problem_mark", None)
+            where = f"line {mark.line + 1}, column {mark.column + 1}" if mark else "?"
+            problem = getattr(e, "problem", None) or "syntax error"
+            raise ConfigError(f"{p}: invalid YAML at {where}: {problem}") from e
+        if loaded is None:
+            loaded = {}
+        if not isinstance(loaded, dict):
+            raise ConfigError(f"{p}: a config file must be a mapping of sections")
+        data = loaded
+    env = os.environ if env is None else env
+    for key, raw in sorted(env.items()):
+        if not key.startswith(ENV_PREFIX):
+            continue
+        parts = [k.lower() for k in key[len(ENV_PREFIX) :].split("__") if k]
+        if not parts:
+            continue
+        node = data
+        for k in parts[:-1]:
+            node = node.setdefault(k, {})
+            if not isinstance(node, dict):
+                raise ConfigError(f"environment {key}: '{k}' is not a section")
+        try:
+            node[parts[-1]] = yaml.safe_load(raw)
+        except yaml.YAMLError as e:
+            raise ConfigError(f"environment {key}: cannot parse value {raw!r}") from e
+        source = f"{source} + environment"
+    try:
+        return MaslamConfig.model_validate(data)
+    except ValidationError as e:
+        err = e.errors()[0]
+        field = ".".join(str(x) for x in err["loc"]) or "<root>"
+        more = f" (and {len(e.errors()) - 1} more)" if len(e.errors()) > 1 else ""
+        raise ConfigError(f"{source}: field '{field}': {err['msg']}{more}") from e

@@ -1,0 +1,45 @@
+"""The README's demo job.
+
+Until the exploration loop exists, the furthest-along real pipeline is map I/O: read
+the real Willow Garage office map from ``../shared/data`` (or, when that folder is
+absent, a built-in box-room grid), and write its PNG rendering, map_server files and a
+summary into the output folder.
+"""
+
+from __future__ import annotations
+
+import logging
+from pathlib import Path
+
+import numpy as np
+
+from maslam.slam.datasets import shared_data_dir
+from maslam.slam.grid import OccupancyGrid
+
+log = logging.getLogger(__name__)
+
+
+def builtin_box_rooms(resolution: float = 0.1) -> OccupancyGrid:
+    """A 20 m x 10 m two-room floor with a door, fully known (for the demo and tests)."""
+    h, w = int(10 / resolution), int(20 / resolution)
+    d = np.zeros((h, w), dtype=np.int8)
+    d[[0, -1], :] = 100
+    d[:, [0, -1]] = 100
+    d[:, w // 2] = 100
+    door = slice(h // 2 - int(0.5 / resolution), h // 2 + int(0.5 / resolution))
+    d[door, w // 2] = 0
+    return OccupancyGrid(d, resolution)
+
+
+def run_demo(out: Path) -> Path:
+    from maslam.slam.cli import render_map_job
+
+    data = shared_data_dir()
+    willow = data / "floorplans" / "willow_garage" / "willow-full.pgm" if data else None
+    if willow is not None and willow.is_file():
+        log.info("demo: rendering the Willow Garage map %s", willow)
+        return render_map_job(willow, out, 0.1)
+    log.info("demo: shared data not found, rendering the built-in box-room map")
+    src = out / "input" / "box_rooms.yaml"
+    builtin_box_rooms().save(src)
+    return render_map_job(src, out, None)

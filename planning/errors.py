@@ -1,0 +1,5 @@
+from maslam.slam.errors import MaslamError
+
+
+class PlanningError(MaslamError):
+    """Raised by the planner, the smoother and the follower."""

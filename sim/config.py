@@ -1,0 +1,23 @@
+"""Simulator parameters: robot, lidar and odometry noise (realistic defaults)."""
+
+from __future__ import annotations
+
+import math
+
+from pydantic import Field
+
+from maslam.slam.config import StrictModel
+
+
+class SimConfig(StrictModel):
+    mode: str = Field("physics", description="physics (pybullet) or fast (kinematic)")
+    lidar_fov_rad: float = Field(math.pi, gt=0, description="lidar field of view")
+    lidar_range_m: float = Field(8.0, gt=0, description="lidar maximum range")
+    lidar_beams: int = Field(360, ge=2, description="beams per scan")
+    lidar_rate_hz: float = Field(10.0, gt=0, description="scan rate in physics mode")
+    lidar_noise_sigma_m: float = Field(0.02, ge=0, description="Gaussian range noise")
+    odom_trans_drift: float = Field(0.02, ge=0, description="translational drift, fraction")
+    odom_rot_per_m_rad: float = Field(math.radians(1.0), ge=0, description="yaw drift per metre")
+    odom_rot_drift: float = Field(0.02, ge=0, description="rotational drift, fraction")
+    max_speed_mps: float = Field(0.45, gt=0, description="robot speed limit")
+    seed: int = Field(0, description="seed of every random draw in the simulator")

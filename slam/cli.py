@@ -1,0 +1,87 @@
+"""``maslam map ...`` commands. Heavy imports stay inside the commands."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Annotated
+
+import typer
+
+map_app = typer.Typer(help="Read, inspect and render occupancy-grid maps.", no_args_is_help=True)
+
+
+def load_any_map(path: Path, resolution: float | None = None):  # -> OccupancyGrid
+    """A map from a map_server YAML, or from a PGM/PNG image with ``resolution`` (m/px).
+
+    An image with a YAML of the same stem beside it is read through that YAML.
+    """
+    from maslam.slam.errors import MapFileError
+    from maslam.slam.grid import OccupancyGrid
+
+    if path.suffix in (".yaml", ".yml"):
+        return OccupancyGrid.load(path)
+    if not path.exists():
+        raise MapFileError(f"{path}: map file not found")
+    sidecar = path.with_suffix(".yaml")
+    if resolution is None and sidecar.is_file():
+        return OccupancyGrid.load(sidecar)
+    if resolution is None:
+        raise MapFileError(f"{path}: an image map needs --resolution (m/px) or a YAML beside it")
+    return OccupancyGrid.from_image(path, resolution)
+
+
+def map_summary(grid) -> dict[str, float | int | list[float]]:
+    a = grid.cell_area_m2
+    return {
+        "width_cells": grid.width,
+        "height_cells": grid.height,
+        "resolution_m": grid.resolution,
+        "origin": [float(v) for v in grid.origin],
+        "extent_m": [grid.width * grid.resolution, grid.height * grid.resolution],
+        "free_m2": round(float(grid.free_mask().sum()) * a, 3),
+        "occupied_m2": round(float(grid.occupied_mask().sum()) * a, 3),
+        "unknown_m2": round(float(grid.unknown_mask().sum()) * a, 3),
+    }
+
+
+@map_app.command("info")
+def map_info(
+    path: Annotated[Path, typer.Argument(help="map_server YAML, or a PGM/PNG image")],
+    resolution: Annotated[float | None, typer.Option(help="m/px for a bare image")] = None,
+) -> None:
+    """Print a map's size and its free/occupied/unknown areas as JSON."""
+    import json
+
+    typer.echo(json.dumps(map_summary(load_any_map(path, resolution))))
+
+
+@map_app.command("render")
+def map_render(
+    path: Annotated[Path, typer.Argument(help="map_server YAML, or a PGM/PNG image")],
+    out: Annotated[Path, typer.Option(help="output folder")] = Path("runs/map"),
+    resolution: Annotated[float | None, typer.Option(help="m/px for a bare image")] = None,
+) -> None:
+    """Write map.png, map.pgm + map.yaml and summary.json for a map."""
+    render_map_job(path, out, resolution)
+
+
+def render_map_job(path: Path, out: Path, resolution: float | None) -> Path:
+    import json
+    import logging
+
+    from maslam.eval.config import load_config
+    from maslam.eval.rundir import prepare_run_dir
+
+    log = logging.getLogger("maslam.map")
+    grid = load_any_map(path, resolution)
+    out = prepare_run_dir(out, load_config())
+    grid.save_png(out / "map.png")
+    grid.save(out / "map.yaml")
+    summary = {"source": str(path), **map_summary(grid)}
+    (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+    log.info("map %s: %d x %d cells", path, grid.width, grid.height)
+    return out
+
+
+def register(app: typer.Typer) -> None:
+    app.add_typer(map_app, name="map")

@@ -1,0 +1,22 @@
+"""Configuration of the SLAM module, and the strict base model all module configs share."""
+
+from __future__ import annotations
+
+from pydantic import BaseModel, ConfigDict, Field
+
+
+class StrictModel(BaseModel):
+    """Base of every config model: unknown fields are errors, assignments are validated."""
+
+    model_config = ConfigDict(extra="forbid", validate_assignment=True, frozen=False)
+
+
+class SlamConfig(StrictModel):
+    """SLAM front-end, back-end and mapping parameters (metres, radians, seconds)."""
+
+    map_resolution_m: float = Field(0.1, gt=0, description="occupancy grid cell size (m)")
+    keyframe_distance_m: float = Field(0.2, gt=0, description="new keyframe after this travel")
+    keyframe_angle_rad: float = Field(0.2, gt=0, description="new keyframe after this turn")
+    max_range_m: float = Field(8.0, gt=0, description="beams beyond this are not mapped")
+    loop_closure: bool = Field(True, description="search for and add loop closures")
+    robust_kernel: str = Field("cauchy", description="loop-closure kernel: cauchy or huber")

@@ -1,0 +1,5 @@
+from maslam.slam.errors import MaslamError
+
+
+class StructureError(MaslamError):
+    """Raised by the structured-map pipeline."""
