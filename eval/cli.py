@@ -27,9 +27,22 @@ app = typer.Typer(
 )
 config_app = typer.Typer(help="Inspect the configuration.", no_args_is_help=True)
 app.add_typer(config_app, name="config")
+bench_app = typer.Typer(
+    help="Benchmarks: each prints one JSON object of side-by-side measurements last.",
+    no_args_is_help=True,
+)
+app.add_typer(bench_app, name="bench")
 
-# Modules that contribute commands, in layer order. Each has ``cli.register(app)``.
-COMMAND_MODULES = ("maslam.slam.cli",)
+# Modules that contribute commands, in layer order. Each has ``register(app, bench_app)``;
+# the module itself must stay cheap to import (heavy imports inside the commands).
+COMMAND_MODULES = (
+    "maslam.slam.cli",
+    "maslam.sim.cli",
+    "maslam.structure.cli",
+    "maslam.planning.cli",
+    "maslam.decision.cli",
+    "maslam.eval.commands",
+)
 
 
 def _version() -> str:
@@ -87,7 +100,7 @@ def demo(out: Annotated[Path, typer.Option(help="output folder")] = Path("runs/d
 
 
 for _name in COMMAND_MODULES:
-    importlib.import_module(_name).register(app)
+    importlib.import_module(_name).register(app, bench_app)
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -83,5 +83,6 @@ def render_map_job(path: Path, out: Path, resolution: float | None) -> Path:
     return out
 
 
-def register(app: typer.Typer) -> None:
+def register(app: typer.Typer, bench_app: typer.Typer) -> None:
+    """Add this module's commands to the ``maslam`` app (and its ``bench`` group)."""
     app.add_typer(map_app, name="map")
