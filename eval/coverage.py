@@ -1,0 +1,99 @@
+"""Exploration metrics as the paper defines them.
+
+Coverage is the fraction of the world's *explorable area* (free cells reachable from
+the start for the robot's footprint, from the ground truth) that the SLAM map marks
+as known. The SLAM map lives in the SLAM frame (the frame of the first pose); the
+ground truth in the world frame; ``map_to_world`` is the pose of the SLAM frame in the
+world (the start pose when SLAM starts at the origin), used only for scoring.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+from numpy.typing import NDArray
+
+from maslam.eval.errors import EvalError
+from maslam.slam import pose2
+from maslam.slam.grid import OccupancyGrid
+
+
+class CoverageScorer:
+    """Scores a SLAM grid against the ground-truth explorable cells, vectorised.
+
+    ``truth`` is the ground-truth grid and ``explorable_mask`` its explorable cells.
+    """
+
+    def __init__(
+        self,
+        truth: OccupancyGrid,
+        explorable_mask: NDArray[np.bool_],
+        map_to_world: NDArray[np.float64],
+    ) -> None:
+        if explorable_mask.shape != truth.data.shape:
+            raise EvalError("explorable mask and ground-truth grid differ in shape")
+        jj, ii = np.nonzero(explorable_mask)
+        if len(ii) == 0:
+            raise EvalError("the world has no explorable cells")
+        world_xy = truth.cell_to_world(np.column_stack([ii, jj]))
+        # Cell centres of the explorable area expressed in the SLAM frame, computed once.
+        self._xy_slam = pose2.transform_points(pose2.inverse(map_to_world), world_xy)
+        self.n_cells = len(ii)
+        self.area_m2 = self.n_cells * truth.cell_area_m2
+
+    def coverage(self, slam_grid: OccupancyGrid) -> float:
+        """Fraction in [0, 1] of explorable cells that ``slam_grid`` marks as known."""
+        ij = slam_grid.world_to_cell(self._xy_slam)
+        inside = slam_grid.in_bounds(ij)
+        known = np.zeros(self.n_cells, dtype=bool)
+        sel = ij[inside]
+        known[inside] = slam_grid.data[sel[:, 1], sel[:, 0]] >= 0
+        return float(np.count_nonzero(known)) / self.n_cells
+
+
+@dataclass
+class CoverageLog:
+    """Coverage sampled over robot time (s) and path length (m), in increasing time."""
+
+    times_s: list[float] = field(default_factory=list)
+    lengths_m: list[float] = field(default_factory=list)
+    coverage: list[float] = field(default_factory=list)
+
+    def add(self, t_s: float, length_m: float, cov: float) -> None:
+        if self.times_s and t_s < self.times_s[-1]:
+            raise EvalError("coverage samples must come in increasing time")
+        self.times_s.append(float(t_s))
+        self.lengths_m.append(float(length_m))
+        self.coverage.append(float(cov))
+
+    def first_reaching(self, fraction: float) -> tuple[float | None, float | None]:
+        """(time, length) of the first sample with coverage >= fraction, or (None, None)."""
+        c = np.asarray(self.coverage)
+        hit = np.nonzero(c >= fraction)[0]
+        if len(hit) == 0:
+            return None, None
+        k = int(hit[0])
+        return self.times_s[k], self.lengths_m[k]
+
+    def as_arrays(self) -> dict[str, NDArray[np.float64]]:
+        return {
+            "time_s": np.asarray(self.times_s),
+            "length_m": np.asarray(self.lengths_m),
+            "coverage": np.asarray(self.coverage),
+        }
+
+
+def ate_rmse(estimate: NDArray[np.float64], truth: NDArray[np.float64]) -> float:
+    """RMSE (m) of position error between two matched (N, 3) trajectories in one frame."""
+    if estimate.shape != truth.shape or estimate.ndim != 2 or len(estimate) == 0:
+        raise EvalError("ATE needs two matched, non-empty (N, 3) trajectories")
+    d = estimate[:, :2] - truth[:, :2]
+    return float(np.sqrt(np.mean(np.sum(d * d, axis=1))))
+
+
+def path_length(xy: NDArray[np.float64]) -> float:
+    """Polyline length (m) of (N, 2) points."""
+    if len(xy) < 2:
+        return 0.0
+    return float(np.sum(np.linalg.norm(np.diff(xy[:, :2], axis=0), axis=1)))
