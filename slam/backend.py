@@ -1,0 +1,208 @@
+"""Pose-graph back-end: the one module that imports GTSAM.
+
+:class:`PoseGraph` holds ``Pose2`` variables keyed by integers and
+``PriorFactorPose2`` / ``BetweenFactorPose2`` factors, optimised incrementally with
+iSAM2. New factors and values are buffered and handed to iSAM2 in one ``update`` and
+then cleared; loop-closure factors can carry a robust kernel (Cauchy or Huber).
+Everything in and out is numpy: poses ``[x, y, yaw]`` (m, rad), information and
+covariance matrices 3x3 in the ``[x, y, yaw]`` body-frame tangent (GTSAM's order).
+"""
+
+from __future__ import annotations
+
+import logging
+from pathlib import Path
+
+import gtsam
+import numpy as np
+from numpy.typing import NDArray
+
+from maslam.slam.errors import SlamError
+
+log = logging.getLogger(__name__)
+
+FloatArray = NDArray[np.float64]
+
+
+def _p2(p: FloatArray) -> gtsam.Pose2:
+    return gtsam.Pose2(float(p[0]), float(p[1]), float(p[2]))
+
+
+def _arr(p: gtsam.Pose2) -> FloatArray:
+    return np.array([p.x(), p.y(), p.theta()])
+
+
+def _gaussian(information: FloatArray) -> gtsam.noiseModel.Base:
+    info = 0.5 * (np.asarray(information, dtype=np.float64) + np.asarray(information).T)
+    return gtsam.noiseModel.Gaussian.Information(info)
+
+
+def _robust(kind: str, base: gtsam.noiseModel.Base, k: float) -> gtsam.noiseModel.Base:
+    kind = kind.lower()
+    if kind == "cauchy":
+        est = gtsam.noiseModel.mEstimator.Cauchy.Create(k)
+    elif kind == "huber":
+        est = gtsam.noiseModel.mEstimator.Huber.Create(k)
+    elif kind in ("none", ""):
+        return base
+    else:
+        raise SlamError(f"unknown robust kernel {kind!r} (use cauchy, huber or none)")
+    return gtsam.noiseModel.Robust.Create(est, base)
+
+
+class PoseGraph:
+    """An incremental SE(2) pose graph (iSAM2).
+
+    ``add_pose(key, initial)``, ``add_prior``, ``add_between(..., robust=...)`` fill the
+    buffers; ``optimize()`` pushes them into iSAM2 and clears them; ``estimates()``
+    returns every pose as ``(N, 3)`` in key order; ``marginal_covariance(key)``.
+    """
+
+    def __init__(
+        self,
+        *,
+        relinearize_threshold: float = 0.01,
+        relinearize_skip: int = 1,
+        robust_kernel: str = "cauchy",
+        robust_k: float = 1.0,
+    ) -> None:
+        params = gtsam.ISAM2Params()
+        params.setRelinearizeThreshold(relinearize_threshold)
+        params.relinearizeSkip = relinearize_skip
+        self._isam = gtsam.ISAM2(params)
+        self._new_factors = gtsam.NonlinearFactorGraph()
+        self._new_values = gtsam.Values()
+        self._all_factors = gtsam.NonlinearFactorGraph()  # for g2o export
+        self._keys: list[int] = []
+        self._estimate: gtsam.Values = gtsam.Values()
+        self._initial: dict[int, FloatArray] = {}
+        self.robust_kernel = robust_kernel
+        self.robust_k = robust_k
+        self.n_factors = 0
+
+    # ------------------------------------------------------------------ building
+    def has_pose(self, key: int) -> bool:
+        return key in self._initial
+
+    def add_pose(self, key: int, initial: FloatArray) -> None:
+        """A new variable ``key`` with its initial estimate ``[x, y, yaw]``."""
+        if key in self._initial:
+            raise SlamError(f"pose {key} already in the graph")
+        self._new_values.insert(key, _p2(initial))
+        self._initial[key] = np.asarray(initial, dtype=np.float64).copy()
+        self._keys.append(key)
+
+    def add_prior(self, key: int, pose: FloatArray, information: FloatArray) -> None:
+        f = gtsam.PriorFactorPose2(key, _p2(pose), _gaussian(information))
+        self._new_factors.add(f)
+        self._all_factors.add(f)
+        self.n_factors += 1
+
+    def add_between(
+        self,
+        key1: int,
+        key2: int,
+        measured: FloatArray,
+        information: FloatArray,
+        *,
+        robust: bool = False,
+    ) -> None:
+        """Measurement of ``T_key1_key2`` with its 3x3 information (body frame of key2)."""
+        base = _gaussian(information)
+        noise = _robust(self.robust_kernel, base, self.robust_k) if robust else base
+        f = gtsam.BetweenFactorPose2(key1, key2, _p2(measured), noise)
+        self._new_factors.add(f)
+        self._all_factors.add(gtsam.BetweenFactorPose2(key1, key2, _p2(measured), base))
+        self.n_factors += 1
+
+    # ------------------------------------------------------------------ solving
+    def optimize(self, extra_iterations: int = 0) -> None:
+        """Hand the buffered factors/values to iSAM2 (then clear them) and re-estimate."""
+        try:
+            self._isam.update(self._new_factors, self._new_values)
+            for _ in range(extra_iterations):
+                self._isam.update()
+        except RuntimeError as e:  # gtsam raises IndeterminantLinearSystem etc.
+            raise SlamError(f"pose-graph optimisation failed: {e}") from e
+        self._new_factors = gtsam.NonlinearFactorGraph()
+        self._new_values = gtsam.Values()
+        self._estimate = self._isam.calculateEstimate()
+
+    def estimate(self, key: int) -> FloatArray:
+        if self._estimate.exists(key):
+            return _arr(self._estimate.atPose2(key))
+        return self._initial[key].copy()
+
+    def estimates(self) -> FloatArray:
+        """All poses ``(N, 3)`` in insertion order (buffered ones at their initial value)."""
+        if not self._keys:
+            return np.zeros((0, 3))
+        return np.array([self.estimate(k) for k in self._keys])
+
+    def keys(self) -> list[int]:
+        return list(self._keys)
+
+    def marginal_covariance(self, key: int) -> FloatArray:
+        """3x3 marginal covariance of pose ``key`` (body frame)."""
+        try:
+            return np.asarray(self._isam.marginalCovariance(key))
+        except RuntimeError as e:
+            raise SlamError(f"no marginal for pose {key}: {e}") from e
+
+    # ------------------------------------------------------------------ g2o
+    def write_g2o(self, path: str | Path) -> Path:
+        """Write the graph (Gaussian copies of every factor) and current estimates as g2o."""
+        path = Path(path)
+        vals = gtsam.Values()
+        for k in self._keys:
+            vals.insert(k, _p2(self.estimate(k)))
+        graph = gtsam.NonlinearFactorGraph()
+        for i in range(self._all_factors.size()):
+            f = self._all_factors.at(i)
+            if isinstance(f, gtsam.BetweenFactorPose2):
+                graph.add(f)
+        gtsam.writeG2o(graph, vals, str(path))
+        return path
+
+
+def read_g2o(path: str | Path) -> tuple[list[tuple[int, int, FloatArray, FloatArray]], dict]:
+    """Read a 2D g2o file: ``(edges [(i, j, T_ij, information)], {key: pose})``."""
+    path = Path(path)
+    if not path.is_file():
+        raise SlamError(f"{path}: g2o file not found")
+    try:
+        graph, values = gtsam.readG2o(str(path), False)
+    except RuntimeError as e:
+        raise SlamError(f"{path}: cannot read g2o: {e}") from e
+    edges = []
+    for i in range(graph.size()):
+        f = graph.at(i)
+        if isinstance(f, gtsam.BetweenFactorPose2):
+            k1, k2 = f.keys()
+            info = np.asarray(f.noiseModel().R()).T @ np.asarray(f.noiseModel().R())
+            edges.append((int(k1), int(k2), _arr(f.measured()), info))
+    poses = {int(k): _arr(values.atPose2(k)) for k in values.keys()}
+    return edges, poses
+
+
+def optimize_g2o(path: str | Path, *, max_iterations: int = 100) -> tuple[FloatArray, float, float]:
+    """Batch Gauss-Newton/LM optimisation of a g2o graph (first pose fixed by a prior).
+
+    Returns ``(poses (N, 3) in key order, initial_error, final_error)``.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise SlamError(f"{path}: g2o file not found")
+    graph, values = gtsam.readG2o(str(path), False)
+    keys = sorted(int(k) for k in values.keys())
+    graph.add(
+        gtsam.PriorFactorPose2(
+            keys[0], values.atPose2(keys[0]), gtsam.noiseModel.Diagonal.Sigmas([1e-3] * 3)
+        )
+    )
+    params = gtsam.LevenbergMarquardtParams()
+    params.setMaxIterations(max_iterations)
+    e0 = graph.error(values)
+    result = gtsam.LevenbergMarquardtOptimizer(graph, values, params).optimize()
+    e1 = graph.error(result)
+    return np.array([_arr(result.atPose2(k)) for k in keys]), float(e0), float(e1)

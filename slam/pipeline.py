@@ -1,0 +1,362 @@
+"""The online 2D SLAM pipeline: front-end + pose graph + occupancy map.
+
+``SlamPipeline.process(scan, odom_pose)`` is called once per :class:`LaserScan` (10 Hz
+in the exploration loop, or as fast as a log replays). Each scan is registered
+(point-to-line ICP) against a local map made of the last keyframes, starting from
+the wheel-odometry increment when odometry is given (scan-only mode otherwise: a
+constant-velocity guess). A scan that has moved ``keyframe_distance_m`` or turned
+``keyframe_angle_rad`` since the last keyframe becomes a keyframe: a new pose in the
+iSAM2 graph, tied to the previous keyframe by a scan-match ``BetweenFactor``, then
+checked for loop closures against older keyframes near its estimate (verified by ICP
+fitness, added under a Cauchy kernel). Keyframe scans are rasterised into a log-odds
+map. Every pose is in the map frame: the frame of the first pose (the first scan's
+sensor pose is ``[0, 0, 0]``).
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from maslam.slam import pose2
+from maslam.slam.backend import PoseGraph
+from maslam.slam.grid import OccupancyGrid
+from maslam.slam.mapping import KeyframeMapper
+from maslam.slam.registration import PointMap, icp_2d, voxel_downsample
+from maslam.slam.scan import LaserScan
+
+log = logging.getLogger(__name__)
+
+FloatArray = NDArray[np.float64]
+
+
+@dataclass
+class _Keyframe:
+    key: int
+    stamp_ns: int
+    points: FloatArray  # (M, 2) sensor frame, downsampled, for matching
+    dist_travelled: float  # along the trajectory, at this keyframe (m)
+
+
+def _info_from_sigmas(sx: float, sy: float, syaw: float) -> FloatArray:
+    return np.diag([1.0 / sx**2, 1.0 / sy**2, 1.0 / syaw**2])
+
+
+def _add_cov_floor(info: FloatArray, floor_sigmas: tuple[float, float, float]) -> FloatArray:
+    """``inv(inv(info) + diag(floor^2))``: a scan match is never trusted beyond the floor."""
+    try:
+        cov = np.linalg.inv(info + np.eye(3) * 1e-9)
+    except np.linalg.LinAlgError:
+        cov = np.eye(3) * 1e3
+    cov = 0.5 * (cov + cov.T) + np.diag(np.square(floor_sigmas))
+    return np.linalg.inv(cov)
+
+
+class SlamPipeline:
+    """Incremental 2D graph SLAM over :class:`LaserScan` s (see the module docstring).
+
+    Keyword arguments (metres, radians, seconds):
+      map_resolution_m: occupancy cell size; max_range_m: beams beyond are not mapped;
+      match_range_m: beams beyond are not used for matching;
+      keyframe_distance_m / keyframe_angle_rad: keyframe thresholds;
+      local_map_keyframes: how many recent keyframes form the matching target;
+      voxel_m: downsampling of scan points for matching;
+      odom_sigma_xy_m / odom_sigma_yaw_rad + odom_sigma_per_m / odom_sigma_per_rad:
+        odometry noise (fixed + proportional to the increment), the ICP prior;
+      match_floor_sigmas: covariance floor added to every scan-match factor;
+      loop_closure: search loop closures; loop_radius_m (+ loop_radius_per_m of
+        travel since the last accepted closure, capped at loop_radius_max_m);
+      loop_min_travel_m: a candidate must lie this far back along the trajectory;
+      loop_min_inlier_ratio / loop_max_rmse_m: ICP verification thresholds;
+      robust_kernel / robust_k: kernel of loop-closure factors;
+      max_speed_mps: an ICP result implying a faster motion than this is rejected;
+      max_gap_s: a longer pause between scans resets the motion model.
+    """
+
+    def __init__(
+        self,
+        *,
+        map_resolution_m: float = 0.1,
+        max_range_m: float = 8.0,
+        match_range_m: float = 30.0,
+        keyframe_distance_m: float = 0.2,
+        keyframe_angle_rad: float = 0.2,
+        local_map_keyframes: int = 10,
+        voxel_m: float = 0.05,
+        odom_sigma_xy_m: float = 0.02,
+        odom_sigma_yaw_rad: float = 0.01,
+        odom_sigma_per_m: float = 0.1,
+        odom_sigma_per_rad: float = 0.1,
+        match_floor_sigmas: tuple[float, float, float] = (0.01, 0.01, 0.003),
+        loop_closure: bool = True,
+        loop_radius_m: float = 1.5,
+        loop_radius_per_m: float = 0.05,
+        loop_radius_max_m: float = 5.0,
+        loop_min_travel_m: float = 8.0,
+        loop_max_candidates: int = 2,
+        loop_submap_half: int = 3,
+        loop_min_inlier_ratio: float = 0.6,
+        loop_max_rmse_m: float = 0.05,
+        robust_kernel: str = "cauchy",
+        robust_k: float = 1.0,
+        max_speed_mps: float = 3.0,
+        max_gap_s: float = 5.0,
+    ) -> None:
+        self.match_range_m = match_range_m
+        self.kf_dist = keyframe_distance_m
+        self.kf_angle = keyframe_angle_rad
+        self.local_n = max(1, local_map_keyframes)
+        self.voxel_m = voxel_m
+        self.odom_sig = (odom_sigma_xy_m, odom_sigma_yaw_rad, odom_sigma_per_m, odom_sigma_per_rad)
+        self.match_floor = match_floor_sigmas
+        self.loop_closure = loop_closure
+        self.loop_radius = (loop_radius_m, loop_radius_per_m, loop_radius_max_m)
+        self.loop_min_travel = loop_min_travel_m
+        self.loop_max_candidates = loop_max_candidates
+        self.loop_half = loop_submap_half
+        self.loop_min_inlier = loop_min_inlier_ratio
+        self.loop_max_rmse = loop_max_rmse_m
+        self.max_speed = max_speed_mps
+        self.max_gap_ns = int(max_gap_s * 1e9)
+        self.graph = PoseGraph(robust_kernel=robust_kernel, robust_k=robust_k)
+        self.mapper = KeyframeMapper(map_resolution_m, max_range_m=max_range_m)
+        self._kfs: list[_Keyframe] = []
+        self._kf_est: FloatArray = np.zeros((0, 3))  # cached estimates, keyframe order
+        self._local: PointMap | None = None
+        self._local_dirty = True
+        self._times: list[int] = []
+        self._anchor: list[int] = []  # keyframe index of each scan
+        self._rel: list[FloatArray] = []  # pose of each scan in its keyframe's frame
+        self._last_pose: FloatArray | None = None
+        self._last_odom: FloatArray | None = None
+        self._last_stamp: int | None = None
+        self._velocity = np.zeros(3)  # per-second body increment (scan-only prediction)
+        self._travel = 0.0
+        self._travel_at_last_loop = 0.0
+        self.stats: dict[str, float] = {
+            "scans": 0,
+            "keyframes": 0,
+            "loop_closures_accepted": 0,
+            "loop_closures_rejected": 0,
+            "loop_candidates_tested": 0,
+            "registration_failures": 0,
+            "skipped_scans_few_points": 0,
+            "skipped_scans_bad_timestamp": 0,
+            "time_gaps": 0,
+            "invalid_beams": 0,
+            "update_ms_total": 0.0,
+        }
+        self.loop_edges: list[tuple[int, int]] = []
+
+    # ------------------------------------------------------------------ helpers
+    def _odom_information(self, delta: FloatArray) -> FloatArray:
+        sxy, syaw, pm, pr = self.odom_sig
+        d = float(np.hypot(delta[0], delta[1]))
+        a = abs(float(delta[2]))
+        sx = sxy + pm * d
+        sa = syaw + pr * a + 0.02 * d
+        return _info_from_sigmas(sx, sx, sa)
+
+    def _scan_points(self, scan: LaserScan) -> tuple[FloatArray, NDArray[np.bool_]]:
+        valid = scan.valid_mask()
+        r = scan.ranges
+        with np.errstate(invalid="ignore"):
+            use = valid & (r <= self.match_range_m) & (r > 0.05)
+        a = scan.angles()[use]
+        rr = r[use].astype(np.float64)
+        pts = np.column_stack([rr * np.cos(a), rr * np.sin(a)])
+        return voxel_downsample(pts, self.voxel_m), valid
+
+    def _refresh_estimates(self) -> None:
+        self._kf_est = self.graph.estimates()
+
+    def _local_map(self) -> PointMap:
+        if self._local is None or self._local_dirty:
+            lo = max(0, len(self._kfs) - self.local_n)
+            pts = [
+                pose2.transform_points(self._kf_est[i], self._kfs[i].points)
+                for i in range(lo, len(self._kfs))
+            ]
+            self._local = PointMap(voxel_downsample(np.vstack(pts), self.voxel_m))
+            self._local_dirty = False
+        return self._local
+
+    # ------------------------------------------------------------------ main entry
+    def process(self, scan: LaserScan, odom_pose: FloatArray | None = None) -> FloatArray:
+        """Add one scan (and the odometry pose at its time, any fixed frame) -> map pose."""
+        t0 = time.perf_counter()
+        stamp = int(scan.stamp_ns)
+        if self._last_stamp is not None and stamp <= self._last_stamp:
+            self.stats["skipped_scans_bad_timestamp"] += 1
+            return self._last_pose.copy()
+        odom = None if odom_pose is None else np.asarray(odom_pose, dtype=np.float64)
+        if odom is not None and not np.all(np.isfinite(odom)):
+            odom = None
+        pts, valid = self._scan_points(scan)
+        self.stats["invalid_beams"] += int((~valid).sum())
+        self.stats["scans"] += 1
+        if self._last_pose is None:
+            pose = np.zeros(3)
+            self._new_keyframe(scan, pts, valid, pose)
+            self.graph.add_prior(0, pose, _info_from_sigmas(1e-3, 1e-3, 1e-4))
+            self.graph.optimize()
+            self._refresh_estimates()
+            self._finish(stamp, pose, odom, t0)
+            return pose.copy()
+
+        dt_ns = stamp - self._last_stamp
+        gap = dt_ns > self.max_gap_ns
+        if gap:
+            self.stats["time_gaps"] += 1
+            self._velocity[:] = 0.0
+        if odom is not None and self._last_odom is not None:
+            delta = pose2.between(self._last_odom, odom)
+            prior = self._odom_information(delta)
+        else:
+            delta = self._velocity * (dt_ns * 1e-9)
+            prior = _info_from_sigmas(1.0, 1.0, 0.5) * (0.0 if gap else 1.0)
+        guess = pose2.compose(self._last_pose, delta)
+
+        pose = guess
+        if len(pts) < 10:
+            self.stats["skipped_scans_few_points"] += 1
+            res = None
+        else:
+            res = icp_2d(
+                pts, self._local_map(), guess, prior_information=prior, max_correspondence_m=1.0
+            )
+            jump = np.hypot(*(res.pose[:2] - self._last_pose[:2]))
+            limit = self.max_speed * max(dt_ns * 1e-9, 0.1) + 0.2
+            if res.inlier_ratio < 0.25 or not np.isfinite(res.rmse) or jump > limit:
+                self.stats["registration_failures"] += 1
+                res = None
+            else:
+                pose = res.pose
+        # keyframe decision
+        kf_pose = self._kf_est[-1]
+        rel = pose2.between(kf_pose, pose)
+        if np.hypot(rel[0], rel[1]) >= self.kf_dist or abs(rel[2]) >= self.kf_angle or gap:
+            prev = len(self._kfs) - 1
+            if res is not None:
+                info = _add_cov_floor(res.information + prior, self.match_floor)
+            else:
+                info = prior if np.any(prior) else _info_from_sigmas(1.0, 1.0, 0.5)
+            key = self._new_keyframe(scan, pts, valid, pose)
+            self.graph.add_between(prev, key, rel, info)
+            if self.loop_closure:
+                self._search_loops(key, pose)
+            self.graph.optimize()
+            self._refresh_estimates()
+            self.mapper.update_poses({i: self._kf_est[i] for i in range(len(self._kfs))})
+            pose = self._kf_est[-1].copy()
+        self._finish(stamp, pose, odom, t0)
+        return pose.copy()
+
+    def _finish(self, stamp: int, pose: FloatArray, odom: FloatArray | None, t0: float) -> None:
+        if self._last_pose is not None and self._last_stamp is not None:
+            dt = (stamp - self._last_stamp) * 1e-9
+            if 0 < dt < self.max_gap_ns * 1e-9:
+                self._velocity = pose2.between(self._last_pose, pose) / dt
+        ki = len(self._kfs) - 1
+        self._times.append(stamp)
+        self._anchor.append(ki)
+        self._rel.append(pose2.between(self._kf_est[ki], pose))
+        if self._last_pose is not None:
+            self._travel += float(np.hypot(*(pose[:2] - self._last_pose[:2])))
+        self._last_pose = pose.copy()
+        self._last_stamp = stamp
+        if odom is not None:
+            self._last_odom = odom.copy()
+        self.stats["update_ms_total"] += (time.perf_counter() - t0) * 1e3
+
+    def _new_keyframe(
+        self, scan: LaserScan, pts: FloatArray, valid: NDArray[np.bool_], pose: FloatArray
+    ) -> int:
+        key = len(self._kfs)
+        self._kfs.append(_Keyframe(key, int(scan.stamp_ns), pts, self._travel))
+        self.graph.add_pose(key, pose)
+        self._kf_est = np.vstack([self._kf_est, pose[None, :]])
+        r = scan.ranges
+        with np.errstate(invalid="ignore"):
+            no_ret = np.isposinf(r) | (r > scan.range_max)
+        self.mapper.add_keyframe(key, pose, r, scan.angles(), valid, no_ret)
+        self._local_dirty = True
+        self.stats["keyframes"] += 1
+        return key
+
+    # ------------------------------------------------------------------ loops
+    def _search_loops(self, key: int, pose: FloatArray) -> None:
+        r0, per_m, rmax = self.loop_radius
+        radius = min(rmax, r0 + per_m * (self._travel - self._travel_at_last_loop))
+        n_old = key - self.local_n
+        if n_old <= 0:
+            return
+        travel = np.array([k.dist_travelled for k in self._kfs[:n_old]])
+        far_back = (self._travel - travel) >= self.loop_min_travel
+        est = self._kf_est[:n_old]
+        d = np.hypot(est[:, 0] - pose[0], est[:, 1] - pose[1])
+        cand = np.flatnonzero(far_back & (d <= radius))
+        if len(cand) == 0:
+            return
+        cand = cand[np.argsort(d[cand])][: self.loop_max_candidates]
+        src = self._kfs[key].points
+        for j in cand:
+            self.stats["loop_candidates_tested"] += 1
+            lo, hi = max(0, j - self.loop_half), min(n_old, j + self.loop_half + 1)
+            tj = pose2.inverse(est[j])
+            sub = [
+                pose2.transform_points(pose2.compose(tj, est[i]), self._kfs[i].points)
+                for i in range(lo, hi)
+            ]
+            target = PointMap(voxel_downsample(np.vstack(sub), self.voxel_m))
+            guess = pose2.between(est[j], pose)
+            res = icp_2d(
+                src,
+                target,
+                guess,
+                max_correspondence_m=min(2.0, radius),
+                min_correspondence_m=0.15,
+                max_iterations=50,
+            )
+            corr = pose2.between(guess, res.pose)
+            ok = (
+                res.inlier_ratio >= self.loop_min_inlier
+                and res.rmse <= self.loop_max_rmse
+                and np.hypot(corr[0], corr[1]) <= radius
+            )
+            if not ok:
+                self.stats["loop_closures_rejected"] += 1
+                continue
+            info = _add_cov_floor(res.information, self.match_floor)
+            self.graph.add_between(int(j), key, res.pose, info, robust=True)
+            self.loop_edges.append((int(j), key))
+            self.stats["loop_closures_accepted"] += 1
+            self._travel_at_last_loop = self._travel
+
+    # ------------------------------------------------------------------ outputs
+    def grid(self) -> OccupancyGrid:
+        """The current occupancy map (world frame = frame of the first pose)."""
+        return self.mapper.grid()
+
+    def keyframe_poses(self) -> FloatArray:
+        """Current estimates of all keyframe poses ``(K, 3)``."""
+        return self._kf_est.copy()
+
+    def keyframe_times(self) -> NDArray[np.int64]:
+        return np.array([k.stamp_ns for k in self._kfs], dtype=np.int64)
+
+    def trajectory(self) -> tuple[NDArray[np.int64], FloatArray]:
+        """``(times_ns (N,), poses (N, 3))`` of every processed scan, graph-corrected."""
+        if not self._times:
+            return np.zeros(0, dtype=np.int64), np.zeros((0, 3))
+        anchor = np.asarray(self._anchor)
+        poses = pose2.compose(self._kf_est[anchor], np.asarray(self._rel))
+        return np.asarray(self._times, dtype=np.int64), poses
+
+    def write_graph(self, path):
+        """Write the pose graph (keyframes) as g2o."""
+        return self.graph.write_g2o(path)
