@@ -1,0 +1,132 @@
+"""Dynamic boundary-point processing (paper III-C.3) and the direct-extraction baseline.
+
+From candidate world points ``L'`` (boundary ROIs, or full-resolution frontier cells for
+the baseline) to the representative list ``L``:
+
+1. density screening: ``N(l, R)`` = points of ``L'`` within ``R`` (m, inclusive, ``l``
+   itself counted); feasible if ``|N(l, R)| >= k``;
+2. ``L_b`` = feasible points not within ``exclusion_radius_m`` of a point of Q;
+3. ``L_c`` = MeanShift(``L_b``), bandwidth estimated on a random subsample of
+   ``bandwidth_samples`` points (the estimate is O(n^2)) and floored at ``min_bandwidth_m``;
+   seeds on the bandwidth grid (``bin_seeding``), see :mod:`maslam.structure.meanshift`;
+4. ``L`` = for each centroid (strongest first) its nearest point of ``L_b``, duplicates
+   removed. A single feasible point is its own cluster; no feasible point gives empty L.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy.spatial import cKDTree
+
+from maslam.slam.grid import OccupancyGrid
+from maslam.structure.config import StructureParams
+from maslam.structure.meanshift import estimate_bandwidth, mean_shift
+from maslam.structure.state import StructureState
+
+_EMPTY = np.zeros((0, 2))
+
+
+@dataclass(frozen=True, eq=False)
+class BoundarySets:
+    """The intermediate sets, all world metres: ``candidates`` L' ``(N, 2)``, their
+    ``neighbour_counts`` ``(N,)`` and ``excluded`` ``(N,)`` flags, ``feasible`` L_b,
+    ``centroids`` L_c, ``points`` L, and the MeanShift ``bandwidth`` (m, 0 if not run)."""
+
+    candidates: NDArray[np.float64]
+    neighbour_counts: NDArray[np.int64]
+    excluded: NDArray[np.bool_]
+    feasible: NDArray[np.float64]
+    centroids: NDArray[np.float64]
+    points: NDArray[np.float64]
+    bandwidth: float
+
+
+def process_boundary_points(
+    candidates: NDArray[np.float64],
+    params: StructureParams | None = None,
+    state: StructureState | None = None,
+) -> BoundarySets:
+    """Screening, exclusion, MeanShift and nearest proxies of candidate points ``(N, 2)``."""
+    p = params if params is not None else StructureParams()
+    lp = np.asarray(candidates, dtype=np.float64).reshape(-1, 2)
+    n = len(lp)
+    if n == 0:
+        z = np.zeros(0, dtype=np.int64)
+        return BoundarySets(lp, z, z.astype(bool), _EMPTY, _EMPTY, _EMPTY, 0.0)
+    counts = np.asarray(
+        cKDTree(lp).query_ball_point(lp, p.feasibility_radius_m, return_length=True),
+        dtype=np.int64,
+    )
+    excluded = (
+        state.is_excluded(lp) if state is not None and len(state.exclusion) else np.zeros(n, bool)
+    )
+    lb = lp[(counts >= p.min_neighbours) & ~excluded]
+    if len(lb) == 0:
+        return BoundarySets(lp, counts, excluded, _EMPTY, _EMPTY, _EMPTY, 0.0)
+    if len(lb) == 1:
+        return BoundarySets(lp, counts, excluded, lb, lb.copy(), lb.copy(), 0.0)
+    bw = estimate_bandwidth(
+        lb,
+        quantile=p.bandwidth_quantile,
+        n_samples=p.bandwidth_samples,
+        seed=p.bandwidth_seed,
+        backend=p.meanshift_backend,
+    )
+    bw = max(bw, p.min_bandwidth_m)
+    lc = mean_shift(
+        lb,
+        bw,
+        bin_seeding=p.bin_seeding,
+        max_iter=p.meanshift_max_iter,
+        backend=p.meanshift_backend,
+    )
+    if len(lc) == 0:  # no seed had a point within the bandwidth: every point is a seed
+        lc = mean_shift(lb, bw, bin_seeding=False, max_iter=p.meanshift_max_iter)
+    _, idx = cKDTree(lb).query(lc, k=1)
+    _, first = np.unique(idx, return_index=True)
+    points = lb[idx[np.sort(first)]]
+    return BoundarySets(lp, counts, excluded, lb, lc, points, float(bw))
+
+
+def frontier_mask(grid: OccupancyGrid, connectivity: int = 8) -> NDArray[np.bool_]:
+    """Full-resolution frontier cells: free cells with an unknown 4- or 8-neighbour.
+
+    Unknown = neither free nor occupied (as in the ROI counts); outside the grid counts
+    as unknown, so free cells on the grid's edge are frontier cells.
+    """
+    free = grid.free_mask()
+    unknown = ~free & ~grid.occupied_mask()
+    u = np.pad(unknown, 1, constant_values=True)
+    h, w = free.shape
+    near = u[0:h, 1 : w + 1] | u[2 : h + 2, 1 : w + 1] | u[1 : h + 1, 0:w] | u[1 : h + 1, 2 : w + 2]
+    if connectivity == 8:
+        near |= u[0:h, 0:w] | u[0:h, 2 : w + 2] | u[2 : h + 2, 0:w] | u[2 : h + 2, 2 : w + 2]
+    return free & near
+
+
+def frontier_points(grid: OccupancyGrid, connectivity: int = 8) -> NDArray[np.float64]:
+    """World coordinates ``(M, 2)`` (m) of the centres of the frontier cells."""
+    j, i = np.nonzero(frontier_mask(grid, connectivity))
+    return grid.cell_to_world(np.column_stack([i, j]))
+
+
+def direct_boundary_sets(
+    grid: OccupancyGrid,
+    params: StructureParams | None = None,
+    state: StructureState | None = None,
+) -> BoundarySets:
+    """The direct-extraction baseline: frontier cells + the same screening and MeanShift."""
+    p = params if params is not None else StructureParams()
+    return process_boundary_points(frontier_points(grid, p.frontier_connectivity), p, state)
+
+
+def direct_boundary_points(
+    grid: OccupancyGrid,
+    params: StructureParams | None = None,
+    state: StructureState | None = None,
+) -> NDArray[np.float64]:
+    """``L`` of the direct-extraction baseline, ``(K, 2)`` world metres."""
+    return direct_boundary_sets(grid, params, state).points
