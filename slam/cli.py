@@ -83,6 +83,67 @@ def render_map_job(path: Path, out: Path, resolution: float | None) -> Path:
     return out
 
 
+def replay(
+    log_file: Annotated[Path, typer.Argument(metavar="LOG", help="bag, CARMEN log or Intel JSON")],
+    out: Annotated[Path, typer.Option(help="output folder")] = Path("runs/replay"),
+    scan_topic: Annotated[str | None, typer.Option(help="LaserScan/PointCloud2 topic")] = None,
+    odom_topic: Annotated[str | None, typer.Option(help="nav_msgs/Odometry topic")] = None,
+    no_odometry: Annotated[bool, typer.Option(help="ignore odometry (scan-only)")] = False,
+    config: Annotated[Path | None, typer.Option("--config", "-c", help="YAML file")] = None,
+    progress: Annotated[bool, typer.Option(help="show a progress bar")] = True,
+) -> None:
+    """Replay a log through SLAM: map.pgm/.yaml/.png, trajectory.tum, graph.g2o, summary.json."""
+    import json
+
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn
+
+    from maslam.eval.config import load_config
+    from maslam.eval.rundir import prepare_run_dir
+    from maslam.slam.replay import pipeline_from_config, replay_log
+
+    cfg = load_config(config)
+    out = prepare_run_dir(out, cfg)
+    slam = pipeline_from_config(cfg.slam)
+    with Progress(
+        TextColumn("replay"),
+        BarColumn(),
+        MofNCompleteColumn(),
+        disable=not progress,
+        transient=True,
+    ) as bar:
+        task = bar.add_task("replay", total=None)
+        summary = replay_log(
+            log_file,
+            out,
+            scan_topic=scan_topic,
+            odom_topic=odom_topic,
+            use_odometry=not no_odometry,
+            pipeline=slam,
+            progress=lambda n: bar.update(task, completed=n),
+        )
+    typer.echo(json.dumps(summary))
+
+
+def convert(
+    log_file: Annotated[Path, typer.Argument(metavar="LOG", help="bag, CARMEN log or Intel JSON")],
+    out: Annotated[Path, typer.Argument(metavar="OUT", help="OUT.bag (ros1) or a new folder")],
+    fmt: Annotated[str, typer.Option("--format", help="ros1, ros2-mcap or ros2-sqlite3")] = "ros1",
+    scan_topic: Annotated[str | None, typer.Option(help="LaserScan topic of an input bag")] = None,
+    odom_topic: Annotated[str | None, typer.Option(help="Odometry topic of an input bag")] = None,
+) -> None:
+    """Write a log as a ROS 1 or ROS 2 bag (LaserScan on /scan, Odometry on /odom, /tf)."""
+    import json
+
+    from maslam.slam.readers import open_log
+    from maslam.slam.writers import write_bag
+
+    reader = open_log(log_file, scan_topic=scan_topic, odom_topic=odom_topic)
+    counts = write_bag(out, reader, fmt)
+    typer.echo(json.dumps({"out": str(out), "format": fmt, **counts}))
+
+
 def register(app: typer.Typer, bench_app: typer.Typer) -> None:
     """Add this module's commands to the ``maslam`` app (and its ``bench`` group)."""
     app.add_typer(map_app, name="map")
+    app.command("replay")(replay)
+    app.command("convert")(convert)

@@ -94,7 +94,7 @@ class LogOddsGrid:
         alli = np.concatenate([fi, hi, [int(np.floor(ox))]])
         allj = np.concatenate([fj, hj, [int(np.floor(oy))]])
         self._ensure(int(alli.min()), int(alli.max()), int(allj.min()), int(allj.max()))
-        h, w = self.L.shape
+        _h, w = self.L.shape
         free_ids = np.unique((fj - self.j0) * w + (fi - self.i0))
         hit_ids = np.unique((hj - self.j0) * w + (hi - self.i0))
         free_ids = np.setdiff1d(free_ids, hit_ids, assume_unique=True)

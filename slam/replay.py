@@ -1,0 +1,155 @@
+"""Offline replay of a recorded log through :class:`SlamPipeline`, and its output folder.
+
+``replay_log(log, out)`` writes ``map.pgm``, ``map.yaml``, ``map.png``,
+``trajectory.tum``, ``graph.g2o`` and ``summary.json`` (scan/keyframe/loop counts,
+log duration, wall time, realtime factor, and the counts of input that was skipped
+or repaired). 3D point clouds go through kiss-icp odometry, and a horizontal slice
+of each cloud becomes the 2D scan.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import time
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from maslam.slam.pipeline import SlamPipeline
+from maslam.slam.readers import LogFrame, open_log
+from maslam.slam.scan import LaserScan
+from maslam.slam.writers import write_map, write_summary, write_tum
+
+log = logging.getLogger(__name__)
+
+
+def cloud_to_scan(
+    points: NDArray[np.float64],
+    stamp_ns: int,
+    *,
+    z_band_m: float = 0.25,
+    n_beams: int = 720,
+    range_max_m: float = 30.0,
+) -> LaserScan:
+    """A 360 degree 2D scan from the points of a 3D cloud within ``|z| <= z_band_m``.
+
+    Each beam keeps the nearest point in its angular bin; empty bins are ``inf``.
+    """
+    p = points[np.abs(points[:, 2]) <= z_band_m]
+    inc = 2 * math.pi / n_beams
+    r = np.full(n_beams, np.inf, dtype=np.float32)
+    if len(p):
+        rng = np.hypot(p[:, 0], p[:, 1])
+        b = np.floor((np.arctan2(p[:, 1], p[:, 0]) + math.pi) / inc).astype(np.int64) % n_beams
+        np.minimum.at(r, b, rng.astype(np.float32))
+    return LaserScan(r, -math.pi + inc / 2, inc, 0.05, range_max_m, stamp_ns)
+
+
+def pipeline_from_config(cfg: Any | None = None, **overrides: Any) -> SlamPipeline:
+    """A :class:`SlamPipeline` with the :class:`~maslam.slam.config.SlamConfig` values."""
+    from maslam.slam.config import SlamConfig
+
+    c = cfg if cfg is not None else SlamConfig()
+    kw: dict[str, Any] = {
+        "map_resolution_m": c.map_resolution_m,
+        "keyframe_distance_m": c.keyframe_distance_m,
+        "keyframe_angle_rad": c.keyframe_angle_rad,
+        "max_range_m": c.max_range_m,
+        "loop_closure": c.loop_closure,
+        "robust_kernel": c.robust_kernel,
+    }
+    kw.update(overrides)
+    return SlamPipeline(**kw)
+
+
+def replay_log(
+    log_path: str | Path,
+    out: str | Path,
+    *,
+    scan_topic: str | None = None,
+    odom_topic: str | None = None,
+    use_odometry: bool = True,
+    pipeline: SlamPipeline | None = None,
+    progress: Callable[[int], None] | None = None,
+) -> dict[str, Any]:
+    """Run a log through SLAM and write the output folder; returns the summary dict."""
+    reader = open_log(log_path, scan_topic=scan_topic, odom_topic=odom_topic)
+    slam = pipeline if pipeline is not None else pipeline_from_config()
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    kiss = None
+    first_ns: int | None = None
+    last_ns: int | None = None
+    odom_used = 0
+    t0 = time.perf_counter()
+    frame: LogFrame
+    for n, frame in enumerate(reader, start=1):
+        scan = frame.scan
+        odom = frame.odom if use_odometry else None
+        if frame.cloud is not None:
+            if kiss is None:
+                from maslam.slam.registration import KissIcp3D
+
+                kiss = KissIcp3D()
+            odom = kiss.register(frame.cloud)
+            scan = cloud_to_scan(frame.cloud, frame.stamp_ns)
+        if scan is None:
+            continue
+        slam.process(scan, odom)
+        odom_used += odom is not None
+        t = scan.stamp_ns
+        first_ns = t if first_ns is None else min(first_ns, t)
+        last_ns = t if last_ns is None else max(last_ns, t)
+        if progress is not None:
+            progress(n)
+    if slam.stats["scans"] == 0:
+        from maslam.slam.readers import LogReadError
+
+        raise LogReadError(f"{log_path}: no scans in the log")
+    grid = slam.grid()
+    wall = time.perf_counter() - t0
+    times, poses = slam.trajectory()
+    write_map(out, grid)
+    write_tum(out / "trajectory.tum", times, poses)
+    slam.write_graph(out / "graph.g2o")
+    duration = (last_ns - first_ns) * 1e-9 if first_ns is not None else 0.0
+    st = slam.stats
+    steps = np.diff(poses[:, :2], axis=0)
+    dts = np.diff(times) * 1e-9
+    speeds = np.hypot(steps[:, 0], steps[:, 1]) / np.maximum(dts, 1e-9)
+    max_step_speed = float(speeds.max()) if len(speeds) else 0.0
+    summary: dict[str, Any] = {
+        "log": str(log_path),
+        "scans": int(st["scans"]),
+        "keyframes": int(st["keyframes"]),
+        "loop_closures_accepted": int(st["loop_closures_accepted"]),
+        "loop_closures_rejected": int(st["loop_closures_rejected"]),
+        "log_duration_s": round(duration, 6),
+        "wall_s": round(wall, 4),
+        "realtime_factor": round(duration / wall, 2) if wall > 0 else None,
+        "mode": "odometry" if odom_used else "scan-only",
+        "skipped_scans_bad_timestamp": int(st["skipped_scans_bad_timestamp"]),
+        "skipped_scans_few_points": int(st["skipped_scans_few_points"]),
+        "registration_failures": int(st["registration_failures"]),
+        "time_gaps": int(st["time_gaps"]),
+        "invalid_beams": int(st["invalid_beams"]),
+        "path_length_m": round(float(np.hypot(steps[:, 0], steps[:, 1]).sum()), 4),
+        "max_speed_between_scans_mps": round(max_step_speed, 4),
+        "scan_update_ms_mean": round(st["update_ms_total"] / max(st["scans"], 1), 4),
+        "map_rebuilds": int(slam.mapper.rebuilds),
+        **{k: int(v) for k, v in reader.stats.items()},
+    }
+    write_summary(out / "summary.json", summary)
+    log.info(
+        "replayed %d scans (%d keyframes, %d loop closures) in %.2f s: %.1fx real time",
+        summary["scans"],
+        summary["keyframes"],
+        summary["loop_closures_accepted"],
+        wall,
+        summary["realtime_factor"] or 0.0,
+    )
+    return summary
