@@ -1,0 +1,129 @@
+"""Vectorised numpy ray casting on an occupancy grid (the fast mode's lidar).
+
+Each beam is marched in fixed steps of half a cell; the first occupied cell it lands in
+is then intersected exactly (slab test against that cell's square), so walls whose
+faces lie on cell edges give exact ranges. A beam may skip a cell corner it clips by
+less than half a cell; it then reports the next occupied cell along it. Beams are
+marched in range chunks and only the beams without a hit go on to the next chunk.
+"""
+
+from __future__ import annotations
+
+import math
+import weakref
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from maslam.slam.errors import InputError
+from maslam.slam.grid import OccupancyGrid
+
+_STEP_CELLS = 0.5
+_CHUNK_CELLS = 24.0
+
+
+class GridRaycaster:
+    """Precomputed occupancy of one grid; :meth:`cast` returns ranges for a pose.
+
+    The occupied mask (cells ``>= grid.occupied_threshold``) is copied at construction:
+    build a new caster after editing the grid. Unknown cells are transparent.
+    """
+
+    def __init__(self, grid: OccupancyGrid) -> None:
+        self.grid = grid
+        occ = grid.occupied_mask()
+        # One free cell of padding on every side: out-of-map samples land there.
+        self._occ = np.pad(occ, 1, constant_values=False)
+        self._flat = self._occ.ravel()
+        self._w = occ.shape[1] + 2
+        self._h = occ.shape[0] + 2
+        self._res = grid.resolution
+        self._c = math.cos(grid.origin[2])
+        self._s = math.sin(grid.origin[2])
+
+    def cast(self, pose: ArrayLike, angles: ArrayLike, max_range: float) -> NDArray[np.float32]:
+        """Ranges (m, float32) of beams at ``angles`` (rad, sensor frame) from ``pose``.
+
+        ``pose`` is the sensor pose ``[x, y, yaw]`` in the grid's world frame. A beam
+        that hits nothing within ``max_range`` returns ``inf``; a sensor inside an
+        occupied cell returns 0 on every beam.
+        """
+        p = np.asarray(pose, dtype=np.float64).reshape(-1)
+        if p.shape != (3,):
+            raise InputError(f"raycast pose must be [x, y, yaw], got shape {p.shape}")
+        a = np.asarray(angles, dtype=np.float64).reshape(-1)
+        g = self.grid
+        dx, dy = p[0] - g.origin[0], p[1] - g.origin[1]
+        # sensor position in cell units (padded grid: +1)
+        ux = (self._c * dx + self._s * dy) / self._res + 1.0
+        uy = (-self._s * dx + self._c * dy) / self._res + 1.0
+        th = a + (p[2] - g.origin[2])
+        cx, cy = np.cos(th), np.sin(th)
+        n = a.size
+        out = np.full(n, np.inf, dtype=np.float64)
+        t_max = max_range / self._res
+        i0, j0 = math.floor(ux), math.floor(uy)
+        if 0 <= i0 < self._w and 0 <= j0 < self._h and self._occ[j0, i0]:
+            return np.zeros(n, dtype=np.float32)
+        active = np.arange(n)
+        ts_all = np.arange(1, math.ceil(t_max / _STEP_CELLS) + 2) * _STEP_CELLS
+        per_chunk = int(_CHUNK_CELLS / _STEP_CELLS)
+        w, h = self._w, self._h
+        for c0 in range(0, ts_all.size, per_chunk):
+            if active.size == 0:
+                break
+            ts = ts_all[c0 : c0 + per_chunk]
+            ax, ay = cx[active], cy[active]
+            xs = ux + ts[:, None] * ax[None, :]
+            ys = uy + ts[:, None] * ay[None, :]
+            ii = xs.astype(np.int64)  # samples left of 0 truncate into the padding
+            jj = ys.astype(np.int64)
+            np.clip(ii, 0, w - 1, out=ii)
+            np.clip(jj, 0, h - 1, out=jj)
+            hit = self._flat[jj * w + ii]
+            any_hit = hit.any(axis=0)
+            if not any_hit.any():
+                continue
+            cols = np.flatnonzero(any_hit)
+            k = hit[:, cols].argmax(axis=0)
+            hi_cell = ii[k, cols].astype(np.float64)
+            hj_cell = jj[k, cols].astype(np.float64)
+            bx, by = ax[cols], ay[cols]
+            with np.errstate(divide="ignore", invalid="ignore"):
+                tx = np.where(bx > 0, hi_cell, hi_cell + 1.0)
+                ty = np.where(by > 0, hj_cell, hj_cell + 1.0)
+                ex = np.where(np.abs(bx) > 1e-12, (tx - ux) / bx, -np.inf)
+                ey = np.where(np.abs(by) > 1e-12, (ty - uy) / by, -np.inf)
+            t_entry = np.maximum(ex, ey)
+            t_hit = np.clip(t_entry, ts[k] - _STEP_CELLS, ts[k])
+            out[active[cols]] = t_hit * self._res
+            active = active[~any_hit]
+        out[out > max_range] = np.inf
+        return out.astype(np.float32)
+
+
+_CACHE: dict[int, tuple[weakref.ref[OccupancyGrid], int, GridRaycaster]] = {}
+_CACHE_SIZE = 8
+
+
+def raycaster_for(grid: OccupancyGrid) -> GridRaycaster:
+    """The cached :class:`GridRaycaster` of ``grid`` (rebuilt when ``grid.data`` is replaced)."""
+    hit = _CACHE.get(id(grid))
+    if hit is not None and hit[0]() is grid and hit[1] == id(grid.data):
+        return hit[2]
+    rc = GridRaycaster(grid)
+    if len(_CACHE) >= _CACHE_SIZE:
+        _CACHE.pop(next(iter(_CACHE)))
+    _CACHE[id(grid)] = (weakref.ref(grid), id(grid.data), rc)
+    return rc
+
+
+def raycast_grid(
+    grid: OccupancyGrid, pose: ArrayLike, angles: ArrayLike, max_range: float
+) -> NDArray[np.float32]:
+    """Ranges (m) from ``pose`` ``[x, y, yaw]`` (grid world frame) along ``angles`` (rad).
+
+    Returns float32 ``(B,)``; ``inf`` where nothing occupied lies within ``max_range``.
+    The grid's occupied mask is cached per grid object (see :class:`GridRaycaster`).
+    """
+    return raycaster_for(grid).cast(pose, angles, max_range)
