@@ -67,7 +67,8 @@ class SlamPipeline:
       voxel_m: downsampling of scan points for matching;
       odom_sigma_xy_m / odom_sigma_yaw_rad + odom_sigma_per_m / odom_sigma_per_rad:
         odometry noise (fixed + proportional to the increment), the ICP prior;
-      match_floor_sigmas: covariance floor added to every scan-match factor;
+      match_floor_sigmas: covariance floor (std devs) added to every sequential
+        scan-match factor; loop_floor_sigmas: the same for loop-closure factors;
       loop_closure: search loop closures; loop_radius_m (+ loop_radius_per_m of
         travel since the last accepted closure, capped at loop_radius_max_m);
       loop_min_travel_m: a candidate must lie this far back along the trajectory;
@@ -91,7 +92,8 @@ class SlamPipeline:
         odom_sigma_yaw_rad: float = 0.01,
         odom_sigma_per_m: float = 0.1,
         odom_sigma_per_rad: float = 0.1,
-        match_floor_sigmas: tuple[float, float, float] = (0.01, 0.01, 0.003),
+        match_floor_sigmas: tuple[float, float, float] = (0.05, 0.05, 0.02),
+        loop_floor_sigmas: tuple[float, float, float] = (0.05, 0.05, 0.02),
         loop_closure: bool = True,
         loop_radius_m: float = 1.5,
         loop_radius_per_m: float = 0.05,
@@ -113,6 +115,7 @@ class SlamPipeline:
         self.voxel_m = voxel_m
         self.odom_sig = (odom_sigma_xy_m, odom_sigma_yaw_rad, odom_sigma_per_m, odom_sigma_per_rad)
         self.match_floor = match_floor_sigmas
+        self.loop_floor = loop_floor_sigmas
         self.loop_closure = loop_closure
         self.loop_radius = (loop_radius_m, loop_radius_per_m, loop_radius_max_m)
         self.loop_min_travel = loop_min_travel_m
@@ -331,7 +334,7 @@ class SlamPipeline:
             if not ok:
                 self.stats["loop_closures_rejected"] += 1
                 continue
-            info = _add_cov_floor(res.information, self.match_floor)
+            info = _add_cov_floor(res.information, self.loop_floor)
             self.graph.add_between(int(j), key, res.pose, info, robust=True)
             self.loop_edges.append((int(j), key))
             self.stats["loop_closures_accepted"] += 1
