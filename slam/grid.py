@@ -35,14 +35,16 @@ class OccupancyGrid:
     ``occupied_threshold`` / ``free_threshold`` (percent) classify cells for the
     masks: occupied if ``v >= occupied_threshold``, free if ``0 <= v < free_threshold``,
     unknown if ``v == -1``; values in between are "uncertain" (neither free nor
-    occupied, and not unknown).
+    occupied, and not unknown). The default free threshold of 50 calls a cell free as
+    soon as its evidence leans free (log-odds < 0), as exploration needs: one lidar
+    pass through a cell is enough.
     """
 
     data: NDArray[np.int8]
     resolution: float
     origin: NDArray[np.float64] = field(default_factory=lambda: np.zeros(3))
     occupied_threshold: int = 65
-    free_threshold: int = 20
+    free_threshold: int = 50
 
     def __post_init__(self) -> None:
         arr = np.asarray(self.data)
@@ -170,8 +172,10 @@ class OccupancyGrid:
     ) -> Path:
         """Write ``<name>.pgm`` + ``<name>.yaml`` as ROS ``map_saver`` does.
 
-        ``trinary``: occupied (>= ``occupied_thresh``) 0, free (<= ``free_thresh``)
-        254, everything else 205. ``raw``: the cell value itself, unknown as 255 (a
+        ``trinary``: the grid's occupied cells 0, its free cells 254, everything else
+        205 (classified with this grid's thresholds; the YAML carries map_server's
+        ``occupied_thresh`` / ``free_thresh`` so that map_server reads the three
+        classes back). ``raw``: the cell value itself, unknown as 255 (a
         lossless round trip). ``scale``: ``255 - 2.55 * v``, unknown 205.
         """
         yaml_path = Path(yaml_path)
@@ -182,8 +186,8 @@ class OccupancyGrid:
         d = self.data.astype(np.int16)
         if mode == "trinary":
             px = np.full(d.shape, 205, dtype=np.uint8)
-            px[d >= occupied_thresh * 100.0] = 0
-            px[(d >= 0) & (d <= free_thresh * 100.0)] = 254
+            px[self.occupied_mask()] = 0
+            px[self.free_mask()] = 254
         elif mode == "raw":
             px = np.where(d < 0, 255, d).astype(np.uint8)
         elif mode == "scale":

@@ -72,10 +72,10 @@ def test_world_to_cell_known_values(box_grid):
 def test_masks_partition(box_grid):
     g = box_grid.copy()
     g.data[5, 5] = -1
-    g.data[6, 6] = 40
+    g.data[6, 6] = 55
     assert g.unknown_mask().sum() == 1
     total = g.free_mask().sum() + g.occupied_mask().sum() + g.unknown_mask().sum()
-    assert total == g.data.size - 1  # the uncertain 40 % cell is in none
+    assert total == g.data.size - 1  # the uncertain 55 % cell is in none
 
 
 @pytest.mark.parametrize(
@@ -127,3 +127,11 @@ def test_real_willow_map(shared_data):
     g = OccupancyGrid.from_image(shared_data / "floorplans/willow_garage/willow-full.pgm", 0.1)
     assert g.shape == (526, 584)
     assert g.free_mask().sum() > 10000 and g.occupied_mask().sum() > 1000
+
+
+def test_trinary_save_classifies_with_grid_thresholds(tmp_path):
+    # A log-odds map seen once: 40 % leans free, 70 % occupied, 55 % uncertain.
+    g = OccupancyGrid(np.array([[40, 70, 55, -1]], np.int8), 0.1)
+    assert g.free_mask().tolist() == [[True, False, False, False]]
+    back = OccupancyGrid.load(g.save(tmp_path / "m.yaml"))
+    assert back.data.tolist() == [[0, 100, -1, -1]]
