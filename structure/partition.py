@@ -102,14 +102,20 @@ def roi_counts(
     rows, cols = lattice.shape
     pi, pj = lattice.pad_lo
     d = grid.data
-    # one uint8 code per cell: bit 0 occupied, bit 1 free; padding stays 0 (unknown)
-    code = np.zeros((rows * n, cols * n), dtype=np.uint8)
+    # one code per cell: occupied 1, free 2**shift, unknown/padding 0; a block sum then
+    # holds C_o in its low ``shift`` bits and C_f above them (C_o <= n^2 < 2**shift)
+    shift = (n * n).bit_length()
+    code_t = np.uint8 if shift < 8 else np.uint32
+    acc_t = np.uint16 if n * n * ((1 << shift) + 1) < (1 << 16) else np.uint64
+    code = np.zeros((rows * n, cols * n), dtype=code_t)
     inner = code[pj : pj + grid.height, pi : pi + grid.width]
-    free = (d >= 0) & (d < grid.free_threshold)
-    inner[...] = (d >= grid.occupied_threshold).view(np.uint8) + 2 * free.view(np.uint8)
-    blocks = code.reshape(rows, n, cols, n)
-    occ = (blocks == 1).sum(axis=(1, 3), dtype=np.int32)
-    free = (blocks == 2).sum(axis=(1, 3), dtype=np.int32)
+    inner[...] = (d >= grid.occupied_threshold).view(np.uint8)
+    free_cells = ((d >= 0) & (d < grid.free_threshold)).view(np.uint8).astype(code_t)
+    inner += free_cells << code_t(shift)
+    s = code.reshape(rows * n, cols, n).sum(axis=2, dtype=acc_t)
+    s = s.reshape(rows, n, cols).sum(axis=1, dtype=acc_t)
+    occ = (s & acc_t((1 << shift) - 1)).astype(np.int32)
+    free = (s >> acc_t(shift)).astype(np.int32)
     unk = (n * n - occ - free).astype(np.int32)
     return occ, free, unk
 

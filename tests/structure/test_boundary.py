@@ -1,0 +1,164 @@
+"""Density screening, the exclusion set Q, MeanShift and the direct frontier baseline."""
+
+import numpy as np
+import pytest
+
+from maslam.slam.grid import OccupancyGrid
+from maslam.structure import (
+    StructuredMap,
+    StructureParams,
+    StructureState,
+    direct_boundary_points,
+    frontier_mask,
+    frontier_points,
+    process_boundary_points,
+)
+from maslam.structure.meanshift import bin_seeds, estimate_bandwidth, mean_shift
+
+U, F, W = -1, 0, 100
+
+
+def line(x0: float, y0: float, k: int, step: float = 0.4) -> np.ndarray:
+    return np.column_stack([x0 + step * np.arange(k), np.full(k, y0)])
+
+
+def test_density_screening_counts_the_point_itself():
+    pts = np.vstack([line(0, 0, 3), [[10.0, 10.0]]])  # 3 points 0.4 m apart + an isolated one
+    s = process_boundary_points(pts, StructureParams(min_neighbours=3))
+    assert s.neighbour_counts.tolist() == [3, 3, 3, 1]  # 0.8 m <= R = 1 m
+    np.testing.assert_allclose(s.feasible, pts[:3])
+    s4 = process_boundary_points(pts, StructureParams(min_neighbours=4))
+    assert len(s4.feasible) == 0 and s4.points.shape == (0, 2)
+    # R = 0.5 m: the end points see only 2 (themselves and the middle one)
+    s5 = process_boundary_points(pts, StructureParams(feasibility_radius_m=0.5))
+    assert s5.neighbour_counts.tolist() == [2, 3, 2, 1]
+    np.testing.assert_allclose(s5.feasible, pts[1:2])
+    np.testing.assert_allclose(s5.points, pts[1:2])  # a single feasible point is L
+
+
+def test_no_candidates_gives_empty_sets():
+    s = process_boundary_points(np.zeros((0, 2)))
+    assert s.points.shape == (0, 2) and s.feasible.shape == (0, 2)
+
+
+def test_two_clusters_give_two_representatives_from_lb():
+    a, b = line(0, 0, 6), line(20, 5, 6)
+    s = process_boundary_points(np.vstack([a, b]))
+    assert len(s.centroids) == 2 and len(s.points) == 2
+    # each representative is a member of L_b nearest to its centroid
+    for u, m in zip(s.centroids, s.points, strict=True):
+        d = np.linalg.norm(s.feasible - u, axis=1)
+        np.testing.assert_allclose(m, s.feasible[np.argmin(d)])
+    assert {round(float(m[0]) // 10) for m in s.points} == {0, 2}
+
+
+def test_exclusion_set_removes_a_cluster_within_tolerance():
+    a, b = line(0, 0, 6), line(20, 5, 6)
+    state = StructureState(StructureParams(exclusion_radius_m=0.5))
+    state.exclude(b + np.array([0.3, 0.2]))  # reported 0.36 m away from the true points
+    s = process_boundary_points(np.vstack([a, b]), state=state)
+    assert s.excluded.tolist() == [False] * 6 + [True] * 6
+    assert len(s.points) == 1 and s.points[0][0] < 5
+    state.exclude(a[0])  # Q persists and grows; a[1] is 0.4 m from it: also excluded
+    s2 = process_boundary_points(np.vstack([a, b]), state=state)
+    np.testing.assert_allclose(s2.feasible, a[2:])
+    # a point just outside the tolerance is not excluded
+    q = StructureState(StructureParams(exclusion_radius_m=0.5))
+    q.exclude([0.0, 0.0])
+    assert q.is_excluded([[0.5, 0.0], [0.51, 0.0]]).tolist() == [True, False]
+    assert state.exclusion.points.shape == (7, 2)
+
+
+def test_excluded_cluster_in_a_structured_map():
+    d = np.zeros((40, 80), np.int8)
+    d[:, 42:] = U  # free left, unknown right: the frontier crosses ROI column 10
+    d[[0, -1], :40] = W
+    d[:, 0] = W
+    g = OccupancyGrid(d, 0.1)
+    sm = StructuredMap.from_grid(g, [1.0, 2.0, 0.0])
+    assert len(sm.boundary_points) >= 1
+    state = StructureState()
+    state.exclude(sm.candidates)
+    sm2 = StructuredMap.from_grid(g, [1.0, 2.0, 0.0], state=state)
+    assert len(sm2.candidates) == len(sm.candidates) and sm2.boundary_points.shape == (0, 2)
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_meanshift_matches_sklearn(seed):
+    from sklearn.cluster import MeanShift
+    from sklearn.cluster import estimate_bandwidth as sk_bw
+
+    rng = np.random.default_rng(seed)
+    centres = rng.uniform(0, 30, (4, 2))
+    x = np.vstack([c + rng.normal(0, 0.8, (120, 2)) for c in centres])
+    bw = estimate_bandwidth(x, quantile=0.2, n_samples=200, seed=seed)
+    assert bw == pytest.approx(sk_bw(x, quantile=0.2, n_samples=200, random_state=seed), rel=1e-9)
+    for seeding in (True, False):
+        ours = mean_shift(x, bw, bin_seeding=seeding)
+        ref = MeanShift(bandwidth=np.float64(bw), bin_seeding=seeding).fit(x).cluster_centers_
+        assert ours.shape == ref.shape
+        np.testing.assert_allclose(ours, ref, atol=1e-9)
+
+
+def test_bin_seeds_fall_back_to_points():
+    x = np.array([[0.0, 0.0], [10.0, 10.0]])
+    np.testing.assert_array_equal(bin_seeds(x, 1.0), x)  # every point in its own bin
+    y = np.array([[0.0, 0.0], [0.1, 0.0], [5.0, 5.0]])
+    np.testing.assert_allclose(bin_seeds(y, 1.0), [[0.0, 0.0], [5.0, 5.0]])
+
+
+def test_sklearn_backend_gives_the_same_l():
+    pts = np.vstack([line(0, 0, 8), line(15, 3, 8), line(3, 12, 5)])
+    a = process_boundary_points(pts, StructureParams())
+    b = process_boundary_points(pts, StructureParams(meanshift_backend="sklearn"))
+    np.testing.assert_allclose(a.points, b.points)
+    assert a.bandwidth == pytest.approx(b.bandwidth)
+
+
+def test_frontier_cells_by_hand():
+    d = np.array(
+        [
+            [W, W, W, W, W],
+            [W, F, F, F, U],
+            [W, F, F, F, U],
+            [W, W, W, W, W],
+        ],
+        dtype=np.int8,
+    )
+    g = OccupancyGrid(d, 0.5, np.array([1.0, 2.0, 0.0]))
+    m4 = frontier_mask(g, 4)
+    assert np.argwhere(m4).tolist() == [[1, 3], [2, 3]]
+    m8 = frontier_mask(g, 8)
+    assert np.argwhere(m8).tolist() == [[1, 3], [2, 3]]
+    d2 = d.copy()
+    d2[0, 4] = U  # a diagonal-only unknown neighbour of (1, 3)... and of nothing else new
+    d2[1, 4] = W
+    g2 = OccupancyGrid(d2, 0.5, np.array([1.0, 2.0, 0.0]))
+    assert np.argwhere(frontier_mask(g2, 4)).tolist() == [[2, 3]]
+    assert np.argwhere(frontier_mask(g2, 8)).tolist() == [[1, 3], [2, 3]]
+    np.testing.assert_allclose(frontier_points(g, 4), [[2.75, 2.75], [2.75, 3.25]])
+
+
+def test_direct_baseline_finds_the_same_frontier():
+    d = np.zeros((40, 80), np.int8)
+    d[:, 42:] = U
+    d[[0, -1], :42] = W
+    d[:, 0] = W
+    g = OccupancyGrid(d, 0.1)
+    pts = direct_boundary_points(g, StructureParams(frontier_connectivity=4))
+    assert len(pts) >= 1
+    np.testing.assert_allclose(pts[:, 0], 4.15)  # centres of column 41
+    sm = StructuredMap.from_grid(g, [1.0, 2.0, 0.0])
+    assert len(sm.boundary_points) >= 1
+    np.testing.assert_allclose(sm.boundary_points[:, 0], 4.2)  # ROI column 10 centre
+
+
+def test_a_frontier_on_an_roi_edge_has_no_boundary_roi():
+    """The paper's boundary ROI needs free and unknown cells in the same ROI."""
+    d = np.zeros((40, 80), np.int8)
+    d[:, 40:] = U  # the frontier runs exactly along the edge between ROI columns 9 and 10
+    d[[0, -1], :40] = W
+    d[:, 0] = W
+    g = OccupancyGrid(d, 0.1)
+    sm = StructuredMap.from_grid(g, [1.0, 2.0, 0.0])
+    assert len(sm.candidates) == 0 and len(frontier_points(g)) == 38
