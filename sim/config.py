@@ -10,6 +10,8 @@ from maslam.slam.config import StrictModel
 
 
 class SimConfig(StrictModel):
+    """Simulator settings; lengths m, angles rad, rates Hz; drifts are fractions."""
+
     mode: str = Field("physics", description="physics (pybullet) or fast (kinematic)")
     lidar_fov_rad: float = Field(math.pi, gt=0, description="lidar field of view")
     lidar_range_m: float = Field(8.0, gt=0, description="lidar maximum range")
@@ -21,3 +23,11 @@ class SimConfig(StrictModel):
     odom_rot_drift: float = Field(0.02, ge=0, description="rotational drift, fraction")
     max_speed_mps: float = Field(0.45, gt=0, description="robot speed limit")
     seed: int = Field(0, description="seed of every random draw in the simulator")
+    max_yaw_rate_rps: float = Field(1.5, gt=0, description="robot yaw-rate limit (rad/s)")
+    robot_radius_m: float = Field(0.25, gt=0, description="footprint radius (m)")
+    physics_hz: float = Field(50.0, gt=0, description="pybullet fixed step rate (Hz)")
+    world: str = Field("env1", description="built-in world name or world / floor-plan file")
+    fast_scan_every_m: float = Field(0.25, gt=0, description="fast mode: scan spacing (m)")
+    fast_scan_every_rad: float = Field(
+        math.radians(30.0), gt=0, description="fast mode: scan spacing when turning (rad)"
+    )

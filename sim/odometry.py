@@ -23,7 +23,6 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from maslam.sim.errors import SimError
-from maslam.slam import pose2
 
 DEFAULT_TRANS_DRIFT = 0.02
 DEFAULT_ROT_PER_M_RAD = math.radians(1.0)
@@ -67,7 +66,8 @@ class OdometryDrift:
         self._rot_err = self.rot_drift * z[1]
         self._yaw_bias = self.rot_per_m_rad * z[2]
         self._pose = np.asarray(start_pose, dtype=np.float64).reshape(3).copy()
-        self._buf = np.empty((0, 3))
+        self._buf: list[list[float]] = []
+        self._k = 0
         self.distance_m = 0.0
 
     @property
@@ -75,30 +75,46 @@ class OdometryDrift:
         """The odometry pose ``[x, y, yaw]`` (odom frame)."""
         return self._pose.copy()
 
-    def _normals(self) -> NDArray[np.float64]:
-        if len(self._buf) == 0:
-            self._buf = self._rng.standard_normal((256, 3))
-        z, self._buf = self._buf[0], self._buf[1:]
-        return z
+    def _normals(self) -> tuple[float, float, float]:
+        if self._k >= len(self._buf):
+            self._buf = self._rng.standard_normal((512, 3)).tolist()
+            self._k = 0
+        z = self._buf[self._k]
+        self._k += 1
+        return z[0], z[1], z[2]
 
     def noisy_delta(self, delta: ArrayLike) -> NDArray[np.float64]:
         """The odometry's reading of a true body-frame increment ``[dx, dy, dyaw]``."""
         dx, dy, dth = (float(v) for v in np.asarray(delta, dtype=np.float64).reshape(3))
-        z = self._normals()
+        return np.array(self._noisy(dx, dy, dth))
+
+    def _noisy(self, dx: float, dy: float, dth: float) -> tuple[float, float, float]:
+        z0, z1, z2 = self._normals()
         ds = math.hypot(dx, dy)
         self.distance_m += ds
         if ds > 0:
-            f = 1.0 + self._scale_err + self.trans_drift * z[0] / math.sqrt(ds)
+            f = 1.0 + self._scale_err + self.trans_drift * z0 / math.sqrt(ds)
             dx, dy = dx * f, dy * f
         dth = (
             dth * (1.0 + self._rot_err)
             + self._yaw_bias * ds
-            + self.rot_drift * math.sqrt(abs(dth)) * z[1]
-            + self.rot_per_m_rad * math.sqrt(ds) * z[2]
+            + self.rot_drift * math.sqrt(abs(dth)) * z1
+            + self.rot_per_m_rad * math.sqrt(ds) * z2
         )
-        return np.array([dx, dy, dth])
+        return dx, dy, dth
 
     def update(self, delta: ArrayLike) -> NDArray[np.float64]:
-        """Add one true increment; returns the new odometry pose."""
-        self._pose = pose2.compose(self._pose, self.noisy_delta(delta))
+        """Add one true increment ``[dx, dy, dyaw]`` (body frame); returns the new pose."""
+        d = np.asarray(delta, dtype=np.float64).reshape(3)
+        self.update_xyt(float(d[0]), float(d[1]), float(d[2]))
         return self._pose.copy()
+
+    def update_xyt(self, dx: float, dy: float, dth: float) -> None:
+        """:meth:`update` for scalars (the simulators' per-step fast path)."""
+        ndx, ndy, ndth = self._noisy(dx, dy, dth)
+        p = self._pose
+        c, s = math.cos(p[2]), math.sin(p[2])
+        x = p[0] + c * ndx - s * ndy
+        y = p[1] + s * ndx + c * ndy
+        th = (p[2] + ndth + math.pi) % (2.0 * math.pi) - math.pi
+        self._pose = np.array([x, y, th])

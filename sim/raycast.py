@@ -1,9 +1,10 @@
 """Vectorised numpy ray casting on an occupancy grid (the fast mode's lidar).
 
 Each beam is marched in fixed steps of half a cell; the first occupied cell it lands in
-is then intersected exactly (slab test against that cell's square), so walls whose
-faces lie on cell edges give exact ranges. A beam may skip a cell corner it clips by
-less than half a cell; it then reports the next occupied cell along it. Beams are
+is then intersected exactly (slab test against that cell's square) and, when the cell
+just before that entry point is occupied too, the beam steps back cell by cell (at most
+3), so walls whose faces lie on cell edges give exact ranges. A beam can still miss an
+isolated occupied cell whose corner it clips by less than half a cell. Beams are
 marched in range chunks and only the beams without a hit go on to the next chunk.
 """
 
@@ -94,8 +95,29 @@ class GridRaycaster:
                 ty = np.where(by > 0, hj_cell, hj_cell + 1.0)
                 ex = np.where(np.abs(bx) > 1e-12, (tx - ux) / bx, -np.inf)
                 ey = np.where(np.abs(by) > 1e-12, (ty - uy) / by, -np.inf)
-            t_entry = np.maximum(ex, ey)
-            t_hit = np.clip(t_entry, ts[k] - _STEP_CELLS, ts[k])
+            t_hit = np.clip(np.maximum(ex, ey), ts[k] - _STEP_CELLS, ts[k])
+            # The ray may have entered another occupied cell just before this one
+            # (between two samples): step back cell by cell while the cell before the
+            # entry point is occupied.
+            for _ in range(3):
+                tb = t_hit - 1e-7
+                bi = np.floor(ux + tb * bx).astype(np.int64)
+                bj = np.floor(uy + tb * by).astype(np.int64)
+                np.clip(bi, 0, w - 1, out=bi)
+                np.clip(bj, 0, h - 1, out=bj)
+                back = self._flat[bj * w + bi] & (tb > 0)
+                if not back.any():
+                    break
+                fi, fj = bi[back].astype(np.float64), bj[back].astype(np.float64)
+                fx, fy = bx[back], by[back]
+                with np.errstate(divide="ignore", invalid="ignore"):
+                    ex = np.where(
+                        np.abs(fx) > 1e-12, (np.where(fx > 0, fi, fi + 1.0) - ux) / fx, -np.inf
+                    )
+                    ey = np.where(
+                        np.abs(fy) > 1e-12, (np.where(fy > 0, fj, fj + 1.0) - uy) / fy, -np.inf
+                    )
+                t_hit[back] = np.maximum(np.maximum(ex, ey), 0.0)
             out[active[cols]] = t_hit * self._res
             active = active[~any_hit]
         out[out > max_range] = np.inf

@@ -58,7 +58,14 @@ if TYPE_CHECKING:
 
 log = logging.getLogger(__name__)
 
-__all__ = ["FastRobot", "PathResult", "PhysicsRobot", "SensorSource", "make_robot"]
+__all__ = [
+    "FastRobot",
+    "PathResult",
+    "PhysicsRobot",
+    "SensorSource",
+    "make_robot",
+    "robot_from_config",
+]
 
 URDF_PATH = Path(__file__).resolve().parent / "ugv.urdf"
 URDF_RADIUS_M = 0.25
@@ -73,10 +80,10 @@ def _wrap(a: float) -> float:
     return (a + math.pi) % (2.0 * math.pi) - math.pi
 
 
-def _between(a: NDArray[np.float64], b: NDArray[np.float64]) -> NDArray[np.float64]:
+def _between(a: NDArray[np.float64], b: NDArray[np.float64]) -> tuple[float, float, float]:
     c, s = math.cos(a[2]), math.sin(a[2])
-    dx, dy = b[0] - a[0], b[1] - a[1]
-    return np.array([c * dx + s * dy, -s * dx + c * dy, _wrap(b[2] - a[2])])
+    dx, dy = float(b[0] - a[0]), float(b[1] - a[1])
+    return c * dx + s * dy, -s * dx + c * dy, _wrap(float(b[2] - a[2]))
 
 
 class _RobotBase:
@@ -143,6 +150,7 @@ class _RobotBase:
             odom_rot_per_m_rad=cfg.odom_rot_per_m_rad,
             odom_rot_drift=cfg.odom_rot_drift,
             max_speed_mps=cfg.max_speed_mps,
+            max_yaw_rate_rps=cfg.max_yaw_rate_rps,
             seed=cfg.seed,
             **kwargs,
         )
@@ -369,7 +377,7 @@ class PhysicsRobot(_RobotBase):
             gt = self._read_pose()
             d = _between(self._gt, gt)
             self.distance_m += math.hypot(d[0], d[1])
-            self.odometry.update(d)
+            self.odometry.update_xyt(d[0], d[1], d[2])
             self._gt = gt
             contacts = pb.getContactPoints(bodyA=rid, physicsClientId=cid)
             self._set_collision(any(c[2] in world_bodies for c in contacts))
@@ -484,7 +492,7 @@ class FastRobot(_RobotBase):
         self._set_collision(False)
         self._gt = np.array([nx, ny, _wrap(self._gt[2] + delta[2])])
         self.distance_m += math.hypot(delta[0], delta[1])
-        self.odometry.update(delta)
+        self.odometry.update_xyt(float(delta[0]), float(delta[1]), float(delta[2]))
         return True
 
     def advance(self, dt_s: float) -> list[LaserScan]:
@@ -549,15 +557,16 @@ class FastRobot(_RobotBase):
             take()
         since_m, since_rad = 0.0, 0.0
         completed = True
-        step_m = min(scan_every_m, self.world.grid.resolution)
+        # straight motion in sub-steps that divide the scan spacing and are <= 1 cell
+        sub = scan_every_m / math.ceil(scan_every_m / self.world.grid.resolution - 1e-9)
         for target in pts:
             dx, dy = target[0] - self._gt[0], target[1] - self._gt[1]
             dist = math.hypot(dx, dy)
-            if dist < 1e-6:
+            if dist < 1e-9:
                 continue
             turn = _wrap(math.atan2(dy, dx) - self._gt[2])
-            n_turn = max(1, math.ceil(abs(turn) / scan_every_rad))
-            for _ in range(n_turn):
+            n_turn = max(1, math.ceil(abs(turn) / scan_every_rad - 1e-9))
+            for _ in range(n_turn if abs(turn) > 1e-12 else 0):
                 da = turn / n_turn
                 self._move(np.array([0.0, 0.0, da]))
                 self.time_ns += round(abs(da) / self.max_yaw_rate_rps * 1e9)
@@ -565,12 +574,20 @@ class FastRobot(_RobotBase):
                 if since_rad >= scan_every_rad - 1e-9:
                     take()
                     since_rad, since_m = 0.0, 0.0
-            n = max(1, math.ceil(dist / step_m))
-            ds = dist / n
-            for _ in range(n):
+            heading = math.atan2(dy, dx)
+            left = dist
+            while left > 1e-9 and completed:
+                ds = min(sub, left)
+                if left - ds < 1e-9:
+                    ds = left
+                # drive towards the exact target (no accumulated heading error)
                 if not self._move(np.array([ds, 0.0, 0.0])):
                     completed = False
                     break
+                left -= ds
+                if left <= 1e-9:
+                    self._gt[0], self._gt[1] = float(target[0]), float(target[1])
+                self._gt[2] = heading
                 self.time_ns += round(ds / self.max_speed_mps * 1e9)
                 since_m += ds
                 if since_m >= scan_every_m - 1e-9:
@@ -590,6 +607,19 @@ class FastRobot(_RobotBase):
             time_s=(self.time_ns - t0) * 1e-9,
             completed=completed,
         )
+
+
+def robot_from_config(cfg: SimConfig, world: World | None = None) -> PhysicsRobot | FastRobot:
+    """The robot the ``sim`` config section describes (its world loaded when not given)."""
+    from maslam.sim.worlds import load_world
+
+    if world is None:
+        world = load_world(cfg.world, robot_radius_m=cfg.robot_radius_m)
+    if cfg.mode == "physics":
+        return PhysicsRobot.from_config(world, cfg, physics_hz=cfg.physics_hz)
+    if cfg.mode == "fast":
+        return FastRobot.from_config(world, cfg)
+    raise SimError(f"sim.mode must be physics or fast, got {cfg.mode!r}")
 
 
 def make_robot(world: World, mode: str = "physics", **kwargs: Any) -> PhysicsRobot | FastRobot:
