@@ -185,8 +185,50 @@ class Costmap:
         half = 0.5 * math.hypot(bx - ax, by - ay)
         if free[j][i] > half + 1.5 * res:
             return True
+        if half < 2.0:
+            return self._walk(ax / res, ay / res, bx / res, by / res)
         cells = self.segment_cells_local((ax, ay), (bx, by))
         return bool(self._lookup(self.traversable, cells).all())
+
+    def _walk(self, u0: float, v0: float, u1: float, v1: float) -> bool:
+        """Pure-Python exact cell walk (Amanatides-Woo) in cell units; the same cells as
+        :meth:`segment_cells_local` (a corner touched exactly is passed diagonally)."""
+        free = self._free_dist()
+        h, w = self.traversable.shape
+        i, j = math.floor(u0), math.floor(v0)
+        i_end, j_end = math.floor(u1), math.floor(v1)
+        du, dv = u1 - u0, v1 - v0
+        si = 1 if du > 0 else -1
+        sj = 1 if dv > 0 else -1
+        inf = math.inf
+        t_du = abs(1.0 / du) if du != 0 else inf
+        t_dv = abs(1.0 / dv) if dv != 0 else inf
+        t_u = ((i + 1 - u0) if du > 0 else (u0 - i)) * t_du if du != 0 else inf
+        t_v = ((j + 1 - v0) if dv > 0 else (v0 - j)) * t_dv if dv != 0 else inf
+        n = abs(i_end - i) + abs(j_end - j) + 2
+        for _ in range(n):
+            if i < 0 or j < 0 or i >= w or j >= h or free[j][i] <= 0.0:
+                return False
+            if i == i_end and j == j_end:
+                return True
+            if t_u < t_v:
+                if t_u > 1.0:
+                    return True
+                i += si
+                t_u += t_du
+            elif t_v < t_u:
+                if t_v > 1.0:
+                    return True
+                j += sj
+                t_v += t_dv
+            else:
+                if t_u > 1.0:
+                    return True
+                i += si
+                j += sj
+                t_u += t_du
+                t_v += t_dv
+        return True
 
     def _free_dist(self) -> list[list[float]]:
         """Distance (m) from each cell centre to the nearest non-traversable cell centre

@@ -218,8 +218,11 @@ class Follower:
         self.cross_track_m = off
         d_goal = float(np.linalg.norm(self.goal - xy))
 
-        if d_goal <= self.goal_tolerance_m and self.s_end - self.s_proj <= 0.5:
+        near_goal = d_goal <= self.goal_tolerance_m and self.s_end - self.s_proj <= 0.5
+        if near_goal and self.v_cmd <= self.a_max * dt + 1e-9:
             return self._emit(0.0, 0.0, "arrived")
+        if near_goal:  # brake within the acceleration limit, then report arrival
+            return self._emit(self._limit(0.0, dt), 0.0, "following")
         if t - self.t0 > self.timeout_s:
             return self._emit(0.0, 0.0, "timeout")
         if off > self.max_deviation_m:
@@ -265,7 +268,8 @@ class Follower:
             s_ref, v_ref, _ = self.traj.state_at(self.tau)
         v_des = v_ref + self.lag_gain * (s_ref - self.s_proj)
         remaining = max(self.s_end - self.s_proj, d_goal)
-        v_des = min(v_des, math.sqrt(2.0 * 0.5 * self.a_max * max(remaining, 0.0)))
+        brake = max(remaining - self.goal_tolerance_m, 0.0)
+        v_des = min(v_des, math.sqrt(2.0 * 0.5 * self.a_max * brake))
         v_des = max(v_des, 0.05 if remaining > self.goal_tolerance_m else 0.0)
         v_des = min(v_des, self.v_max)
 

@@ -65,7 +65,13 @@ def grid_shortest_path(
         return None
     if s == e:
         return np.asarray([start_ij], dtype=np.int64)
-    dist, pred = dijkstra(g, directed=False, indices=s, return_predecessors=True)
+    # A bounded search first (most queries are local), the full one if it falls short.
+    eu = cm.resolution * float(np.hypot(*(np.asarray(goal_ij) - np.asarray(start_ij))))
+    dist, pred = dijkstra(
+        g, directed=False, indices=s, return_predecessors=True, limit=2.0 * eu + 5.0
+    )
+    if not np.isfinite(dist[e]):
+        dist, pred = dijkstra(g, directed=False, indices=s, return_predecessors=True)
     if not np.isfinite(dist[e]):
         return None
     chain = [e]

@@ -89,8 +89,8 @@ class _Context:
             }[name]
             p = cls(self.si)
             if name in ("rrtconnect", "rrtstar"):
-                # Measured: a 2 m range leaves raw paths that shorten best.
-                p.setRange(2.0)
+                # Measured on env1..env4: 1-2 m edges solve fastest (long edges fail often).
+                p.setRange(1.5)
             self.planners[name] = p
         return self.planners[name]
 

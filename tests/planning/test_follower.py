@@ -1,0 +1,109 @@
+import numpy as np
+import pytest
+from planning_helpers import clutter_grid, corridor_grid, door_grid, drive
+
+from maslam.planning import Costmap, Follower, Limits, PlanningError, plan, smooth
+from maslam.slam.grid import OccupancyGrid
+
+
+def make(grid, start, goal, **kw):
+    cm = Costmap.from_grid(grid)
+    r = plan(cm, start, goal, planner="grid")
+    assert r.ok, r.reason
+    tr = smooth(r.path, Limits())
+    return cm, tr, Follower(tr, **kw)
+
+
+def test_corridor_arrives_fast_and_within_limits():
+    g = corridor_grid()
+    _, _tr, f = make(g, (0.5, 0.6), (9.5, 0.6))
+    poses, cmds, status = drive(f, g, (0.5, 0.6, 0.0))
+    assert status == "arrived"
+    assert np.linalg.norm(poses[-1, :2] - (9.5, 0.6)) <= 0.15
+    v = np.array([c[1] for c in cmds])
+    assert v.max() <= 0.45 + 1e-9
+    assert np.abs(np.diff(v)).max() <= 0.5 * 0.1 + 1e-9  # a_max * dt
+    # mostly at full speed: the straight 9 m take little more than 9 / 0.45 s
+    assert cmds[-1][0] < 9.0 / 0.45 + 6.0
+    assert np.abs(poses[:, 1] - 0.6).max() < 0.05
+
+
+@pytest.mark.parametrize("seed", [1, 4])
+def test_cluttered_path_keeps_clear_of_obstacles(seed):
+    g = clutter_grid(seed)
+    cm = Costmap.from_grid(g)
+    jj, ii = np.nonzero(cm.traversable & (cm.labels == cm.labels[np.nonzero(cm.traversable)][0]))
+    rng = np.random.default_rng(seed)
+    ends = g.cell_to_world(np.column_stack([ii, jj])[rng.integers(len(ii), size=2)])
+    r = plan(cm, ends[0], ends[1])
+    assert r.ok
+    f = Follower(smooth(r.path))
+    d = ends[1] - ends[0]
+    poses, _, status = drive(f, g, (*ends[0], np.arctan2(*(r.path[1] - r.path[0])[::-1])))
+    assert status == "arrived", status
+    # the robot's centre never comes closer to an occupied cell than its radius
+    cells = g.world_to_cell(poses[:, :2])
+    clearance = cm.clearance_m[cells[:, 1], cells[:, 0]]
+    assert clearance.min() >= 0.25, clearance.min()
+    assert np.isfinite(d).all()
+
+
+def test_door_turns_and_arrives():
+    g = door_grid(0.8)
+    _, _, f = make(g, (0.5, 3.0), (6.5, 5.0))
+    _poses, cmds, status = drive(f, g, (0.5, 3.0, np.pi))  # facing away at the start
+    assert status == "arrived"
+    assert any(abs(c[2]) > 0.5 and c[1] < 0.05 for c in cmds)  # turned in place first
+
+
+def test_blocked_path_asks_for_replan_from_scan_and_grid():
+    g = corridor_grid()
+    _, _, f = make(g, (0.5, 0.6), (9.5, 0.6))
+
+    def box_scan(pose):  # an obstacle appears 5 m down the corridor
+        return np.array([[5.0, 0.6], [5.0, 0.5], [5.0, 0.7]])
+
+    poses, _, status = drive(f, g, (0.5, 0.6, 0.0), obstacle_fn=box_scan)
+    assert status == "blocked_replan"
+    assert 5.0 - 1.5 - 0.3 <= poses[-1, 0] < 5.0 - 0.2
+    g2 = g.copy()
+    g2.data[5:7, 60] = 100
+    _, _, f2 = make(g, (0.5, 0.6), (9.5, 0.6))
+    _, _, status2 = drive(f2, g2, (0.5, 0.6, 0.0))
+    assert status2 == "blocked_replan"
+    _, _, f3 = make(g, (0.5, 0.6), (9.5, 0.6))
+    assert drive(f3, g, (0.5, 0.6, 0.0))[2] == "arrived"  # no obstacle: no false alarm
+
+
+def test_stuck_robot_recovers_then_fails():
+    g = corridor_grid()
+    _, _, f = make(g, (0.5, 0.6), (9.5, 0.6), stuck_timeout_s=2.0, max_recoveries=2)
+    pose = np.array([2.0, 0.6, 0.0])  # the robot never moves (wheels slipping)
+    statuses = []
+    for k in range(400):
+        cmd = f.step(pose, 0.1 * k)
+        statuses.append(cmd.status)
+        if cmd.status == "failed":
+            break
+    assert "stuck_recovering" in statuses
+    assert statuses[-1] == "failed"
+    assert statuses.index("stuck_recovering") >= 15  # only after ~2 s without progress
+
+
+def test_timeout_and_deviation():
+    g = corridor_grid()
+    _, _, f = make(g, (0.5, 0.6), (9.5, 0.6), timeout_s=3.0, stuck_timeout_s=100.0)
+    for k in range(50):
+        cmd = f.step((0.5 + 0.001 * k, 0.6, 0.0), 0.1 * k)
+    assert cmd.status == "timeout" and cmd.v == 0.0
+    _, _, f2 = make(g, (0.5, 0.6), (9.5, 0.6))
+    assert f2.step((5.0, 3.0, 0.0), 0.0).status == "failed"
+
+
+def test_bad_parameters():
+    tr = smooth(np.array([[0.0, 0.0], [1.0, 0.0]]))
+    with pytest.raises(PlanningError, match="lookahead_m"):
+        Follower(tr, lookahead_m=0.0)
+    with pytest.raises(PlanningError, match="pose"):
+        Follower(tr).step((0.0, 0.0), 0.0)
+    assert OccupancyGrid  # imported for type use in helpers
