@@ -23,15 +23,20 @@ def register(app: typer.Typer, bench_app: typer.Typer) -> None:
             typer.Option(help="m per cell (needed for plain images and .npy arrays)"),
         ] = None,
         as_json: Annotated[bool, typer.Option("--json", help="one JSON object per line")] = False,
+        render: Annotated[
+            Path | None, typer.Option(help="also save a picture of the worlds (PNG) here")
+        ] = None,
     ) -> None:
         """List the built-in worlds (or the given files) with their explorable area in m^2."""
         from maslam.sim.worlds import BUILTIN_WORLDS, load_world
 
         sources: list[str | Path] = list(files) if files else list(BUILTIN_WORLDS)
+        loaded = []
         if not as_json:
             typer.echo(f"{'world':<12} {'explorable_m2':>13} {'size_m':>13}  start [x y yaw]")
         for src in sources:
             w = load_world(src, resolution=resolution)
+            loaded.append(w)
             g = w.grid
             size = f"{g.width * g.resolution:.1f}x{g.height * g.resolution:.1f}"
             start = " ".join(f"{v:.2f}" for v in w.start)
@@ -46,6 +51,10 @@ def register(app: typer.Typer, bench_app: typer.Typer) -> None:
                 typer.echo(json.dumps(row))
             else:
                 typer.echo(f"{w.name:<12} {w.explorable_area_m2:>13.1f} {size:>13}  {start}")
+        if render is not None:
+            from maslam.sim.render import render_worlds
+
+            render_worlds(loaded, render)
 
     @bench_app.command("sim")
     def bench_sim(

@@ -1,7 +1,7 @@
 """A small vectorised log-odds occupancy mapper for the fast mode and its benchmark.
 
 Not the SLAM mapper (that lives in ``maslam.slam``): this one trusts the poses it is
-given. Each beam is sampled every half cell from the sensor to its end point; the
+given. Each beam is sampled every ``step_cells`` cells (0.75) from the sensor to its end point; the
 sampled cells before the end get the *free* update and the end cell the *occupied*
 update (once per scan and cell: duplicate samples collapse; a cell that is both
 passed and hit in one scan gets both updates). Beams without a return
@@ -34,6 +34,7 @@ class FastMapper:
         clear_no_return: bool = True,
         l_free: float = L_FREE,
         l_occ: float = L_OCC,
+        step_cells: float = 0.75,
     ) -> None:
         self.resolution = like.resolution
         self.origin = like.origin.copy()
@@ -44,8 +45,9 @@ class FastMapper:
         self.l_free, self.l_occ = float(l_free), float(l_occ)
         self._c = math.cos(self.origin[2])
         self._s = math.sin(self.origin[2])
-        n = math.ceil(self.max_range / (0.5 * self.resolution)) + 1
-        self._t = np.arange(n) * (0.5 * self.resolution)
+        # free-space samples every ``step_cells`` cells along each beam
+        n = math.ceil(self.max_range / self.resolution / step_cells) + 1
+        self._t = np.arange(n) * step_cells
 
     def integrate(self, pose: ArrayLike, scan: LaserScan) -> None:
         """Add one scan taken at sensor pose ``[x, y, yaw]`` (grid world frame)."""
@@ -63,18 +65,17 @@ class FastMapper:
         dx, dy = p[0] - self.origin[0], p[1] - self.origin[1]
         ux = (self._c * dx + self._s * dy) / res
         uy = (-self._s * dx + self._c * dy) / res
-        ca, sa = np.cos(a) / res, np.sin(a) / res
+        ca, sa = np.cos(a), np.sin(a)
+        rc = rr / res  # ranges in cells
         h, w = self.logodds.shape
-        t = self._t[: int(np.searchsorted(self._t, rr.max())) + 1]
-        m = t[:, None] < rr[None, :]  # samples strictly before the end point
-        xs = ux + t[:, None] * ca[None, :]
-        ys = uy + t[:, None] * sa[None, :]
-        ii = np.floor(xs[m]).astype(np.int64)
-        jj = np.floor(ys[m]).astype(np.int64)
-        ok = (ii >= 0) & (ii < w) & (jj >= 0) & (jj < h)
-        free_idx = jj[ok] * w + ii[ok]
-        ex = np.floor(ux + rr[is_hit] * ca[is_hit]).astype(np.int64)
-        ey = np.floor(uy + rr[is_hit] * sa[is_hit]).astype(np.int64)
+        t = self._t[: int(np.searchsorted(self._t, rc.max())) + 1]
+        m = t[:, None] < rc[None, :]  # samples strictly before the end point
+        xs = (ux + t[:, None] * ca[None, :])[m]
+        ys = (uy + t[:, None] * sa[None, :])[m]
+        ok = (xs >= 0) & (xs < w) & (ys >= 0) & (ys < h)
+        free_idx = ys[ok].astype(np.int64) * w + xs[ok].astype(np.int64)
+        ex = np.floor(ux + rc[is_hit] * ca[is_hit]).astype(np.int64)
+        ey = np.floor(uy + rc[is_hit] * sa[is_hit]).astype(np.int64)
         ok = (ex >= 0) & (ex < w) & (ey >= 0) & (ey < h)
         occ_idx = ey[ok] * w + ex[ok]
         flat = self.logodds.reshape(-1)

@@ -30,14 +30,17 @@ class GridRaycaster:
     build a new caster after editing the grid. Unknown cells are transparent.
     """
 
-    def __init__(self, grid: OccupancyGrid) -> None:
+    def __init__(self, grid: OccupancyGrid, *, pad_m: float = 8.5) -> None:
         self.grid = grid
         occ = grid.occupied_mask()
-        # One free cell of padding on every side: out-of-map samples land there.
-        self._occ = np.pad(occ, 1, constant_values=False)
+        # Free padding on every side: beams up to ``pad_m`` long from a sensor inside
+        # the map never leave the array, so no index clipping is needed for them.
+        self._pad = math.ceil(pad_m / grid.resolution) + 2
+        self._occ = np.pad(occ, self._pad, constant_values=False)
         self._flat = self._occ.ravel()
-        self._w = occ.shape[1] + 2
-        self._h = occ.shape[0] + 2
+        self._w = occ.shape[1] + 2 * self._pad
+        self._h = occ.shape[0] + 2 * self._pad
+        self._inner = (occ.shape[1], occ.shape[0])
         self._res = grid.resolution
         self._c = math.cos(grid.origin[2])
         self._s = math.sin(grid.origin[2])
@@ -55,9 +58,9 @@ class GridRaycaster:
         a = np.asarray(angles, dtype=np.float64).reshape(-1)
         g = self.grid
         dx, dy = p[0] - g.origin[0], p[1] - g.origin[1]
-        # sensor position in cell units (padded grid: +1)
-        ux = (self._c * dx + self._s * dy) / self._res + 1.0
-        uy = (-self._s * dx + self._c * dy) / self._res + 1.0
+        # sensor position in cell units of the padded array
+        ux = (self._c * dx + self._s * dy) / self._res + self._pad
+        uy = (-self._s * dx + self._c * dy) / self._res + self._pad
         th = a + (p[2] - g.origin[2])
         cx, cy = np.cos(th), np.sin(th)
         n = a.size
@@ -66,6 +69,11 @@ class GridRaycaster:
         i0, j0 = math.floor(ux), math.floor(uy)
         if 0 <= i0 < self._w and 0 <= j0 < self._h and self._occ[j0, i0]:
             return np.zeros(n, dtype=np.float32)
+        inside = (
+            self._pad <= ux < self._pad + self._inner[0]
+            and self._pad <= uy < self._pad + self._inner[1]
+        )
+        clip = not (inside and t_max + 2 <= self._pad)
         active = np.arange(n)
         ts_all = np.arange(1, math.ceil(t_max / _STEP_CELLS) + 2) * _STEP_CELLS
         per_chunk = int(_CHUNK_CELLS / _STEP_CELLS)
@@ -79,8 +87,9 @@ class GridRaycaster:
             ys = uy + ts[:, None] * ay[None, :]
             ii = xs.astype(np.int64)  # samples left of 0 truncate into the padding
             jj = ys.astype(np.int64)
-            np.clip(ii, 0, w - 1, out=ii)
-            np.clip(jj, 0, h - 1, out=jj)
+            if clip:
+                np.clip(ii, 0, w - 1, out=ii)
+                np.clip(jj, 0, h - 1, out=jj)
             hit = self._flat[jj * w + ii]
             any_hit = hit.any(axis=0)
             if not any_hit.any():
@@ -103,8 +112,9 @@ class GridRaycaster:
                 tb = t_hit - 1e-7
                 bi = np.floor(ux + tb * bx).astype(np.int64)
                 bj = np.floor(uy + tb * by).astype(np.int64)
-                np.clip(bi, 0, w - 1, out=bi)
-                np.clip(bj, 0, h - 1, out=bj)
+                if clip:
+                    np.clip(bi, 0, w - 1, out=bi)
+                    np.clip(bj, 0, h - 1, out=bj)
                 back = self._flat[bj * w + bi] & (tb > 0)
                 if not back.any():
                     break

@@ -729,9 +729,7 @@ def load_world(
         )
     path = Path(name_or_path)
     if not path.exists():
-        looks_like_name = (
-            isinstance(name_or_path, str) and path.suffix == "" and "/" not in str(name_or_path)
-        )
+        looks_like_name = path.suffix == "" and "/" not in str(name_or_path)
         if looks_like_name:
             raise WorldError(
                 f"{name_or_path}: unknown world; built-in worlds are {', '.join(BUILTIN_WORLDS)}"
