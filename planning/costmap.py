@@ -1,7 +1,8 @@
 """The inflated costmap: which cells the robot's centre may occupy, and exact segment checks.
 
-A cell is *traversable* when its centre lies at least ``robot_radius_m + margin_m`` from the
-centre of every occupied cell (Euclidean distance transform, metres), it is not occupied
+A cell is *traversable* when its centre lies at least ``robot_radius_m + margin_m`` from
+every occupied cell's edge (Euclidean distance transform between cell centres minus half a
+cell, metres; an obstacle may fill its whole cell), it is not occupied
 itself, and it is known (unless ``unknown_traversable``). Unknown cells are not inflated:
 a target next to unknown space (every exploration boundary point is) stays traversable.
 Cells with an occupancy between the grid's free and occupied thresholds count as free.
@@ -34,7 +35,8 @@ class Costmap:
 
     Build it with :meth:`from_grid`. Arrays are indexed ``[j (row, y), i (col, x)]`` like
     the grid. ``clearance_m`` is the distance (m) from each cell centre to the nearest
-    occupied cell centre (``inf`` when nothing is occupied).
+    occupied cell's edge (centre distance minus half a cell; ``inf`` when nothing is
+    occupied).
     """
 
     grid: OccupancyGrid
@@ -65,7 +67,9 @@ class Costmap:
         occupied = grid.occupied_mask()
         unknown = grid.unknown_mask()
         if occupied.any():
-            clearance = ndimage.distance_transform_edt(~occupied) * grid.resolution
+            # to the occupied cell's edge, not its centre: the obstacle may fill the cell
+            edt = ndimage.distance_transform_edt(~occupied) * grid.resolution
+            clearance = np.where(occupied, 0.0, edt - 0.5 * grid.resolution)
         else:
             clearance = np.full(occupied.shape, np.inf)
         inflation = robot_radius_m + margin_m
@@ -92,7 +96,7 @@ class Costmap:
 
     @property
     def inflation_m(self) -> float:
-        """Required clearance of the robot's centre from occupied cell centres (m)."""
+        """Required clearance of the robot's centre from occupied cells' edges (m)."""
         return self.robot_radius_m + self.margin_m
 
     @property

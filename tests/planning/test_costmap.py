@@ -10,12 +10,13 @@ def test_inflation_uses_radius_plus_margin():
     d = np.zeros((30, 30), dtype=np.int8)
     d[15, 15] = 100
     cm = Costmap.from_grid(OccupancyGrid(d, 0.1), robot_radius_m=0.25, margin_m=0.05)
-    # cells exactly 3 cells (0.3 m) away are traversable, 2 cells away are not
-    assert cm.traversable[15, 18] and not cm.traversable[15, 17]
-    assert cm.traversable[18, 15] and not cm.traversable[17, 16]
+    # clearance is measured to the occupied cell's edge: 4 cells away = 0.35 m is fine,
+    # 3 cells away = 0.25 m is not
+    assert cm.traversable[15, 19] and not cm.traversable[15, 18]
+    assert cm.traversable[19, 15] and not cm.traversable[17, 17]
     cm2 = Costmap.from_grid(OccupancyGrid(d, 0.1), robot_radius_m=0.35, margin_m=0.05)
-    assert not cm2.traversable[15, 18]
-    assert cm.clearance_m[15, 18] == pytest.approx(0.3)
+    assert not cm2.traversable[15, 19]
+    assert cm.clearance_m[15, 18] == pytest.approx(0.25)
 
 
 def test_unknown_not_traversable_by_default_and_not_inflated():
