@@ -81,8 +81,9 @@ class LogOddsGrid:
         ang = angles + pose[2]
         c, s = np.cos(ang), np.sin(ang)
         ox, oy = pose[0] / res, pose[1] / res
-        # samples along each beam every half cell, stopping half a cell short of the end
-        n = np.maximum(np.floor((ranges / res - 0.5) * 2.0).astype(np.int64), 0)
+        # samples along each beam every half cell, stopping a cell short of the end (so a
+        # grazing beam does not clear the wall cell a neighbouring beam ends in)
+        n = np.maximum(np.floor((ranges / res - 1.0) * 2.0).astype(np.int64), 0)
         beam = np.repeat(np.arange(len(ranges)), n)
         start = np.cumsum(n) - n
         step = (np.arange(int(n.sum())) - np.repeat(start, n)) * 0.5

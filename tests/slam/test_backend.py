@@ -1,0 +1,70 @@
+import numpy as np
+import pytest
+
+from maslam.slam import pose2
+from maslam.slam.backend import PoseGraph, optimize_g2o, read_g2o
+from maslam.slam.errors import SlamError
+
+
+def _square_graph(robust_outlier: bool):
+    """4 x 4 m square of 16 poses, odometry with a yaw bias, one loop closure."""
+    truth = []
+    for side in range(4):
+        for k in range(4):
+            base = [(0, 0), (4, 0), (4, 4), (0, 4)][side]
+            d = [(1, 0), (0, 1), (-1, 0), (0, -1)][side]
+            truth.append([base[0] + d[0] * k, base[1] + d[1] * k, side * np.pi / 2])
+    truth = np.array(truth)
+    g = PoseGraph(robust_kernel="cauchy")
+    info = np.diag([100.0, 100.0, 400.0])
+    est = truth[0].copy()
+    g.add_pose(0, est)
+    g.add_prior(0, truth[0], np.diag([1e6] * 3))
+    for i in range(1, len(truth)):
+        m = pose2.between(truth[i - 1], truth[i]) + np.array([0.0, 0.0, 0.01])
+        est = pose2.compose(est, m)
+        g.add_pose(i, est)
+        g.add_between(i - 1, i, m, info)
+    g.optimize()
+    before = g.estimates().copy()
+    loop = pose2.between(truth[15], truth[0])
+    g.add_between(15, 0, loop, np.diag([100.0, 100.0, 1e3]), robust=True)
+    if robust_outlier:
+        g.add_between(12, 2, np.array([3.0, -2.0, 1.0]), np.diag([1e3, 1e3, 1e4]), robust=True)
+    g.optimize(extra_iterations=10)
+    return truth, before, g
+
+
+@pytest.mark.parametrize("outlier", [False, True])
+def test_loop_closure_reduces_error_even_with_an_outlier(outlier):
+    truth, before, g = _square_graph(outlier)
+    after = g.estimates()
+    e0 = np.hypot(*(before[:, :2] - truth[:, :2]).T).max()
+    e1 = np.hypot(*(after[:, :2] - truth[:, :2]).T).max()
+    assert e0 > 0.3
+    assert e1 < 0.35 * e0
+    cov = g.marginal_covariance(8)
+    assert cov.shape == (3, 3) and np.all(np.linalg.eigvalsh(cov) > 0)
+
+
+def test_g2o_round_trip(tmp_path):
+    _truth, _, g = _square_graph(False)
+    path = g.write_g2o(tmp_path / "g.g2o")
+    edges, poses = read_g2o(path)
+    assert len(poses) == 16
+    assert len(edges) == 16  # 15 sequential + 1 loop (the prior is not an edge)
+    assert np.allclose(poses[8], g.estimate(8), atol=1e-6)
+    opt, e0, e1 = optimize_g2o(path)
+    assert opt.shape == (16, 3) and e1 <= e0
+
+
+def test_bad_kernel_and_missing_file(tmp_path):
+    g = PoseGraph(robust_kernel="nope")
+    g.add_pose(0, np.zeros(3))
+    g.add_pose(1, np.ones(3))
+    with pytest.raises(SlamError, match="robust kernel"):
+        g.add_between(0, 1, np.ones(3), np.eye(3), robust=True)
+    with pytest.raises(SlamError, match="not found"):
+        read_g2o(tmp_path / "missing.g2o")
+    with pytest.raises(SlamError, match="already"):
+        g.add_pose(0, np.zeros(3))

@@ -1,0 +1,77 @@
+import numpy as np
+import pytest
+
+from maslam.eval.trajectory_metrics import ate
+from maslam.slam.grid import OccupancyGrid
+from maslam.slam.pipeline import SlamPipeline
+from maslam.slam.scan import LaserScan
+
+
+@pytest.fixture(scope="module")
+def loop_run(loop_drive):
+    p = SlamPipeline()
+    out = [p.process(s, o) for s, o in zip(loop_drive.scans, loop_drive.odom, strict=True)]
+    return p, np.asarray(out)
+
+
+def test_loop_drive_beats_odometry(loop_run, loop_drive):
+    p, _ = loop_run
+    t, poses = p.trajectory()
+    assert len(t) == len(loop_drive.scans)
+    est = ate(t, poses, loop_drive.times_ns, loop_drive.truth)
+    odo = ate(loop_drive.times_ns, loop_drive.odom, loop_drive.times_ns, loop_drive.truth)
+    assert odo["rmse_m"] > 0.3  # the odometry really drifts
+    assert est["rmse_m"] < 0.05
+    assert est["rmse_m"] < 0.1 * odo["rmse_m"]
+    assert p.stats["loop_closures_accepted"] >= 1
+    assert p.stats["keyframes"] < p.stats["scans"]
+
+
+def test_outputs_and_frames(loop_run, loop_drive):
+    p, online = loop_run
+    assert np.allclose(online[0], 0.0)  # map frame = frame of the first pose
+    kf = p.keyframe_poses()
+    assert kf.shape == (p.stats["keyframes"], 3)
+    g = p.grid()
+    assert isinstance(g, OccupancyGrid)
+    assert g.occupied_mask().sum() > 100 and g.free_mask().sum() > 1000
+    assert p.grid() is g  # cheap: cached until the map changes
+
+
+def test_scan_only_mode(loop_drive):
+    p = SlamPipeline()
+    n = 120  # first straight and corner
+    for s in loop_drive.scans[:n]:
+        p.process(s, None)
+    t, poses = p.trajectory()
+    truth = loop_drive.truth[:n]
+    est = ate(t, poses, loop_drive.times_ns[:n], truth)
+    assert est["rmse_m"] < 0.05
+    # no divergence: no step faster than 1.5 m/s
+    v = np.hypot(*np.diff(poses[:, :2], axis=0).T) / 0.1
+    assert v.max() < 1.5
+
+
+def test_bad_timestamps_and_empty_scans_are_counted(loop_drive):
+    p = SlamPipeline()
+    s0, s1 = loop_drive.scans[:2]
+    p.process(s0, loop_drive.odom[0])
+    p.process(s0, loop_drive.odom[0])  # duplicate stamp
+    back = LaserScan(s1.ranges, s1.angle_min, s1.angle_increment, 0.05, 8.0, s0.stamp_ns - 5)
+    p.process(back, loop_drive.odom[1])  # backwards
+    bad = np.full(360, np.nan, dtype=np.float32)
+    bad[:100] = -1.0
+    bad[100:200] = np.inf
+    nan_scan = LaserScan(bad, s1.angle_min, s1.angle_increment, 0.05, 8.0, s1.stamp_ns)
+    pose = p.process(nan_scan, loop_drive.odom[1])  # no valid beam: odometry carries it
+    assert np.all(np.isfinite(pose))
+    assert p.stats["skipped_scans_bad_timestamp"] == 2
+    assert p.stats["skipped_scans_few_points"] == 1
+    assert p.stats["invalid_beams"] >= 360
+    gap = LaserScan(
+        s1.ranges, s1.angle_min, s1.angle_increment, 0.05, 8.0, s1.stamp_ns + 60_000_000_000
+    )
+    p.process(gap, loop_drive.odom[1])
+    assert p.stats["time_gaps"] == 1
+    t, _ = p.trajectory()
+    assert np.all(np.diff(t) > 0)

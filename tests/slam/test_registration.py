@@ -1,0 +1,55 @@
+import numpy as np
+
+from maslam.slam import pose2
+from maslam.slam.registration import PointMap, icp_2d, voxel_downsample
+
+
+def _points(segments, pose, raycast, n=360):
+    ang = -np.pi + np.arange(n) * 2 * np.pi / n
+    r = raycast(segments, pose, ang, 8.0)
+    ok = np.isfinite(r)
+    return np.column_stack([r[ok] * np.cos(ang[ok]), r[ok] * np.sin(ang[ok])])
+
+
+def test_icp_recovers_a_known_offset(office, raycast_fn):
+    raycast = raycast_fn
+    ref_pose = np.array([1.0, 0.5, 0.1])
+    cur_pose = np.array([1.25, 0.4, 0.2])
+    target = PointMap(pose2.transform_points(ref_pose, _points(office, ref_pose, raycast)))
+    src = _points(office, cur_pose, raycast)
+    guess = cur_pose + np.array([0.15, -0.1, 0.06])
+    res = icp_2d(src, target, guess)
+    assert res.converged
+    assert np.hypot(*(res.pose[:2] - cur_pose[:2])) < 0.01
+    assert abs(pose2.wrap_angle(res.pose[2] - cur_pose[2])) < 0.005
+    assert res.inlier_ratio > 0.9
+    assert res.rmse < 0.02
+    # the information matrix is symmetric positive definite
+    assert np.all(np.linalg.eigvalsh(res.information) > 0)
+
+
+def test_prior_holds_the_unconstrained_corridor_direction():
+    # two long parallel walls: the x direction is not observable
+    xs = np.linspace(-20, 20, 800)
+    walls = np.vstack(
+        [
+            np.column_stack([xs, np.full_like(xs, 1.0)]),
+            np.column_stack([xs, np.full_like(xs, -1.0)]),
+        ]
+    )
+    target = PointMap(walls)
+    src = walls[np.abs(walls[:, 0]) < 6] - np.array([0.3, 0.0])  # scan taken at x = 0.3
+    guess = np.array([0.5, 0.05, 0.0])  # odometry says 0.5
+    prior = np.diag([100.0, 100.0, 1000.0])
+    res = icp_2d(src, target, guess, prior_information=prior)
+    # y is corrected by the walls, x stays near the odometry guess
+    assert abs(res.pose[1]) < 0.01
+    assert abs(res.pose[0] - 0.5) < 0.05
+    # the information along the corridor is tiny compared to across it
+    assert res.information[0, 0] < 1e-3 * res.information[1, 1]
+
+
+def test_voxel_downsample_keeps_one_point_per_cell():
+    p = np.array([[0.01, 0.01], [0.02, 0.03], [0.51, 0.0], [0.52, 0.01]])
+    out = voxel_downsample(p, 0.1)
+    assert len(out) == 2
