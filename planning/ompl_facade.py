@@ -49,11 +49,12 @@ class _Context:
         res = cm.resolution
         self.space = ob.RealVectorStateSpace(2)
         bounds = ob.RealVectorBounds(2)
-        umax, vmax = cm.extent_m
-        bounds.setLow(0, 0.0)
-        bounds.setHigh(0, umax - 1e-6)
-        bounds.setLow(1, 0.0)
-        bounds.setHigh(1, vmax - 1e-6)
+        # sample only the bounding box of the traversable cells
+        jj, ii = np.nonzero(trav) if trav.any() else (np.array([0, h - 1]), np.array([0, w - 1]))
+        bounds.setLow(0, float(ii.min()) * res)
+        bounds.setHigh(0, float(ii.max() + 1) * res - 1e-6)
+        bounds.setLow(1, float(jj.min()) * res)
+        bounds.setHigh(1, float(jj.max() + 1) * res - 1e-6)
         self.space.setBounds(bounds)
         self.ss = og.SimpleSetup(self.space)
 
@@ -131,7 +132,7 @@ def solve(
 
     Returns ``(path (N, 2) grid-frame metres, "ok")`` or ``(None, "timeout")``. Each raw
     solution goes through OMPL's vertex reduction and then ``refine`` (the caller's
-    shortening). RRTConnect stops at its first solution, so it is re-run while 60 % of
+    shortening). RRTConnect stops at its first solution, so it is re-run while 50 % of
     ``time_budget_s`` lasts and the shortest refined path is kept (an anytime
     best-of-N); the optimising planners get one solve of 70 % of the budget.
     """
@@ -149,11 +150,14 @@ def solve(
     g[0], g[1] = float(goal_local[0]), float(goal_local[1])
     straight = float(np.hypot(*(np.asarray(goal_local) - np.asarray(start_local))))
     anytime = planner == "rrtconnect"
-    deadline = t0 + time_budget_s * (0.6 if anytime else 0.7)
+    # RRTConnect: the first solve may use 40 % of the budget (then the caller's grid
+    # fallback still fits in it), further anytime solves run until 50 %.
+    first_deadline = t0 + time_budget_s * (0.4 if anytime else 0.7)
+    deadline = t0 + time_budget_s * (0.5 if anytime else 0.7)
     best: NDArray[np.float64] | None = None
     best_len = math.inf
     while True:
-        left = deadline - time.perf_counter()
+        left = (deadline if best is not None else first_deadline) - time.perf_counter()
         if left <= 0.0005:
             break
         ss.clear()
