@@ -35,9 +35,15 @@ def _random_free_poses(world: World, n: int, rng: np.random.Generator) -> NDArra
 
 
 def free_polyline(
-    world: World, length_m: float, rng: np.random.Generator, *, step_m: float = 0.05
+    world: World,
+    length_m: float,
+    rng: np.random.Generator,
+    *,
+    step_m: float = 0.05,
+    max_turn: float = math.radians(25.0),
 ) -> NDArray[np.float64]:
-    """A collision-free polyline of ``length_m`` from the start (random straight legs)."""
+    """A collision-free polyline of ``length_m`` from the start pose: random straight
+    legs of 1-3 m, each turning at most ``max_turn`` from the previous heading."""
     g = world.grid
     clr = world.clearance_m
     r = world.robot_radius_m
@@ -48,10 +54,13 @@ def free_polyline(
 
     pts = [world.start[:2].copy()]
     left = length_m
-    for _ in range(400):
+    heading = float(world.start[2])
+    for k in range(2000):
         if left <= 1e-9:
             break
-        a = rng.uniform(-math.pi, math.pi)
+        # gentle turns (<= max_turn) like a smoothed planner path; widen if stuck
+        span = max_turn if k < 1000 else math.pi
+        a = heading + rng.uniform(-span, span)
         leg = min(left, rng.uniform(1.0, 3.0))
         x0, y0 = pts[-1]
         ok = all(
@@ -61,6 +70,7 @@ def free_polyline(
         if ok:
             pts.append(np.array([x0 + leg * math.cos(a), y0 + leg * math.sin(a)]))
             left -= leg
+            heading = a
     if left > 1e-6:
         raise RuntimeError("could not build a free path of the requested length")
     return np.asarray(pts)
@@ -158,8 +168,13 @@ def run_bench(
     out["fast_drive_scans"] = len(res.scans)
     out["fast_drive_length_m"] = round(res.length_m, 3)
     out["fast_drive_mapped_m2"] = round(mapper.explored_area_m2(), 1)
+    import os
+
+    load1 = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
     out["summary"] = {
         "world": world.name,
+        "cpu_load_1min": round(load1, 2),
+        "cpu_count": os.cpu_count(),
         "physics_realtime_factor": round(rtf, 1),
         "physics_scan_ms": round(phys_scan_ms, 3),
         "fast_scan_ms": round(fast_scan_ms, 3),
