@@ -70,17 +70,17 @@ FLAVOURS: dict[str, Flavour] = {
     ),
     # env2: long narrow corridors (>= 1.2 m), rooms along them
     "corridors": Flavour(
-        aspect=2.6,
-        min_room=2.6,
-        max_leaf_area=30.0,
+        aspect=3.2,
+        min_room=2.4,
+        max_leaf_area=18.0,
         stop_prob=0.05,
-        corridor_depths=(0, 1, 2, 3),
-        corridor_prob=0.85,
+        corridor_depths=(0, 1, 2, 3, 4),
+        corridor_prob=1.0,
         corridor_width=(1.2, 1.5),
-        loop_door_prob=0.1,
-        corridor_door_prob=0.5,
+        loop_door_prob=0.05,
+        corridor_door_prob=0.35,
         clutter_per_m2=0.008,
-        free_fraction=0.8,
+        free_fraction=0.75,
     ),
     # env3: dense obstacles and intricate passages in large halls
     "dense": Flavour(

@@ -49,8 +49,13 @@ def test_builtin_files_are_what_the_generator_makes():
         w = load_world(name)
         gen = w.meta["generator"]
         assert (gen["flavour"], gen["seed"], gen["target_area_m2"]) == (flavour, seed, target)
-    regenerated = generate_office(1, 505.0, flavour="rooms", name="env1")
-    np.testing.assert_allclose(regenerated.segments, load_world("env1").segments, atol=1e-4)
+    from maslam.sim.generator import generate_builtin
+
+    for name in BUILTIN_WORLDS:
+        regenerated = generate_builtin(name)
+        shipped = load_world(name)
+        np.testing.assert_allclose(regenerated.segments, shipped.segments, atol=1e-4)
+        assert regenerated.grid == shipped.grid
 
 
 def test_unknown_world_name_lists_the_builtins():
