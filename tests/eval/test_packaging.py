@@ -42,6 +42,9 @@ def test_wheel_holds_only_the_namespace(wheel):
     for sub in ("slam", "structure", "planning", "sim", "decision", "eval"):
         assert f"maslam/{sub}/__init__.py" in names
     assert not any(n.startswith("maslam/__init__") for n in names)  # PEP 420 namespace
+    for world in ("env1", "env2", "env3", "env4"):  # shipped data files
+        assert f"maslam/sim/worlds/{world}.yaml" in names
+    assert "maslam/sim/ugv.urdf" in names
 
 
 def test_wheel_imports_in_fresh_venv(wheel, tmp_path):
@@ -60,7 +63,8 @@ def test_wheel_imports_in_fresh_venv(wheel, tmp_path):
     subprocess.run([str(py), "-m", "pip", "install", "-q", "--no-deps", str(wheel)], check=True)
     code = (
         "import maslam.slam, maslam.structure, maslam.planning, maslam.sim, "
-        "maslam.decision, maslam.eval, sys; print(maslam.slam.__file__)"
+        "maslam.decision, maslam.eval, sys; print(maslam.slam.__file__); "
+        "from maslam.sim.worlds import load_world; assert load_world('env1').explorable_area_m2 > 0"
     )
     r = subprocess.run([str(py), "-c", code], capture_output=True, text=True, cwd=tmp_path)
     assert r.returncode == 0, r.stderr
