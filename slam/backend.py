@@ -137,6 +137,11 @@ class PoseGraph:
         """All poses ``(N, 3)`` in insertion order (buffered ones at their initial value)."""
         if not self._keys:
             return np.zeros((0, 3))
+        if self._new_values.size() == 0 and self._estimate.size() == len(self._keys):
+            arr = np.asarray(gtsam.utilities.extractPose2(self._estimate)).reshape(-1, 3)
+            order = np.asarray(list(self._estimate.keys()), dtype=np.int64)
+            pos = {int(k): i for i, k in enumerate(order)}
+            return arr[[pos[k] for k in self._keys]]
         return np.array([self.estimate(k) for k in self._keys])
 
     def keys(self) -> list[int]:

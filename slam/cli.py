@@ -91,6 +91,7 @@ def replay(
     no_odometry: Annotated[bool, typer.Option(help="ignore odometry (scan-only)")] = False,
     config: Annotated[Path | None, typer.Option("--config", "-c", help="YAML file")] = None,
     progress: Annotated[bool, typer.Option(help="show a progress bar")] = True,
+    figure: Annotated[bool, typer.Option(help="also write figure.png (map + path)")] = False,
 ) -> None:
     """Replay a log through SLAM: map.pgm/.yaml/.png, trajectory.tum, graph.g2o, summary.json."""
     import json
@@ -119,6 +120,7 @@ def replay(
             odom_topic=odom_topic,
             use_odometry=not no_odometry,
             pipeline=slam,
+            figure=figure,
             progress=lambda n: bar.update(task, completed=n),
         )
     typer.echo(json.dumps(summary))

@@ -178,19 +178,24 @@ class KeyframeMapper:
             self._grid.integrate(self._poses[key], *b)
         self._cache = None
 
-    def update_poses(self, poses: dict[int, FloatArray]) -> bool:
-        """New estimates for keyframes; marks the map stale when any moved noticeably."""
-        moved = False
-        for k, p in poses.items():
-            old = self._poses.get(k)
-            if old is None:
-                continue
-            if (
-                np.hypot(*(p[:2] - old[:2])) > self.move_m
-                or abs(float(pose2.wrap_angle(p[2] - old[2]))) > self.move_rad
-            ):
-                moved = True
-            self._poses[k] = np.asarray(p, dtype=np.float64).copy()
+    def update_poses(self, poses: dict[int, FloatArray] | FloatArray) -> bool:
+        """New estimates for keyframes (a dict, or an array ``(K, 3)`` for keys ``0..K-1``);
+        marks the map stale when any keyframe moved noticeably."""
+        if isinstance(poses, dict):
+            keys = [k for k in poses if k in self._poses]
+            new = np.array([poses[k] for k in keys], dtype=np.float64).reshape(-1, 3)
+        else:
+            new = np.asarray(poses, dtype=np.float64).reshape(-1, 3)
+            keys = [k for k in range(len(new)) if k in self._poses]
+            new = new[keys]
+        if not keys:
+            return False
+        old = np.array([self._poses[k] for k in keys])
+        d = np.hypot(new[:, 0] - old[:, 0], new[:, 1] - old[:, 1])
+        a = np.abs(pose2.wrap_angle(new[:, 2] - old[:, 2]))
+        moved = bool(np.any(d > self.move_m) or np.any(a > self.move_rad))
+        for k, p in zip(keys, new, strict=True):
+            self._poses[k] = p
         if moved:
             self._stale = True
             self._cache = None

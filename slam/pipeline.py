@@ -72,6 +72,8 @@ class SlamPipeline:
       loop_closure: search loop closures; loop_radius_m (+ loop_radius_per_m of
         travel since the last accepted closure, capped at loop_radius_max_m);
       loop_min_travel_m: a candidate must lie this far back along the trajectory;
+      loop_max_candidates: ICP checks per keyframe; loop_cooldown_keyframes: no new
+        search until this many keyframes after an accepted closure;
       loop_min_inlier_ratio / loop_max_rmse_m: ICP verification thresholds;
       robust_kernel / robust_k: kernel of loop-closure factors;
       max_speed_mps: an ICP result implying a faster motion than this is rejected;
@@ -100,6 +102,7 @@ class SlamPipeline:
         loop_radius_max_m: float = 5.0,
         loop_min_travel_m: float = 8.0,
         loop_max_candidates: int = 2,
+        loop_cooldown_keyframes: int = 2,
         loop_submap_half: int = 3,
         loop_min_inlier_ratio: float = 0.6,
         loop_max_rmse_m: float = 0.05,
@@ -120,6 +123,8 @@ class SlamPipeline:
         self.loop_radius = (loop_radius_m, loop_radius_per_m, loop_radius_max_m)
         self.loop_min_travel = loop_min_travel_m
         self.loop_max_candidates = loop_max_candidates
+        self.loop_cooldown = loop_cooldown_keyframes
+        self._last_loop_key = -(10**9)
         self.loop_half = loop_submap_half
         self.loop_min_inlier = loop_min_inlier_ratio
         self.loop_max_rmse = loop_max_rmse_m
@@ -254,7 +259,7 @@ class SlamPipeline:
                 self._search_loops(key, pose)
             self.graph.optimize()
             self._refresh_estimates()
-            self.mapper.update_poses({i: self._kf_est[i] for i in range(len(self._kfs))})
+            self.mapper.update_poses(self._kf_est)
             pose = self._kf_est[-1].copy()
         self._finish(stamp, pose, odom, t0)
         return pose.copy()
@@ -293,6 +298,8 @@ class SlamPipeline:
 
     # ------------------------------------------------------------------ loops
     def _search_loops(self, key: int, pose: FloatArray) -> None:
+        if key - self._last_loop_key < self.loop_cooldown:
+            return
         r0, per_m, rmax = self.loop_radius
         radius = min(rmax, r0 + per_m * (self._travel - self._travel_at_last_loop))
         n_old = key - self.local_n
@@ -339,6 +346,7 @@ class SlamPipeline:
             self.loop_edges.append((int(j), key))
             self.stats["loop_closures_accepted"] += 1
             self._travel_at_last_loop = self._travel
+            self._last_loop_key = key
 
     # ------------------------------------------------------------------ outputs
     def grid(self) -> OccupancyGrid:

@@ -84,6 +84,34 @@ def _yaw_from_quat(x: float, y: float, z: float, w: float) -> float:
     return math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
 
 
+_YAW_GRID = 2.0**36  # steps per radian of canonical headings (~1.5e-11 rad)
+
+
+def canonical_yaw(theta: float) -> float:
+    """``theta`` (rad) wrapped to ``[-pi, pi]`` and rounded to a 2^-36 rad grid.
+
+    A yaw quaternion round trip is off by a few ulps; rounding onto a grid far coarser
+    than that makes it exact, so every reader applies this to odometry headings and a
+    log converted to a bag replays bit-identically.
+    """
+    w = _yaw_from_quat(0.0, 0.0, math.sin(theta / 2.0), math.cos(theta / 2.0))
+    return round(w * _YAW_GRID) / _YAW_GRID
+
+
+def _f32(v: float) -> float:
+    return float(np.float32(v))
+
+
+def _half_circle(n: int) -> tuple[float, float]:
+    """``(angle_min, angle_increment)`` of ``n`` beams over 180 degrees from -90 degrees.
+
+    Rounded to float32 (as ``sensor_msgs/LaserScan`` stores them), so a log converted
+    to a bag replays bit-identically.
+    """
+    inc = math.pi / n if n % 2 == 0 else math.pi / (n - 1)
+    return _f32(-math.pi / 2), _f32(inc)
+
+
 # ---------------------------------------------------------------------- Intel JSON
 class IntelJsonReader:
     """The Intel lab JSON: ``{"map": {"<unix_s>": {"range": [...], "x", "y", "theta"}}}``.
@@ -115,7 +143,7 @@ class IntelJsonReader:
                 raise LogReadError(f"{self.path}: entry {k} has no 'range' list")
             try:
                 r = np.asarray(e["range"], dtype=np.float32)
-                odom = np.array([float(e["x"]), float(e["y"]), float(e["theta"])])
+                odom = np.array([float(e["x"]), float(e["y"]), canonical_yaw(float(e["theta"]))])
             except (KeyError, TypeError, ValueError) as err:
                 raise LogReadError(
                     f"{self.path}: entry {k}: bad or missing field ({err})"
@@ -138,8 +166,7 @@ class IntelJsonReader:
     def __iter__(self) -> Iterator[LogFrame]:
         for t, r, odom in self._entries:
             n = r.size
-            inc = math.pi / n if n % 2 == 0 else math.pi / (n - 1)
-            scan = LaserScan(r, -math.pi / 2, inc, 0.0, self.range_max, t)
+            scan = LaserScan(r, *_half_circle(n), 0.0, self.range_max, t)
             yield LogFrame(t, scan=scan, odom=odom)
 
 
@@ -200,10 +227,10 @@ class CarmenReader:
             raise self._bad(lineno, f"{f[0]} line has {len(f)} fields, needs at least {need}")
         vals = self._floats(f[2 : 2 + n + 7], lineno)
         r = np.asarray(vals[:n], dtype=np.float32)
-        odom = np.array(vals[n + 3 : n + 6])
+        odom = np.array([vals[n + 3], vals[n + 4], canonical_yaw(vals[n + 5])])
         t = self._stamp(f[2 + n + 6], lineno)
-        inc = math.pi / n if n % 2 == 0 else math.pi / (n - 1)
-        return LogFrame(t, scan=LaserScan(r, -math.pi / 2, inc, 0.0, self.range_max, t), odom=odom)
+        scan = LaserScan(r, *_half_circle(n), 0.0, self.range_max, t)
+        return LogFrame(t, scan=scan, odom=odom)
 
     def _robotlaser(self, f: list[str], lineno: int) -> LogFrame:
         try:
@@ -221,8 +248,8 @@ class CarmenReader:
         robot = self._floats(f[base + 3 : base + 6], lineno)
         t = self._stamp(f[base + 11], lineno)
         rmax = rmax if rmax > 0 else self.range_max
-        scan = LaserScan(r, start, res, 0.0, rmax, t)
-        return LogFrame(t, scan=scan, odom=np.array(robot))
+        scan = LaserScan(r, _f32(start), _f32(res), 0.0, _f32(rmax), t)
+        return LogFrame(t, scan=scan, odom=np.array([robot[0], robot[1], canonical_yaw(robot[2])]))
 
     def _stamp(self, text: str, lineno: int) -> int:
         try:
@@ -356,7 +383,7 @@ class RosbagReader:
             if parent == "odom":
                 q = tr.transform.rotation
                 v = tr.transform.translation
-                return np.array([v.x, v.y, _yaw_from_quat(q.x, q.y, q.z, q.w)])
+                return np.array([v.x, v.y, canonical_yaw(_yaw_from_quat(q.x, q.y, q.z, q.w))])
         return None
 
     def __iter__(self) -> Iterator[LogFrame]:
@@ -399,9 +426,8 @@ class RosbagReader:
                 elif conn.msgtype == ODOMETRY:
                     p = msg.pose.pose
                     q = p.orientation
-                    odom = np.array(
-                        [p.position.x, p.position.y, _yaw_from_quat(q.x, q.y, q.z, q.w)]
-                    )
+                    yaw = canonical_yaw(_yaw_from_quat(q.x, q.y, q.z, q.w))
+                    odom = np.array([p.position.x, p.position.y, yaw])
                 elif conn.msgtype == TFMESSAGE:
                     o = self._odom_from_tf(msg)
                     if o is not None:

@@ -3,8 +3,8 @@
 ``replay_log(log, out)`` writes ``map.pgm``, ``map.yaml``, ``map.png``,
 ``trajectory.tum``, ``graph.g2o`` and ``summary.json`` (scan/keyframe/loop counts,
 log duration, wall time, realtime factor, and the counts of input that was skipped
-or repaired). 3D point clouds go through kiss-icp odometry, and a horizontal slice
-of each cloud becomes the 2D scan.
+or repaired), and ``figure.png`` on request. 3D point clouds go through kiss-icp
+odometry, and a horizontal slice of each cloud becomes the 2D scan.
 """
 
 from __future__ import annotations
@@ -75,6 +75,7 @@ def replay_log(
     use_odometry: bool = True,
     pipeline: SlamPipeline | None = None,
     progress: Callable[[int], None] | None = None,
+    figure: bool = False,
 ) -> dict[str, Any]:
     """Run a log through SLAM and write the output folder; returns the summary dict."""
     reader = open_log(log_path, scan_topic=scan_topic, odom_topic=odom_topic)
@@ -143,6 +144,21 @@ def replay_log(
         "map_rebuilds": int(slam.mapper.rebuilds),
         **{k: int(v) for k, v in reader.stats.items()},
     }
+    if figure:
+        from maslam.slam.plots import plot_map_and_trajectory
+
+        plot_map_and_trajectory(
+            grid,
+            poses,
+            out / "figure.png",
+            title=(
+                f"{Path(log_path).name}: {summary['scans']} scans, {summary['keyframes']} "
+                f"keyframes, {summary['loop_closures_accepted']} loop closures "
+                f"({summary['mode']})"
+            ),
+            keyframes=slam.keyframe_poses(),
+            loop_edges=slam.loop_edges,
+        )
     write_summary(out / "summary.json", summary)
     log.info(
         "replayed %d scans (%d keyframes, %d loop closures) in %.2f s: %.1fx real time",

@@ -149,3 +149,35 @@ def test_intel_full_accuracy(shared_data, tmp_path):
     odo = ate(ot, op, rt, rp)["rmse_m"]
     assert est * 10 <= odo
     assert s["loop_closures_accepted"] > 0
+
+
+def _intel_prefix(shared_data, tmp_path, n):
+    doc = json.loads((shared_data / "intel" / "intel_raw_odometry.json").read_text())["map"]
+    keys = sorted(doc, key=float)[:n]
+    p = tmp_path / "intel.json"
+    p.write_text(json.dumps({"map": {k: doc[k] for k in keys}}))
+    return p
+
+
+def _convert_and_compare(src, tmp_path):
+    from maslam.slam.readers import open_log
+
+    ref = replay_log(src, tmp_path / "ref")
+    rt = read_tum(tmp_path / "ref" / "trajectory.tum")
+    for fmt in ("ros2-mcap", "ros2-sqlite3"):
+        bag = tmp_path / fmt
+        write_bag(bag, open_log(src), fmt)
+        s = replay_log(bag, tmp_path / f"out-{fmt}")
+        tr = read_tum(tmp_path / f"out-{fmt}" / "trajectory.tum")
+        assert s["scans"] == ref["scans"]
+        assert np.array_equal(tr.times_ns, rt.times_ns)
+        assert np.abs(tr.poses[:, :2] - rt.poses[:, :2]).max() <= 1e-6
+
+
+def test_intel_prefix_bag_round_trip(shared_data, tmp_path):
+    _convert_and_compare(_intel_prefix(shared_data, tmp_path, 120), tmp_path)
+
+
+@pytest.mark.slow
+def test_intel_full_bag_round_trip(shared_data, tmp_path):
+    _convert_and_compare(shared_data / "intel" / "intel_raw_odometry.json", tmp_path)
