@@ -103,9 +103,14 @@ def write_bag(
     *,
     scan_topic: str = "/scan",
     odom_topic: str = "/odom",
+    cloud_topic: str = "/points",
     laser_frame: str = "laser",
 ) -> dict[str, int]:
-    """Write ``frames`` (2D scans with optional odometry) as a bag; returns message counts.
+    """Write ``frames`` as a bag; returns message counts.
+
+    2D scans become ``sensor_msgs/LaserScan`` on ``scan_topic``, 3D clouds
+    ``sensor_msgs/PointCloud2`` (float32 x, y, z) on ``cloud_topic``; odometry goes to
+    ``odom_topic`` and ``/tf``.
 
     ``fmt``: ``ros1`` (``out`` is a ``.bag`` file), ``ros2-mcap`` or ``ros2-sqlite3``
     (``out`` is the bag folder, which must not exist yet).
@@ -142,6 +147,8 @@ def write_bag(
     TfS = m["geometry_msgs/msg/TransformStamped"]
     Tr = m["geometry_msgs/msg/Transform"]
     TfM = m[TFMESSAGE]
+    Cloud = m["sensor_msgs/msg/PointCloud2"]
+    Field = m["sensor_msgs/msg/PointField"]
     ros1 = fmt == "ros1"
 
     def header(t: int, frame: str):
@@ -151,15 +158,16 @@ def write_bag(
         return Header(stamp=stamp, frame_id=frame)
 
     ser = ts.serialize_ros1 if ros1 else ts.serialize_cdr
-    counts = {"scans": 0, "odom": 0, "tf": 0}
+    counts = {"scans": 0, "clouds": 0, "odom": 0, "tf": 0}
     try:
         writer.open()
-        c_scan = writer.add_connection(scan_topic, Scan.__msgtype__, typestore=ts)
+        c_scan = None
         c_odom = writer.add_connection(odom_topic, Odom.__msgtype__, typestore=ts)
         c_tf = writer.add_connection("/tf", TfM.__msgtype__, typestore=ts)
+        c_cloud = None
         zero_cov = np.zeros(36, dtype=np.float64)
         for fr in frames:
-            if fr.scan is None:
+            if fr.scan is None and fr.cloud is None:
                 continue
             s = fr.scan
             t = int(fr.stamp_ns)
@@ -193,6 +201,27 @@ def write_bag(
                 writer.write(c_tf, t, ser(tf, TfM.__msgtype__))
                 counts["odom"] += 1
                 counts["tf"] += 1
+            if fr.cloud is not None:
+                if c_cloud is None:
+                    c_cloud = writer.add_connection(cloud_topic, Cloud.__msgtype__, typestore=ts)
+                pts = np.ascontiguousarray(fr.cloud, dtype="<f4").reshape(-1, 3)
+                fields = [
+                    Field(name=n, offset=4 * k, datatype=7, count=1) for k, n in enumerate("xyz")
+                ]
+                cmsg = Cloud(
+                    header=header(t, laser_frame),
+                    height=1,
+                    width=len(pts),
+                    fields=fields,
+                    is_bigendian=False,
+                    point_step=12,
+                    row_step=12 * len(pts),
+                    data=np.frombuffer(pts.tobytes(), dtype=np.uint8),
+                    is_dense=True,
+                )
+                writer.write(c_cloud, t + 1, ser(cmsg, Cloud.__msgtype__))
+                counts["clouds"] += 1
+                continue
             msg = Scan(
                 header=header(t, laser_frame),
                 angle_min=float(s.angle_min),
@@ -205,6 +234,8 @@ def write_bag(
                 ranges=np.asarray(s.ranges, dtype=np.float32),
                 intensities=np.zeros(0, dtype=np.float32),
             )
+            if c_scan is None:
+                c_scan = writer.add_connection(scan_topic, Scan.__msgtype__, typestore=ts)
             writer.write(c_scan, t + 1, ser(msg, Scan.__msgtype__))
             counts["scans"] += 1
     except SlamError:
