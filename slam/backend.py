@@ -190,24 +190,46 @@ def read_g2o(path: str | Path) -> tuple[list[tuple[int, int, FloatArray, FloatAr
     return edges, poses
 
 
-def optimize_g2o(path: str | Path, *, max_iterations: int = 100) -> tuple[FloatArray, float, float]:
-    """Batch Gauss-Newton/LM optimisation of a g2o graph (first pose fixed by a prior).
+def optimize_g2o(
+    path: str | Path, *, max_iterations: int = 100, solver: str = "auto"
+) -> tuple[FloatArray, float, float]:
+    """Batch Levenberg-Marquardt optimisation of a g2o graph (first pose fixed by a prior).
 
+    ``solver``: ``cholesky``, ``qr``, or ``auto`` (Cholesky, then QR when Cholesky makes
+    no progress: badly conditioned graphs such as Carlone's INTEL make it fail).
     Returns ``(poses (N, 3) in key order, initial_error, final_error)``.
     """
     path = Path(path)
     if not path.is_file():
         raise SlamError(f"{path}: g2o file not found")
-    graph, values = gtsam.readG2o(str(path), False)
+    try:
+        graph, values = gtsam.readG2o(str(path), False)
+    except RuntimeError as e:
+        raise SlamError(f"{path}: cannot read g2o: {e}") from e
     keys = sorted(int(k) for k in values.keys())
+    if not keys:
+        raise SlamError(f"{path}: no vertices")
     graph.add(
         gtsam.PriorFactorPose2(
             keys[0], values.atPose2(keys[0]), gtsam.noiseModel.Diagonal.Sigmas([1e-3] * 3)
         )
     )
-    params = gtsam.LevenbergMarquardtParams()
-    params.setMaxIterations(max_iterations)
     e0 = graph.error(values)
-    result = gtsam.LevenbergMarquardtOptimizer(graph, values, params).optimize()
-    e1 = graph.error(result)
+    kinds = {"cholesky": ["MULTIFRONTAL_CHOLESKY"], "qr": ["MULTIFRONTAL_QR"]}.get(
+        solver, ["MULTIFRONTAL_CHOLESKY", "MULTIFRONTAL_QR"]
+    )
+    result, e1 = values, e0
+    for kind in kinds:
+        params = gtsam.LevenbergMarquardtParams()
+        params.setMaxIterations(max_iterations)
+        params.setLinearSolverType(kind)
+        try:
+            result = gtsam.LevenbergMarquardtOptimizer(graph, values, params).optimize()
+        except RuntimeError as e:
+            log.debug("%s: %s failed: %s", path, kind, e)
+            continue
+        e1 = graph.error(result)
+        if e1 < 0.999 * e0:
+            break
+        log.info("%s: %s made no progress, trying the next solver", path.name, kind)
     return np.array([_arr(result.atPose2(k)) for k in keys]), float(e0), float(e1)

@@ -181,3 +181,18 @@ def test_intel_prefix_bag_round_trip(shared_data, tmp_path):
 @pytest.mark.slow
 def test_intel_full_bag_round_trip(shared_data, tmp_path):
     _convert_and_compare(shared_data / "intel" / "intel_raw_odometry.json", tmp_path)
+
+
+def test_ccny_bag_scan_only(shared_data, tmp_path):
+    """The real ROS 1 bag (no odometry, no tf): scan matching alone carries the pose."""
+    s = replay_log(shared_data / "ccny_demo_bag" / "demo.bag", tmp_path / "out")
+    assert s["mode"] == "scan-only"
+    assert s["scans"] == 360
+    assert s["max_speed_between_scans_mps"] < 1.5  # no divergence
+    assert s["registration_failures"] == 0
+    for name in OUTPUTS:
+        assert (tmp_path / "out" / name).stat().st_size > 0
+    from maslam.slam.grid import OccupancyGrid
+
+    g = OccupancyGrid.load(tmp_path / "out" / "map.yaml")
+    assert g.occupied_mask().sum() > 50 and g.free_mask().sum() > 200
