@@ -520,6 +520,54 @@ class FastRobot(_RobotBase):
                 self._next_scan_ns += self.lidar.period_ns
         return scans
 
+    def _turn_in_place(
+        self, turn: float, scan_every_rad: float, since_rad: float, take: Any
+    ) -> tuple[float, bool]:
+        """Turn by ``turn`` rad at the yaw-rate limit, calling ``take()`` each time
+        ``scan_every_rad`` of turning has accumulated; returns the turn since the last
+        scan and whether a scan was taken."""
+        scanned = False
+        n_turn = max(1, math.ceil(abs(turn) / scan_every_rad - 1e-9))
+        for _ in range(n_turn if abs(turn) > 1e-12 else 0):
+            da = turn / n_turn
+            self._move(np.array([0.0, 0.0, da]))
+            self.time_ns += round(abs(da) / self.max_yaw_rate_rps * 1e9)
+            since_rad += abs(da)
+            if since_rad >= scan_every_rad - 1e-9:
+                take()
+                since_rad, scanned = 0.0, True
+        return since_rad, scanned
+
+    def turn(self, angle_rad: float, scan_every_rad: float = math.radians(30.0)) -> PathResult:
+        """Turn in place by ``angle_rad`` (counter-clockwise positive) at the yaw-rate
+        limit, scanning every ``scan_every_rad`` of turning and at the end."""
+        if not scan_every_rad > 0:
+            raise SimError("turn needs scan_every_rad > 0")
+        scans: list[LaserScan] = []
+        poses: list[NDArray[np.float64]] = []
+        odoms: list[NDArray[np.float64]] = []
+        t0 = self.time_ns
+
+        def take() -> None:
+            poses.append(self._gt.copy())
+            odoms.append(self.odometry.pose)
+            if self.lidar_enabled:
+                scans.append(self.scan())
+
+        since_rad, _ = self._turn_in_place(float(angle_rad), scan_every_rad, 0.0, take)
+        if since_rad > 0 or not poses:
+            take()
+        self._goal_ns = max(self._goal_ns, self.time_ns)
+        self._next_scan_ns = self.time_ns + self.lidar.period_ns
+        return PathResult(
+            scans=scans,
+            poses=np.asarray(poses).reshape(-1, 3),
+            odom_poses=np.asarray(odoms).reshape(-1, 3),
+            length_m=0.0,
+            time_s=(self.time_ns - t0) * 1e-9,
+            completed=True,
+        )
+
     def follow_path(
         self,
         path_xy: ArrayLike,
@@ -565,15 +613,9 @@ class FastRobot(_RobotBase):
             if dist < 1e-9:
                 continue
             turn = _wrap(math.atan2(dy, dx) - self._gt[2])
-            n_turn = max(1, math.ceil(abs(turn) / scan_every_rad - 1e-9))
-            for _ in range(n_turn if abs(turn) > 1e-12 else 0):
-                da = turn / n_turn
-                self._move(np.array([0.0, 0.0, da]))
-                self.time_ns += round(abs(da) / self.max_yaw_rate_rps * 1e9)
-                since_rad += abs(da)
-                if since_rad >= scan_every_rad - 1e-9:
-                    take()
-                    since_rad, since_m = 0.0, 0.0
+            since_rad, scanned = self._turn_in_place(turn, scan_every_rad, since_rad, take)
+            if scanned:
+                since_m = 0.0
             heading = math.atan2(dy, dx)
             left = dist
             while left > 1e-9 and completed:

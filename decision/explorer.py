@@ -1,0 +1,90 @@
+"""The explorer interface and its registry.
+
+An explorer looks at the current SLAM map and pose (and, when it wants, the paper's
+structured map and the run's exclusion set) and returns the next navigation target in
+the SLAM map frame, or ``None`` when it considers the exploration done (the natural
+stop). Explorers are registered by name; ``maslam explore --method NAME`` and the
+benchmark runner look them up here.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any, Protocol, runtime_checkable
+
+import numpy as np
+from numpy.typing import NDArray
+
+from maslam.decision.errors import DecisionError
+from maslam.slam.grid import OccupancyGrid
+
+
+@dataclass(frozen=True)
+class Decision:
+    """One explorer decision: a target (m, SLAM map frame), optionally a point to face on
+    arrival (so a limited-FOV lidar sees the frontier), and why it was chosen."""
+
+    target: NDArray[np.float64]
+    look_at: NDArray[np.float64] | None = None
+    info: dict[str, Any] = field(default_factory=dict)
+
+
+@runtime_checkable
+class Explorer(Protocol):
+    """What the run loop needs from an exploration method."""
+
+    name: str
+
+    def reset(self, seed: int | None = None) -> None:
+        """Forget everything from a previous run."""
+
+    def decide(
+        self, grid: OccupancyGrid, pose: NDArray[np.float64], context: Any
+    ) -> Decision | None:
+        """The next target, or ``None`` when nothing is left to explore.
+
+        ``context`` carries the run's shared state (the structured-map state with the
+        exclusion set Q, and the latest structured map when one was computed).
+        """
+
+    def report_unreachable(self, target: NDArray[np.float64]) -> None:
+        """The planner could not reach ``target``: never pick it (or its surroundings) again."""
+
+
+ExplorerFactory = Callable[..., Explorer]
+_REGISTRY: dict[str, ExplorerFactory] = {}
+
+
+def register_explorer(name: str) -> Callable[[ExplorerFactory], ExplorerFactory]:
+    """Class decorator: make an explorer available under ``name``."""
+
+    def deco(factory: ExplorerFactory) -> ExplorerFactory:
+        if name in _REGISTRY:
+            raise DecisionError(f"explorer {name!r} is registered twice")
+        _REGISTRY[name] = factory
+        return factory
+
+    return deco
+
+
+def explorer_names() -> list[str]:
+    _load_builtin()
+    return sorted(_REGISTRY)
+
+
+def make_explorer(name: str, **kwargs: Any) -> Explorer:
+    """Build the explorer registered as ``name``; unknown names list the valid ones."""
+    _load_builtin()
+    try:
+        factory = _REGISTRY[name]
+    except KeyError:
+        raise DecisionError(
+            f"unknown method {name!r}; valid methods: {', '.join(sorted(_REGISTRY))}"
+        ) from None
+    return factory(**kwargs)
+
+
+def _load_builtin() -> None:
+    # Importing the modules registers their explorers.
+    from maslam.decision import frontier  # noqa: F401

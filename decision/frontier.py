@@ -1,0 +1,157 @@
+"""The classic frontier explorer (Yamauchi 1997), with explore_lite-style costs.
+
+Each decision: full-resolution frontier cells (free cells next to unknown space), their
+8-connected clusters, and for each cluster the traversable cell within ``approach_m``
+of it that is cheapest to reach from the robot along the inflated grid (one Dijkstra
+sweep from the robot gives every path cost). A cluster's cost is
+``potential_scale * path_cost_m - gain_scale * cluster_size_m`` (explore_lite's form,
+size measured in metres of frontier); the cheapest cluster wins. Targets the planner
+could not reach and targets already reached are never picked again (within
+``blacklist_radius_m``). The natural stop: no eligible frontier left.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy import ndimage
+from scipy.sparse.csgraph import dijkstra
+
+from maslam.decision.explorer import Decision, register_explorer
+from maslam.planning.costmap import Costmap
+from maslam.planning.grid_search import _graph
+from maslam.slam.grid import OccupancyGrid
+from maslam.structure.boundary import frontier_mask
+
+_EIGHT = np.ones((3, 3), dtype=bool)
+
+
+def path_cost_field(cm: Costmap, start_xy: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Shortest 8-connected path cost (m) from ``start_xy`` to every cell (``inf``: none).
+
+    Starts from the nearest traversable cell when the start itself is not traversable
+    (after a near-collision the robot may sit inside the inflation zone).
+    """
+    g, node = _graph(cm)
+    ij = cm.grid.world_to_cell(start_xy[None, :2])[0]
+    h, w = cm.traversable.shape
+    out = np.full((h, w), np.inf)
+    if not cm.traversable.any():
+        return out
+    i, j = int(np.clip(ij[0], 0, w - 1)), int(np.clip(ij[1], 0, h - 1))
+    if node[j, i] < 0:
+        jj, ii = np.nonzero(cm.traversable)
+        k = int(np.argmin((ii - i) ** 2 + (jj - j) ** 2))
+        i, j = int(ii[k]), int(jj[k])
+    dist = dijkstra(g, directed=False, indices=int(node[j, i]))
+    out[cm.traversable] = dist
+    return out
+
+
+@register_explorer("frontier")
+class FrontierExplorer:
+    """Nearest-frontier exploration by path cost minus a size gain (explore_lite style)."""
+
+    name = "frontier"
+
+    def __init__(
+        self,
+        *,
+        robot_radius_m: float = 0.25,
+        margin_m: float = 0.05,
+        min_frontier_m: float = 0.75,
+        approach_m: float = 0.6,
+        potential_scale: float = 3.0,
+        gain_scale: float = 1.0,
+        blacklist_radius_m: float = 0.5,
+        min_target_distance_m: float = 0.3,
+        **_: Any,
+    ) -> None:
+        self.robot_radius_m = robot_radius_m
+        self.margin_m = margin_m
+        self.min_frontier_m = min_frontier_m
+        self.approach_m = approach_m
+        self.potential_scale = potential_scale
+        self.gain_scale = gain_scale
+        self.blacklist_radius_m = blacklist_radius_m
+        self.min_target_distance_m = min_target_distance_m
+        self._blacklist: list[NDArray[np.float64]] = []
+
+    def reset(self, seed: int | None = None) -> None:
+        self._blacklist.clear()
+
+    def report_unreachable(self, target: NDArray[np.float64]) -> None:
+        self._blacklist.append(np.asarray(target, dtype=np.float64)[:2].copy())
+
+    def report_reached(self, target: NDArray[np.float64]) -> None:
+        self._blacklist.append(np.asarray(target, dtype=np.float64)[:2].copy())
+
+    def decide(
+        self, grid: OccupancyGrid, pose: NDArray[np.float64], context: Any = None
+    ) -> Decision | None:
+        fm = frontier_mask(grid)
+        labels, n = ndimage.label(fm, structure=_EIGHT)
+        if n == 0:
+            return None
+        res = grid.resolution
+        sizes = ndimage.sum_labels(fm, labels, index=np.arange(1, n + 1)) * res
+        keep = np.zeros(n + 1, dtype=bool)
+        keep[1:] = sizes >= self.min_frontier_m
+        labels = np.where(keep[labels], labels, 0)
+        if not labels.any():
+            return None
+        cm = Costmap.from_grid(grid, robot_radius_m=self.robot_radius_m, margin_m=self.margin_m)
+        cost = path_cost_field(cm, np.asarray(pose, dtype=np.float64))
+        # Label every cell within approach_m of a cluster (nearest cluster wins).
+        dist_cells, (nj, ni) = ndimage.distance_transform_edt(labels == 0, return_indices=True)
+        near = labels[nj, ni]
+        near[dist_cells * res > self.approach_m] = 0
+        cand = (near > 0) & np.isfinite(cost)
+        if self._blacklist or (context is not None and hasattr(context, "is_excluded")):
+            jj, ii = np.nonzero(cand)
+            xy = grid.cell_to_world(np.column_stack([ii, jj]))
+            bad = self._blacklisted(xy)
+            if context is not None and hasattr(context, "is_excluded"):
+                bad |= np.asarray(context.is_excluded(xy), dtype=bool)
+            cand[jj[bad], ii[bad]] = False
+        ij_robot = grid.world_to_cell(np.asarray(pose)[None, :2])[0]
+        jj, ii = np.nonzero(cand)
+        if len(ii) == 0:
+            return None
+        too_close = np.hypot(ii - ij_robot[0], jj - ij_robot[1]) * res < self.min_target_distance_m
+        ii, jj = ii[~too_close], jj[~too_close]
+        if len(ii) == 0:
+            return None
+        lab = near[jj, ii]
+        c = cost[jj, ii]
+        # Per cluster: the cheapest candidate cell.
+        order = np.lexsort((c, lab))
+        lab_s = lab[order]
+        first = np.ones(len(order), dtype=bool)
+        first[1:] = lab_s[1:] != lab_s[:-1]
+        best = order[first]
+        score = self.potential_scale * c[best] - self.gain_scale * sizes[lab[best] - 1]
+        k = best[int(np.argmin(score))]
+        target = grid.cell_to_world([[ii[k], jj[k]]])[0]
+        # Where to look on arrival: the cluster's frontier cell nearest to the target.
+        fj, fi = np.nonzero(labels == lab[k])
+        f = int(np.argmin((fi - ii[k]) ** 2 + (fj - jj[k]) ** 2))
+        look_at = grid.cell_to_world([[fi[f], fj[f]]])[0]
+        return Decision(
+            target=target,
+            look_at=look_at,
+            info={
+                "frontiers": len(best),
+                "path_cost_m": float(c[k]),
+                "frontier_size_m": float(sizes[lab[k] - 1]),
+            },
+        )
+
+    def _blacklisted(self, xy: NDArray[np.float64]) -> NDArray[np.bool_]:
+        if not self._blacklist:
+            return np.zeros(len(xy), dtype=bool)
+        b = np.asarray(self._blacklist)
+        d2 = ((xy[:, None, :] - b[None, :, :]) ** 2).sum(axis=2)
+        return (d2 <= self.blacklist_radius_m**2).any(axis=1)

@@ -1,0 +1,531 @@
+"""The exploration loop: sim -> slam -> structure -> explorer -> planning -> sim.
+
+The SLAM estimate, never the ground truth, feeds mapping, the structured map, the
+explorer, the planner and the follower. Ground truth is used only for scoring
+(coverage against the world's explorable area, ATE). Time is robot (sim) time; the
+wall time spent deciding (structured map + explorer + global plan) is measured
+separately as the decision latency.
+
+Two modes share everything but the motion:
+
+- ``physics``: the pybullet robot, a 10 Hz lidar, the follower sending (v, w) at the
+  control rate; re-decides on arrival, on failure, and when the target stops being
+  worth it (no unknown space left near it).
+- ``fast``: the kinematic robot drives each planned path in one call, scanning every
+  0.25 m / 30 deg; the path planned in the SLAM frame is executed *relative to the
+  robot's true pose* (``T_world_true * T_slam_est^-1``), so localization error still
+  shows up as it would on a real robot.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from maslam.decision.explorer import Explorer
+from maslam.eval.coverage import CoverageLog, CoverageScorer
+from maslam.eval.errors import EvalError
+from maslam.planning import Follower, Limits, plan, smooth
+from maslam.sim.worlds import World
+from maslam.slam import pose2
+from maslam.slam.grid import OccupancyGrid
+from maslam.slam.pipeline import SlamPipeline
+from maslam.structure.state import StructureState
+
+log = logging.getLogger(__name__)
+
+FloatArray = NDArray[np.float64]
+
+
+@dataclass
+class RunRecord:
+    """Everything a run produced, for metrics, files and figures."""
+
+    world: str
+    method: str
+    seed: int
+    mode: str
+    explorable_area_m2: float
+    coverage: CoverageLog = field(default_factory=CoverageLog)
+    scan_times_ns: list[int] = field(default_factory=list)
+    gt_poses: list[FloatArray] = field(default_factory=list)
+    odom_poses: list[FloatArray] = field(default_factory=list)
+    targets: list[FloatArray] = field(default_factory=list)
+    unreachable: int = 0
+    decision_ms: list[float] = field(default_factory=list)
+    decisions: int = 0
+    collisions: int = 0
+    time_s: float = 0.0
+    length_m: float = 0.0
+    natural_stop: bool = False
+    partial: bool = False
+    wall_s: float = 0.0
+    stop_reason: str = ""
+    frames: list[NDArray[np.uint8]] = field(default_factory=list)
+
+
+class ExplorationRun:
+    """One exploration of ``world`` by ``explorer`` with SLAM in the loop.
+
+    ``robot`` is a :class:`maslam.sim.source.SensorSource` (physics or fast); ``slam`` a
+    :class:`SlamPipeline`. ``progress`` is called about once per robot-second with the
+    current record.
+    """
+
+    def __init__(
+        self,
+        world: World,
+        explorer: Explorer,
+        robot: Any,
+        slam: SlamPipeline,
+        *,
+        mode: str,
+        seed: int = 0,
+        max_time_s: float = 1800.0,
+        control_rate_hz: float = 10.0,
+        recheck_period_s: float = 1.0,
+        limits: Limits | None = None,
+        plan_time_budget_s: float = 0.05,
+        planner: str | None = None,
+        robot_radius_m: float = 0.25,
+        inflation_margin_m: float = 0.05,
+        max_plan_failures: int = 25,
+        frame_every_s: float | None = None,
+        stop_coverage: float | None = None,
+        progress: Callable[[RunRecord], None] | None = None,
+    ) -> None:
+        if mode not in ("physics", "fast"):
+            raise EvalError(f"mode must be physics or fast, got {mode!r}")
+        self.world = world
+        self.explorer = explorer
+        self.robot = robot
+        self.slam = slam
+        self.mode = mode
+        self.seed = seed
+        self.max_time_s = max_time_s
+        self.dt = 1.0 / control_rate_hz
+        self.recheck_period_s = recheck_period_s
+        self.limits = limits or Limits(v_max=0.45)
+        self.plan_budget = plan_time_budget_s
+        # OMPL's sampling cannot be re-seeded per query; fast mode (training, tests,
+        # determinism) uses the deterministic grid planner unless told otherwise.
+        self.planner = planner or ("grid" if mode == "fast" else "rrtconnect")
+        self.robot_radius_m = robot_radius_m
+        self.margin_m = inflation_margin_m
+        self.max_plan_failures = max_plan_failures
+        self.frame_every_s = frame_every_s
+        self.stop_coverage = stop_coverage
+        self.progress = progress
+        self.state = StructureState()
+        self.scorer = CoverageScorer(world.grid, world.explorable_mask, world.start)
+        self.record = RunRecord(
+            world=world.name,
+            method=getattr(explorer, "name", type(explorer).__name__),
+            seed=seed,
+            mode=mode,
+            explorable_area_m2=world.explorable_area_m2,
+        )
+        self._est_scan = np.zeros(3)  # SLAM pose at the last scan (SLAM frame)
+        self._odom_scan = np.zeros(3)  # odometry at the last scan
+        self._next_frame_s = 0.0
+        self._look_at: FloatArray | None = None
+
+    # ------------------------------------------------------------------ helpers
+    @property
+    def time_s(self) -> float:
+        return self.robot.time_ns * 1e-9
+
+    def _ingest(self, scans: list, odoms: list[FloatArray], gts: list[FloatArray]) -> None:
+        for scan, odom, gt in zip(scans, odoms, gts, strict=True):
+            self._est_scan = self.slam.process(scan, odom)
+            self._odom_scan = np.asarray(odom, dtype=np.float64).copy()
+            r = self.record
+            if r.gt_poses:
+                r.length_m += math.hypot(gt[0] - r.gt_poses[-1][0], gt[1] - r.gt_poses[-1][1])
+            r.scan_times_ns.append(int(scan.stamp_ns))
+            r.gt_poses.append(np.asarray(gt, dtype=np.float64).copy())
+            r.odom_poses.append(self._odom_scan)
+
+    def pose_estimate(self) -> FloatArray:
+        """SLAM pose at the last scan, carried forward by the odometry since then."""
+        delta = pose2.between(self._odom_scan, self.robot.odometry_pose())
+        return pose2.compose(self._est_scan, delta)
+
+    def _sample(self, grid: OccupancyGrid) -> float:
+        cov = self.scorer.coverage(grid)
+        self.record.coverage.add(self.time_s, self.record.length_m, cov)
+        if self.frame_every_s is not None and self.time_s >= self._next_frame_s:
+            self.record.frames.append(self._frame(grid))
+            self._next_frame_s = self.time_s + self.frame_every_s
+        if self.progress is not None:
+            self.progress(self.record)
+        return cov
+
+    def _frame(self, grid: OccupancyGrid) -> NDArray[np.uint8]:
+        img = grid.to_rgb().copy()
+        _, poses = self.slam.trajectory()
+        if len(poses):
+            ij = grid.world_to_cell(poses[:, :2])
+            ok = grid.in_bounds(ij)
+            img[grid.height - 1 - ij[ok, 1], ij[ok, 0]] = (220, 30, 30)
+        return img
+
+    def _decide_and_plan(self) -> tuple[FloatArray, FloatArray] | None:
+        """Ask the explorer for a target and plan to it; ``None`` means done."""
+        failures = 0
+        while failures < self.max_plan_failures:
+            grid = self.slam.grid()
+            pose = self.pose_estimate()
+            t0 = time.perf_counter()
+            decision = self.explorer.decide(grid, pose, self.state)
+            if decision is None:
+                self.record.decision_ms.append((time.perf_counter() - t0) * 1e3)
+                return None
+            res = plan(
+                grid,
+                pose,
+                decision.target,
+                planner=self.planner,
+                time_budget_s=self.plan_budget,
+                seed=self.seed + self.record.decisions,
+                robot_radius_m=self.robot_radius_m,
+                margin_m=self.margin_m,
+            )
+            self.record.decision_ms.append((time.perf_counter() - t0) * 1e3)
+            self.record.decisions += 1
+            if res.ok and res.path is not None and len(res.path) >= 2:
+                self.record.targets.append(np.asarray(decision.target, dtype=np.float64))
+                self._look_at = decision.look_at
+                return np.asarray(decision.target, dtype=np.float64), res.path
+            log.debug("target %s unreachable (%s)", decision.target, res.reason)
+            self.record.unreachable += 1
+            self.explorer.report_unreachable(decision.target)
+            self.state.exclude(decision.target)
+            failures += 1
+        self.record.stop_reason = "too many planning failures"
+        return None
+
+    def _done_by_coverage(self, cov: float) -> bool:
+        return self.stop_coverage is not None and cov >= self.stop_coverage
+
+    # --------------------------------------------------------------------- runs
+    def run(self) -> RunRecord:
+        """Explore until the natural stop, the time limit, or Ctrl-C (partial record)."""
+        t_wall = time.perf_counter()
+        try:
+            self._start()
+            if self.mode == "fast":
+                self._run_fast()
+            else:
+                self._run_physics()
+        except KeyboardInterrupt:
+            self.record.partial = True
+            self.record.stop_reason = "interrupted"
+            log.warning("interrupted at robot time %.1f s: writing partial outputs", self.time_s)
+        self.record.time_s = self.time_s
+        self.record.collisions = int(self.robot.collisions)
+        self.record.wall_s = time.perf_counter() - t_wall
+        if not self.record.stop_reason:
+            self.record.stop_reason = "natural stop" if self.record.natural_stop else "time limit"
+        return self.record
+
+    def _start(self) -> None:
+        # A first scan at rest: SLAM's frame is the robot's pose now.
+        self.robot.apply_command(0.0, 0.0)
+        scans: list = []
+        while not scans:
+            scans = self.robot.advance(self.dt)
+        odom = self.robot.odometry_pose()
+        gt = self.robot.ground_truth_pose()
+        self._ingest(scans[-1:], [odom], [gt])
+        self._sample(self.slam.grid())
+
+    def _run_fast(self) -> None:
+        while self.time_s < self.max_time_s:
+            nxt = self._decide_and_plan()
+            if nxt is None:
+                self.record.natural_stop = not self.record.stop_reason
+                return
+            _target, path = nxt
+            est = self.pose_estimate()
+            gt = self.robot.ground_truth_pose()
+            # Execute the SLAM-frame path relative to the true pose.
+            t_true_est = pose2.compose(gt, pose2.inverse(est))
+            world_path = pose2.transform_points(t_true_est, path)
+            res = self.robot.follow_path(world_path[1:], scan_at_start=False)
+            self._ingest(res.scans, list(res.odom_poses), list(res.poses))
+            if self._done_by_coverage(self._sample(self.slam.grid())):
+                return
+            self.explorer_reached(_target)
+
+    def face_look_at(self, w_max: float = 1.0, min_turn_rad: float = 0.35) -> None:
+        """On arrival, turn in place to face the decision's ``look_at`` point, scanning at
+        the lidar rate, so that a 180-degree lidar sees the frontier it came for."""
+        if self._look_at is None:
+            return
+        est = self.pose_estimate()
+        d = np.asarray(self._look_at) - est[:2]
+        turn = float(pose2.wrap_angle(math.atan2(d[1], d[0]) - est[2]))
+        self._look_at = None
+        if abs(turn) < min_turn_rad:
+            return
+        if self.mode == "fast":
+            res = self.robot.turn(turn)
+            self._ingest(res.scans, list(res.odom_poses), list(res.poses))
+            return
+        w = math.copysign(min(w_max, self.limits.w_max), turn)
+        remaining = abs(turn)
+        while remaining > 1e-3 and self.time_s < self.max_time_s:
+            step = min(self.dt, remaining / abs(w))
+            before = self.pose_estimate()[2]
+            self.robot.apply_command(0.0, w)
+            scans = self.robot.advance(step)
+            if scans:
+                self._ingest(
+                    scans[-1:], [self.robot.odometry_pose()], [self.robot.ground_truth_pose()]
+                )
+            remaining -= abs(float(pose2.wrap_angle(self.pose_estimate()[2] - before)))
+            if abs(float(pose2.wrap_angle(self.pose_estimate()[2] - before))) < 1e-4:
+                break  # blocked: not turning
+        self.robot.apply_command(0.0, 0.0)
+
+    def explorer_reached(self, target: FloatArray) -> None:
+        self.face_look_at()
+        reached = getattr(self.explorer, "report_reached", None)
+        if reached is not None:
+            reached(target)
+
+    def _target_still_useful(self, grid: OccupancyGrid, target: FloatArray) -> bool:
+        """True while unknown cells remain within ~1 m of the target."""
+        r = max(1, round(1.0 / grid.resolution))
+        ij = grid.world_to_cell(target[None, :])[0]
+        i0, i1 = max(ij[0] - r, 0), min(ij[0] + r + 1, grid.width)
+        j0, j1 = max(ij[1] - r, 0), min(ij[1] + r + 1, grid.height)
+        if i0 >= i1 or j0 >= j1:
+            return True  # outside the current map: surely unknown
+        return bool((grid.data[j0:j1, i0:i1] < 0).any())
+
+    def _run_physics(self) -> None:
+        follower: Follower | None = None
+        target: FloatArray | None = None
+        next_check = 0.0
+        replans = 0
+        while self.time_s < self.max_time_s:
+            if follower is None:
+                nxt = self._decide_and_plan()
+                if nxt is None:
+                    self.record.natural_stop = not self.record.stop_reason
+                    return
+                target, path = nxt
+                follower = Follower(
+                    smooth(path, self.limits),
+                    v_max=self.limits.v_max,
+                    w_max=self.limits.w_max,
+                    control_rate_hz=1.0 / self.dt,
+                )
+            cmd = follower.step(self.pose_estimate(), self.time_s, None)
+            self.robot.apply_command(cmd.v, cmd.w)
+            scans = self.robot.advance(self.dt)
+            if scans:
+                odom = self.robot.odometry_pose()
+                gt = self.robot.ground_truth_pose()
+                self._ingest(scans[-1:], [odom], [gt])
+            if cmd.status in ("arrived", "failed", "timeout"):
+                if cmd.status == "arrived":
+                    self.explorer_reached(target)
+                else:
+                    self.explorer.report_unreachable(target)
+                    self.state.exclude(target)
+                follower = None
+                replans = 0
+                continue
+            if cmd.status == "blocked_replan":
+                replans += 1
+                follower = None
+                if replans > 3:
+                    self.explorer.report_unreachable(target)
+                    self.state.exclude(target)
+                    replans = 0
+                continue
+            if self.time_s >= next_check:
+                next_check = self.time_s + self.recheck_period_s
+                grid = self.slam.grid()
+                cov = self._sample(grid)
+                if self._done_by_coverage(cov):
+                    return
+                if target is not None and not self._target_still_useful(grid, target):
+                    self.robot.apply_command(0.0, 0.0)
+                    self.explorer_reached(target)
+                    follower = None
+
+
+def summarise(
+    record: RunRecord,
+    slam: SlamPipeline,
+    map_to_world: FloatArray,
+    thresholds: tuple[float, float] = (0.75, 0.93),
+) -> dict[str, Any]:
+    """The ``metrics.json`` object (keys as the paper's measurements)."""
+    from maslam.eval.trajectory_metrics import ate
+
+    t75, l75 = record.coverage.first_reaching(thresholds[0])
+    t93, l93 = record.coverage.first_reaching(thresholds[1])
+    times, est = slam.trajectory()
+    gt_t = np.asarray(record.scan_times_ns, dtype=np.int64)
+    gt = np.asarray(record.gt_poses).reshape(-1, 3)
+    odom = np.asarray(record.odom_poses).reshape(-1, 3)
+    ate_slam = ate_odom = float("nan")
+    if len(times) >= 2 and len(gt_t) >= 2:
+        ate_slam = ate(times, pose2.compose(map_to_world, est), gt_t, gt)["rmse_m"]
+        ate_odom = ate(gt_t, odom, gt_t, gt)["rmse_m"]
+    lat = np.asarray(record.decision_ms) if record.decision_ms else np.zeros(1)
+    cov = record.coverage.coverage
+    return {
+        "world": record.world,
+        "method": record.method,
+        "seed": record.seed,
+        "mode": record.mode,
+        "explorable_area_m2": round(record.explorable_area_m2, 3),
+        "time_to_75_s": t75,
+        "length_to_75_m": l75,
+        "time_to_93_s": t93,
+        "length_to_93_m": l93,
+        "stop_completeness": cov[-1] if cov else 0.0,
+        "stop_time_s": record.time_s,
+        "stop_length_m": record.length_m,
+        "failure": t93 is None,
+        "collisions": record.collisions,
+        "decisions": record.decisions,
+        "unreachable_targets": record.unreachable,
+        "decision_latency_ms_mean": float(lat.mean()),
+        "decision_latency_ms_p95": float(np.percentile(lat, 95)),
+        "ate_rmse_m": ate_slam,
+        "odometry_ate_rmse_m": ate_odom,
+        "natural_stop": record.natural_stop,
+        "stop_reason": record.stop_reason,
+        "partial": record.partial,
+        "wall_s": record.wall_s,
+        "robot_time_per_wall_s": record.time_s / record.wall_s if record.wall_s > 0 else None,
+    }
+
+
+def write_outputs(
+    out: Any, record: RunRecord, slam: SlamPipeline, world: World, metrics: dict[str, Any]
+) -> list[Any]:
+    """Write metrics.json, map.{pgm,yaml,png}, both TUM trajectories, coverage.png (and
+    run.gif when frames were recorded) into the folder ``out``. Every file is complete on
+    its own (written atomically), so a partial run still leaves valid files."""
+    from pathlib import Path
+
+    from maslam.slam.writers import write_map, write_summary, write_tum
+
+    out = Path(out)
+    files: list[Path] = []
+    grid = slam.grid()
+    files += write_map(out, grid)
+    times, est = slam.trajectory()
+    files.append(write_tum(out / "trajectory_estimated.tum", times, est))
+    gt_t = np.asarray(record.scan_times_ns, dtype=np.int64)
+    gt = np.asarray(record.gt_poses).reshape(-1, 3)
+    # Ground truth expressed in the SLAM frame, so both files share one frame.
+    gt_slam = pose2.compose(pose2.inverse(world.start), gt) if len(gt) else gt
+    files.append(write_tum(out / "trajectory_ground_truth.tum", gt_t, gt_slam))
+    files.append(_plot_map(out / "map.png", grid, est, gt_slam, record))
+    files.append(_plot_coverage(out / "coverage.png", record))
+    cov = record.coverage.as_arrays()
+    csv = out / "coverage.csv"
+    np.savetxt(
+        csv,
+        np.column_stack([cov["time_s"], cov["length_m"], cov["coverage"]]),
+        delimiter=",",
+        header="time_s,length_m,coverage",
+        comments="",
+        fmt="%.6f",
+    )
+    files.append(csv)
+    if record.frames:
+        files.append(_write_gif(out / "run.gif", record.frames))
+    files.append(write_summary(out / "metrics.json", metrics))
+    return files
+
+
+def _plot_map(path: Any, grid: OccupancyGrid, est: FloatArray, gt: FloatArray, rec: RunRecord):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    ext = [
+        grid.origin[0],
+        grid.origin[0] + grid.width * grid.resolution,
+        grid.origin[1],
+        grid.origin[1] + grid.height * grid.resolution,
+    ]
+    fig, ax = plt.subplots(figsize=(10, 10 * grid.height / max(grid.width, 1) + 0.8))
+    ax.imshow(grid.to_rgb(), extent=ext, interpolation="nearest")
+    if len(gt):
+        ax.plot(gt[:, 0], gt[:, 1], "-", color="tab:green", lw=1.2, label="ground truth")
+    if len(est):
+        ax.plot(est[:, 0], est[:, 1], "-", color="tab:red", lw=1.0, label="SLAM estimate")
+    if rec.targets:
+        t = np.asarray(rec.targets)
+        ax.plot(t[:, 0], t[:, 1], "x", color="tab:blue", ms=5, label="targets")
+    ax.set_xlabel("x [m] (SLAM frame)")
+    ax.set_ylabel("y [m]")
+    cov = rec.coverage.coverage[-1] if rec.coverage.coverage else 0.0
+    ax.set_title(
+        f"{rec.world} / {rec.method} / seed {rec.seed}: {100 * cov:.1f} % at "
+        f"{rec.time_s:.0f} s, {rec.length_m:.0f} m{' (partial)' if rec.partial else ''}"
+    )
+    ax.legend(loc="best", fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def _plot_coverage(path: Any, rec: RunRecord, thresholds: tuple[float, float] = (0.75, 0.93)):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    a = rec.coverage.as_arrays()
+    fig, axes = plt.subplots(1, 2, figsize=(10, 3.6), sharey=True)
+    for ax, key, label in (
+        (axes[0], "time_s", "robot time [s]"),
+        (axes[1], "length_m", "path length [m]"),
+    ):
+        ax.plot(a[key], 100 * a["coverage"], color="tab:blue")
+        for th, style in zip(thresholds, ("--", ":"), strict=True):
+            ax.axhline(100 * th, color="grey", ls=style, lw=1, label=f"{100 * th:.0f} %")
+        ax.set_xlabel(label)
+        ax.grid(alpha=0.3)
+    axes[0].set_ylabel("coverage of explorable area [%]")
+    axes[0].legend(loc="lower right", fontsize=8)
+    fig.suptitle(f"{rec.world} / {rec.method} / seed {rec.seed}")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def _write_gif(path: Any, frames: list[NDArray[np.uint8]]):
+    from PIL import Image
+
+    h = max(f.shape[0] for f in frames)
+    w = max(f.shape[1] for f in frames)
+    imgs = []
+    for f in frames:
+        canvas = np.full((h, w, 3), 205, dtype=np.uint8)
+        canvas[h - f.shape[0] :, : f.shape[1]] = f
+        imgs.append(Image.fromarray(canvas))
+    imgs[0].save(path, save_all=True, append_images=imgs[1:], duration=120, loop=0)
+    return path

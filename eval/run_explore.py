@@ -1,0 +1,109 @@
+"""Wiring of one ``maslam explore`` run from the root config (world, robot, SLAM,
+explorer, loop, outputs)."""
+
+from __future__ import annotations
+
+import logging
+import sys
+from pathlib import Path
+from typing import Any
+
+from maslam.eval.config import MaslamConfig
+from maslam.eval.errors import EvalError
+
+log = logging.getLogger(__name__)
+
+
+class _Progress:
+    """A live one-line progress display on a terminal, a log line a minute otherwise."""
+
+    def __init__(self) -> None:
+        self.tty = sys.stderr.isatty()
+        self._last_log = -1e9
+
+    def __call__(self, rec: Any) -> None:
+        cov = rec.coverage.coverage[-1] if rec.coverage.coverage else 0.0
+        t = rec.coverage.times_s[-1] if rec.coverage.times_s else 0.0
+        line = (
+            f"coverage {100 * cov:5.1f} % | robot time {t:7.1f} s | "
+            f"path {rec.length_m:6.1f} m | decisions {rec.decisions}"
+        )
+        if self.tty:
+            sys.stderr.write("\r" + line)
+            sys.stderr.flush()
+        elif t - self._last_log >= 60.0:
+            self._last_log = t
+            log.info(line)
+
+    def close(self) -> None:
+        if self.tty:
+            sys.stderr.write("\n")
+
+
+def run_explore_command(
+    cfg: MaslamConfig,
+    *,
+    world: str,
+    method: str,
+    seed: int,
+    out: Path,
+    mode: str,
+    max_time_s: float | None,
+    resolution: float | None = None,
+    gif: bool = False,
+) -> dict[str, Any]:
+    from maslam.decision.explorer import make_explorer
+    from maslam.eval.explore import ExplorationRun, summarise, write_outputs
+    from maslam.eval.rundir import prepare_run_dir
+    from maslam.planning import Limits
+    from maslam.sim.robot import make_robot
+    from maslam.sim.worlds import load_world
+    from maslam.slam.pipeline import SlamPipeline
+
+    if mode not in ("physics", "fast"):
+        raise EvalError(f"unknown mode {mode!r}; valid modes: physics, fast")
+    explorer = make_explorer(
+        method,
+        robot_radius_m=cfg.planning.robot_radius_m,
+        margin_m=cfg.planning.inflation_margin_m,
+    )
+    w = load_world(world, resolution=resolution)
+    out = prepare_run_dir(out, cfg)
+    explorer.reset(seed)
+    robot = make_robot(w, mode, seed=seed)
+    slam = SlamPipeline(
+        map_resolution_m=cfg.slam.map_resolution_m,
+        keyframe_distance_m=cfg.slam.keyframe_distance_m,
+        keyframe_angle_rad=cfg.slam.keyframe_angle_rad,
+        max_range_m=cfg.slam.max_range_m,
+        loop_closure=cfg.slam.loop_closure,
+        robust_kernel=cfg.slam.robust_kernel,
+    )
+    p = cfg.planning
+    progress = _Progress()
+    run = ExplorationRun(
+        w,
+        explorer,
+        robot,
+        slam,
+        mode=mode,
+        seed=seed,
+        max_time_s=max_time_s or cfg.eval.max_time_s,
+        control_rate_hz=p.control_rate_hz,
+        limits=Limits(v_max=p.v_max, a_max=p.a_max, j_max=p.j_max, w_max=p.w_max),
+        plan_time_budget_s=p.time_budget_s,
+        robot_radius_m=p.robot_radius_m,
+        inflation_margin_m=p.inflation_margin_m,
+        frame_every_s=10.0 if gif else None,
+        progress=progress,
+    )
+    try:
+        record = run.run()
+    finally:
+        progress.close()
+        close = getattr(robot, "close", None)
+        if close is not None:
+            close()
+    metrics = summarise(record, slam, w.start, tuple(cfg.eval.coverage_thresholds))
+    write_outputs(out, record, slam, w, metrics)
+    return metrics

@@ -1,0 +1,139 @@
+"""End to end: a small generated office explored in fast mode with SLAM in the loop."""
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from maslam.decision.errors import DecisionError
+from maslam.decision.explorer import explorer_names, make_explorer
+from maslam.sim.generator import generate_office
+from maslam.sim.worlds import save_world
+
+
+@pytest.fixture(scope="module")
+def small_world(tmp_path_factory):
+    path = tmp_path_factory.mktemp("world") / "small.yaml"
+    save_world(generate_office(3, target_area_m2=60, flavour="rooms"), path)
+    return path
+
+
+def explore(world, out, *extra):
+    cmd = [
+        sys.executable,
+        "-m",
+        "maslam.eval.cli",
+        "explore",
+        "--world",
+        str(world),
+        "--mode",
+        "fast",
+        "--out",
+        str(out),
+        "--max-time",
+        "600",
+        *extra,
+    ]
+    return subprocess.run(cmd, capture_output=True, text=True, timeout=300)
+
+
+@pytest.fixture(scope="module")
+def run_a(small_world, tmp_path_factory):
+    out = tmp_path_factory.mktemp("run_a")
+    r = explore(small_world, out)
+    assert r.returncode == 0, r.stderr[-2000:]
+    return out
+
+
+def test_metrics_consistent(run_a):
+    m = json.loads((run_a / "metrics.json").read_text())
+    assert m["method"] == "frontier" and m["mode"] == "fast"
+    assert m["explorable_area_m2"] > 40
+    assert not m["failure"] and m["time_to_93_s"] is not None
+    assert 0 < m["time_to_75_s"] <= m["time_to_93_s"] <= m["stop_time_s"]
+    assert 0 < m["length_to_75_m"] <= m["length_to_93_m"] <= m["stop_length_m"]
+    assert m["stop_completeness"] >= 0.93
+    assert m["decisions"] > 0 and m["decision_latency_ms_mean"] > 0
+    # SLAM in the loop beats dead reckoning.
+    assert m["ate_rmse_m"] < m["odometry_ate_rmse_m"]
+
+
+def test_files_written_and_readable(run_a):
+    from maslam.eval.trajectory_metrics import load_trajectory
+    from maslam.slam.grid import OccupancyGrid
+
+    for f in (
+        "map.png",
+        "map.pgm",
+        "map.yaml",
+        "coverage.png",
+        "config.yaml",
+        "trajectory_estimated.tum",
+        "trajectory_ground_truth.tum",
+    ):
+        assert (run_a / f).is_file(), f
+    grid = OccupancyGrid.load(run_a / "map.yaml")
+    assert grid.free_mask().sum() > 1000
+    t_est, p_est = load_trajectory(run_a / "trajectory_estimated.tum")
+    t_gt, p_gt = load_trajectory(run_a / "trajectory_ground_truth.tum")
+    assert len(t_est) == len(t_gt) > 10
+    assert np.all(np.diff(t_est) > 0)
+    # Both in the SLAM frame: they start together at the origin.
+    assert np.allclose(p_gt[0], 0.0, atol=1e-9) and np.allclose(p_est[0], 0.0, atol=1e-9)
+
+
+def test_coverage_nearly_monotone(run_a):
+    # Coverage can dip slightly when a loop closure re-rasterises the map; never by much.
+    c = np.loadtxt(run_a / "coverage.csv", delimiter=",", skiprows=1)
+    assert len(c) > 3
+    assert np.all(np.diff(c[:, 0]) >= 0) and np.all(np.diff(c[:, 1]) >= 0)
+    assert np.all(np.diff(c[:, 2]) > -0.02)
+    assert c[-1, 2] > c[0, 2]
+    m = json.loads((run_a / "metrics.json").read_text())
+    assert m["stop_completeness"] == pytest.approx(c[-1, 2])
+
+
+def test_same_seed_same_metrics(run_a, small_world, tmp_path):
+    r = explore(small_world, tmp_path)
+    assert r.returncode == 0, r.stderr[-2000:]
+    a = json.loads((run_a / "metrics.json").read_text())
+    b = json.loads((tmp_path / "metrics.json").read_text())
+    for k in (
+        "wall_s",
+        "robot_time_per_wall_s",
+        "decision_latency_ms_mean",
+        "decision_latency_ms_p95",
+    ):
+        a.pop(k), b.pop(k)
+    assert a == b
+
+
+def test_registry_lists_methods():
+    assert "frontier" in explorer_names()
+    with pytest.raises(DecisionError, match=r"valid methods: .*frontier"):
+        make_explorer("nope")
+
+
+@pytest.mark.parametrize(
+    "args,needle",
+    [
+        (["--world", "env9"], "env1"),
+        (["--method", "nope"], "frontier"),
+        (["--mode", "warp"], "physics, fast"),
+    ],
+)
+def test_bad_input_is_one_line(args, needle, tmp_path):
+    cmd = [sys.executable, "-m", "maslam.eval.cli", "explore", "--out", str(tmp_path / "o"), *args]
+    r = subprocess.run(cmd, capture_output=True, text=True, timeout=120)
+    assert r.returncode != 0 and "Traceback" not in r.stderr
+    err = [ln for ln in r.stderr.splitlines() if ln.startswith("maslam: error")]
+    assert len(err) == 1 and needle in err[0]
+
+
+def test_output_folder_is_a_file(tmp_path, small_world):
+    f = tmp_path / "file"
+    f.write_text("x")
+    r = explore(small_world, f)
+    assert r.returncode != 0 and "is an existing file" in r.stderr
