@@ -154,6 +154,21 @@ def test_fast_follow_path_scans_every_step(big_box):
     np.testing.assert_allclose(yaws, np.radians([0, 30, 60, 90]), atol=1e-9)
 
 
+def test_fast_turn_in_place_scans_every_step(big_box):
+    robot = FastRobot(big_box, **NOISE_OFF)
+    start = robot.ground_truth_pose()
+    res = robot.turn(-math.radians(100), scan_every_rad=math.radians(30))
+    assert res.completed and res.length_m == 0.0
+    # 100 deg in 4 equal steps of 25 deg: a scan after 2 steps (50 deg), 4 steps, none else
+    assert len(res.scans) == len(res.poses) == 2
+    np.testing.assert_allclose(res.poses[:, :2], [start[:2], start[:2]], atol=1e-12)
+    np.testing.assert_allclose(
+        pose2.wrap_angle(res.poses[:, 2] - start[2]), np.radians([-50, -100]), atol=1e-9
+    )
+    assert res.time_s == pytest.approx(math.radians(100) / robot.max_yaw_rate_rps, rel=1e-6)
+    assert res.scans[-1].stamp_ns == robot.time_ns
+
+
 def test_fast_follow_path_stops_at_walls(big_box):
     robot = FastRobot(big_box, **NOISE_OFF)
     res = robot.follow_path([[6.0, 6.0], [14.0, 6.0]])
