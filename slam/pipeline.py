@@ -26,7 +26,7 @@ from maslam.slam import pose2
 from maslam.slam.backend import PoseGraph
 from maslam.slam.grid import OccupancyGrid
 from maslam.slam.mapping import KeyframeMapper
-from maslam.slam.registration import PointMap, icp_2d, voxel_downsample
+from maslam.slam.registration import PointMap, RegistrationResult, icp_2d, voxel_downsample
 from maslam.slam.scan import LaserScan
 
 log = logging.getLogger(__name__)
@@ -44,6 +44,26 @@ class _Keyframe:
 
 def _info_from_sigmas(sx: float, sy: float, syaw: float) -> FloatArray:
     return np.diag([1.0 / sx**2, 1.0 / sy**2, 1.0 / syaw**2])
+
+
+def _shaped_information(
+    info: FloatArray, floor_sigmas: tuple[float, float, float], min_ratio: float = 1e-4
+) -> FloatArray:
+    """ICP information rescaled so its best-constrained direction has the floor's std dev.
+
+    A raw ICP Hessian is overconfident by orders of magnitude (it ignores correlated
+    and systematic errors); keeping its *shape* but capping its strength at the floor
+    leaves weakly constrained directions (along a corridor) weak, where an additive
+    covariance floor would make every direction equally strong.
+    """
+    d = np.diag(1.0 / np.asarray(floor_sigmas, dtype=np.float64))
+    dinv = np.linalg.inv(d)
+    m = dinv @ (0.5 * (info + info.T)) @ dinv
+    w, v = np.linalg.eigh(m)
+    if not np.all(np.isfinite(w)) or w[-1] <= 0:
+        return d @ d * min_ratio
+    w = np.clip(w / w[-1], min_ratio, 1.0)
+    return d @ (v * w) @ v.T @ d
 
 
 def _add_cov_floor(info: FloatArray, floor_sigmas: tuple[float, float, float]) -> FloatArray:
@@ -75,6 +95,8 @@ class SlamPipeline:
       loop_max_candidates: ICP checks per keyframe; loop_cooldown_keyframes: no new
         search until this many keyframes after an accepted closure;
       loop_min_inlier_ratio / loop_max_rmse_m: ICP verification thresholds;
+      loop_min_constraint_ratio: reject a closure whose translational information is
+        this degenerate (smallest / largest eigenvalue; corridors slide);
       robust_kernel / robust_k: kernel of loop-closure factors;
       max_speed_mps: an ICP result implying a faster motion than this is rejected;
       max_gap_s: a longer pause between scans resets the motion model.
@@ -103,9 +125,13 @@ class SlamPipeline:
         loop_min_travel_m: float = 8.0,
         loop_max_candidates: int = 2,
         loop_cooldown_keyframes: int = 2,
-        loop_submap_half: int = 3,
+        loop_submap_half: int = 15,
         loop_min_inlier_ratio: float = 0.6,
         loop_max_rmse_m: float = 0.05,
+        loop_min_constraint_ratio: float = 0.1,
+        loop_unique_above_m: float = 0.0,
+        shaped_information: bool = True,
+        loop_unique_offsets_m: tuple[float, ...] = (0.6,),
         robust_kernel: str = "cauchy",
         robust_k: float = 1.0,
         max_speed_mps: float = 3.0,
@@ -128,6 +154,10 @@ class SlamPipeline:
         self.loop_half = loop_submap_half
         self.loop_min_inlier = loop_min_inlier_ratio
         self.loop_max_rmse = loop_max_rmse_m
+        self.loop_min_ratio = loop_min_constraint_ratio
+        self.loop_unique_above = loop_unique_above_m
+        self._floor = _shaped_information if shaped_information else _add_cov_floor
+        self.loop_unique_offsets = tuple(loop_unique_offsets_m)
         self.max_speed = max_speed_mps
         self.max_gap_ns = int(max_gap_s * 1e9)
         self.graph = PoseGraph(robust_kernel=robust_kernel, robust_k=robust_k)
@@ -151,6 +181,7 @@ class SlamPipeline:
             "loop_closures_accepted": 0,
             "loop_closures_rejected": 0,
             "loop_candidates_tested": 0,
+            "loop_closures_ambiguous": 0,
             "registration_failures": 0,
             "skipped_scans_few_points": 0,
             "skipped_scans_bad_timestamp": 0,
@@ -250,7 +281,7 @@ class SlamPipeline:
         if np.hypot(rel[0], rel[1]) >= self.kf_dist or abs(rel[2]) >= self.kf_angle or gap:
             prev = len(self._kfs) - 1
             if res is not None:
-                info = _add_cov_floor(res.information + prior, self.match_floor)
+                info = self._floor(res.information, self.match_floor) + prior
             else:
                 info = prior if np.any(prior) else _info_from_sigmas(1.0, 1.0, 0.5)
             key = self._new_keyframe(scan, pts, valid, pose)
@@ -333,20 +364,57 @@ class SlamPipeline:
                 max_iterations=50,
             )
             corr = pose2.between(guess, res.pose)
+            ev = np.linalg.eigvalsh(0.5 * (res.information[:2, :2] + res.information[:2, :2].T))
             ok = (
                 res.inlier_ratio >= self.loop_min_inlier
                 and res.rmse <= self.loop_max_rmse
                 and np.hypot(corr[0], corr[1]) <= radius
+                and ev[0] >= self.loop_min_ratio * max(ev[1], 1e-12)
             )
+            if ok and np.hypot(corr[0], corr[1]) >= self.loop_unique_above:
+                ok = self._unique(src, target, res, radius)
             if not ok:
                 self.stats["loop_closures_rejected"] += 1
                 continue
-            info = _add_cov_floor(res.information, self.loop_floor)
+            info = self._floor(res.information, self.loop_floor)
             self.graph.add_between(int(j), key, res.pose, info, robust=True)
             self.loop_edges.append((int(j), key))
             self.stats["loop_closures_accepted"] += 1
             self._travel_at_last_loop = self._travel
             self._last_loop_key = key
+
+    def _unique(
+        self, src: FloatArray, target: PointMap, res: RegistrationResult, radius: float
+    ) -> bool:
+        """False when ICP started beside the result settles on another well-fitting pose.
+
+        Repetitive or half-constrained places (a corridor with one weak corner) give
+        several good fits; ICP is restarted ``loop_unique_offsets_m`` away along the
+        weakest translational direction of the result's information (both ways), and
+        the closure is kept only if no restart finds a different good fit.
+        """
+        _w, v = np.linalg.eigh(0.5 * (res.information[:2, :2] + res.information[:2, :2].T))
+        weak = v[:, 0]
+        for d in self.loop_unique_offsets:
+            for sgn in (1.0, -1.0):
+                off = np.array([sgn * d * weak[0], sgn * d * weak[1], 0.0])
+                start = pose2.compose(res.pose, off)
+                r = icp_2d(
+                    src,
+                    target,
+                    start,
+                    max_correspondence_m=min(1.0, radius),
+                    min_correspondence_m=0.15,
+                    max_iterations=30,
+                )
+                if (
+                    r.inlier_ratio >= 0.9 * self.loop_min_inlier
+                    and r.rmse <= self.loop_max_rmse
+                    and np.hypot(*pose2.between(res.pose, r.pose)[:2]) > 0.15
+                ):
+                    self.stats["loop_closures_ambiguous"] += 1
+                    return False
+        return True
 
     # ------------------------------------------------------------------ outputs
     def grid(self) -> OccupancyGrid:

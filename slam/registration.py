@@ -65,7 +65,7 @@ class PointMap:
     point-to-line term and are matched point-to-point instead.
     """
 
-    def __init__(self, points: FloatArray, *, normal_k: int = 6) -> None:
+    def __init__(self, points: FloatArray, *, normal_k: int = 8, linear_ratio: float = 0.3) -> None:
         pts = np.asarray(points, dtype=np.float64).reshape(-1, 2)
         self.points = pts
         self.tree = cKDTree(pts) if len(pts) else None
@@ -93,7 +93,7 @@ class PointMap:
             nrm = np.hypot(nx, ny)
             self.normals = np.column_stack([nx / nrm, ny / nrm])
             # line-like: small spread across the line relative to along it
-            self.linear = lmin < 0.05 * np.maximum(lmax, 1e-12)
+            self.linear = lmin < linear_ratio * np.maximum(lmax, 1e-12)
 
     def __len__(self) -> int:
         return len(self.points)
