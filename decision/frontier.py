@@ -2,8 +2,9 @@
 
 Each decision: full-resolution frontier cells (free cells next to unknown space), their
 8-connected clusters, and for each cluster the traversable cell within ``approach_m``
-of it that is cheapest to reach from the robot along the inflated grid (one Dijkstra
-sweep from the robot gives every path cost). A cluster's cost is
+of it (measured through non-occupied cells, never through a wall) that is cheapest to
+reach from the robot along the inflated grid (one Dijkstra sweep from the robot gives
+every path cost). A cluster's cost is
 ``potential_scale * path_cost_m - gain_scale * cluster_size_m`` (explore_lite's form,
 size measured in metres of frontier); the cheapest cluster wins. Targets the planner
 could not reach and targets already reached are never picked again (within
@@ -26,6 +27,7 @@ from maslam.slam.grid import OccupancyGrid
 from maslam.structure.boundary import frontier_mask
 
 _EIGHT = np.ones((3, 3), dtype=bool)
+_FOUR = ndimage.generate_binary_structure(2, 1)
 
 
 def path_cost_field(cm: Costmap, start_xy: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -60,7 +62,7 @@ class FrontierExplorer:
         self,
         *,
         robot_radius_m: float = 0.25,
-        margin_m: float = 0.05,
+        margin_m: float = 0.0,
         min_frontier_m: float = 0.75,
         approach_m: float = 0.6,
         potential_scale: float = 3.0,
@@ -104,10 +106,15 @@ class FrontierExplorer:
             return None
         cm = Costmap.from_grid(grid, robot_radius_m=self.robot_radius_m, margin_m=self.margin_m)
         cost = path_cost_field(cm, np.asarray(pose, dtype=np.float64))
-        # Label every cell within approach_m of a cluster (nearest cluster wins).
-        dist_cells, (nj, ni) = ndimage.distance_transform_edt(labels == 0, return_indices=True)
-        near = labels[nj, ni]
-        near[dist_cells * res > self.approach_m] = 0
+        # Label every cell within approach_m of a cluster, *through non-occupied cells*
+        # (4-connected growth), so a frontier behind a wall is never approached from the
+        # wall's other side; the nearest cluster wins.
+        steps = max(1, round(self.approach_m / res))
+        reach = ndimage.binary_dilation(
+            labels > 0, structure=_FOUR, iterations=steps, mask=~grid.occupied_mask()
+        )
+        _, (nj, ni) = ndimage.distance_transform_edt(labels == 0, return_indices=True)
+        near = np.where(reach, labels[nj, ni], 0)
         cand = (near > 0) & np.isfinite(cost)
         if self._blacklist or (context is not None and hasattr(context, "is_excluded")):
             jj, ii = np.nonzero(cand)

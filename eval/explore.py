@@ -188,16 +188,21 @@ class ExplorationRun:
             if decision is None:
                 self.record.decision_ms.append((time.perf_counter() - t0) * 1e3)
                 return None
-            res = plan(
-                grid,
-                pose,
-                decision.target,
-                planner=self.planner,
-                time_budget_s=self.plan_budget,
-                seed=self.seed + self.record.decisions,
-                robot_radius_m=self.robot_radius_m,
-                margin_m=self.margin_m,
-            )
+            # With the comfort margin first; through tight spots (a door narrowed by map
+            # noise) with the bare footprint radius.
+            for margin in dict.fromkeys((self.margin_m, 0.0)):
+                res = plan(
+                    grid,
+                    pose,
+                    decision.target,
+                    planner=self.planner,
+                    time_budget_s=self.plan_budget,
+                    seed=self.seed + self.record.decisions,
+                    robot_radius_m=self.robot_radius_m,
+                    margin_m=margin,
+                )
+                if res.ok:
+                    break
             self.record.decision_ms.append((time.perf_counter() - t0) * 1e3)
             self.record.decisions += 1
             if res.ok and res.path is not None and len(res.path) >= 2:

@@ -62,11 +62,8 @@ def run_explore_command(
 
     if mode not in ("physics", "fast"):
         raise EvalError(f"unknown mode {mode!r}; valid modes: physics, fast")
-    explorer = make_explorer(
-        method,
-        robot_radius_m=cfg.planning.robot_radius_m,
-        margin_m=cfg.planning.inflation_margin_m,
-    )
+    # Explorers judge reachability with the bare footprint; the planner adds the margin.
+    explorer = make_explorer(method, robot_radius_m=cfg.planning.robot_radius_m)
     w = load_world(world, resolution=resolution)
     out = prepare_run_dir(out, cfg)
     explorer.reset(seed)
