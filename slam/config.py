@@ -20,3 +20,14 @@ class SlamConfig(StrictModel):
     max_range_m: float = Field(8.0, gt=0, description="beams beyond this are not mapped")
     loop_closure: bool = Field(True, description="search for and add loop closures")
     robust_kernel: str = Field("cauchy", description="loop-closure kernel: cauchy or huber")
+    match_range_m: float = Field(30.0, gt=0, description="beams beyond this are not matched (m)")
+    local_map_keyframes: int = Field(
+        10, ge=1, description="recent keyframes that form the scan-matching target"
+    )
+    loop_submap_half: int = Field(
+        15, ge=0, description="keyframes each side of a loop candidate in its target submap"
+    )
+    loop_min_inlier_ratio: float = Field(
+        0.6, gt=0, le=1, description="loop closure: share of scan points within 0.1 m"
+    )
+    loop_max_rmse_m: float = Field(0.05, gt=0, description="loop closure: max ICP RMSE (m)")

@@ -61,6 +61,11 @@ def pipeline_from_config(cfg: Any | None = None, **overrides: Any) -> SlamPipeli
         "max_range_m": c.max_range_m,
         "loop_closure": c.loop_closure,
         "robust_kernel": c.robust_kernel,
+        "match_range_m": c.match_range_m,
+        "local_map_keyframes": c.local_map_keyframes,
+        "loop_submap_half": c.loop_submap_half,
+        "loop_min_inlier_ratio": c.loop_min_inlier_ratio,
+        "loop_max_rmse_m": c.loop_max_rmse_m,
     }
     kw.update(overrides)
     return SlamPipeline(**kw)

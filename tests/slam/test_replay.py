@@ -196,3 +196,11 @@ def test_ccny_bag_scan_only(shared_data, tmp_path):
 
     g = OccupancyGrid.load(tmp_path / "out" / "map.yaml")
     assert g.occupied_mask().sum() > 50 and g.free_mask().sum() > 200
+
+
+def test_config_reaches_the_pipeline():
+    from maslam.slam.config import SlamConfig
+    from maslam.slam.replay import pipeline_from_config
+
+    p = pipeline_from_config(SlamConfig(local_map_keyframes=3, loop_closure=False))
+    assert p.local_n == 3 and p.loop_closure is False
