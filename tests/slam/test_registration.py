@@ -53,3 +53,16 @@ def test_voxel_downsample_keeps_one_point_per_cell():
     p = np.array([[0.01, 0.01], [0.02, 0.03], [0.51, 0.0], [0.52, 0.01]])
     out = voxel_downsample(p, 0.1)
     assert len(out) == 2
+
+
+def test_open3d_refinement_projects_back_to_se2(office, raycast_fn):
+    from maslam.slam.registration import refine_open3d
+
+    ref_pose = np.array([1.0, 0.5, 0.0])
+    cur_pose = np.array([1.1, 0.45, 0.05])
+    target = pose2.transform_points(ref_pose, _points(office, ref_pose, raycast_fn))
+    src = _points(office, cur_pose, raycast_fn)
+    pose, fitness, rmse = refine_open3d(src, target, cur_pose + np.array([0.05, 0.04, -0.02]))
+    assert np.hypot(*(pose[:2] - cur_pose[:2])) < 0.03
+    assert abs(pose2.wrap_angle(pose[2] - cur_pose[2])) < 0.01
+    assert fitness > 0.8 and rmse < 0.05
