@@ -105,12 +105,13 @@ def write_bag(
     odom_topic: str = "/odom",
     cloud_topic: str = "/points",
     laser_frame: str = "laser",
+    odometry_topic: bool = True,
 ) -> dict[str, int]:
     """Write ``frames`` as a bag; returns message counts.
 
     2D scans become ``sensor_msgs/LaserScan`` on ``scan_topic``, 3D clouds
     ``sensor_msgs/PointCloud2`` (float32 x, y, z) on ``cloud_topic``; odometry goes to
-    ``odom_topic`` and ``/tf``.
+    ``odom_topic`` (unless ``odometry_topic`` is False) and ``/tf``.
 
     ``fmt``: ``ros1`` (``out`` is a ``.bag`` file), ``ros2-mcap`` or ``ros2-sqlite3``
     (``out`` is the bag folder, which must not exist yet).
@@ -162,7 +163,11 @@ def write_bag(
     try:
         writer.open()
         c_scan = None
-        c_odom = writer.add_connection(odom_topic, Odom.__msgtype__, typestore=ts)
+        c_odom = (
+            writer.add_connection(odom_topic, Odom.__msgtype__, typestore=ts)
+            if odometry_topic
+            else None
+        )
         c_tf = writer.add_connection("/tf", TfM.__msgtype__, typestore=ts)
         c_cloud = None
         zero_cov = np.zeros(36, dtype=np.float64)
@@ -188,7 +193,8 @@ def write_bag(
                         covariance=zero_cov,
                     ),
                 )
-                writer.write(c_odom, t, ser(od, Odom.__msgtype__))
+                if c_odom is not None:
+                    writer.write(c_odom, t, ser(od, Odom.__msgtype__))
                 tf = TfM(
                     transforms=[
                         TfS(

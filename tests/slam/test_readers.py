@@ -166,3 +166,14 @@ def test_tum_round_trip(tmp_path):
     (tmp_path / "bad.tum").write_text("1.0 2 3\n")
     with pytest.raises(LogReadError, match=r"bad\.tum:1"):
         read_tum(tmp_path / "bad.tum")
+
+
+def test_odometry_from_tf_when_no_odometry_topic(tmp_path, loop_drive):
+    frames = _frames(loop_drive, 8)
+    write_bag(tmp_path / "tf.bag", frames, "ros1", odometry_topic=False)
+    r = open_log(tmp_path / "tf.bag")
+    assert r.odom_topic is None and r.tf_topic == "/tf"
+    back = list(r)
+    assert len(back) == 8
+    for a, b in zip(frames, back, strict=True):
+        assert np.allclose(a.odom[:2], b.odom[:2]) and np.isclose(a.odom[2], b.odom[2])
