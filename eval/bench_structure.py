@@ -1,21 +1,37 @@
 """``maslam bench structure``: structured map + L against direct frontier extraction.
 
+Both methods run on the same grid, pose and parameters, alternately, and their median
+wall times are compared (``ratio = direct / structured``). MeanShift backend
+(``--backend``, default ``sklearn`` = ``sklearn.cluster.MeanShift``, as the issue
+specifies): the SAME backend for both methods in one comparison; the 520 map is also
+timed with the other backend (``*_<other>`` keys) so that a reader sees both.
+
 Maps (0.1 m):
 
-* **520**: the simulator's Env-1 ground truth (``maslam.sim.worlds.load_world("env1")``;
-  a built-in synthetic 520 m^2 office when the simulator's worlds cannot be loaded --
-  the log says which);
-* **kth**: the real KTH campus plan ``floorplans/kth/50052750/occ_map.npy`` (shared data).
+* **520 (acceptance)**: the shipped REAL SLAM map ``eval/data/env1_explored.yaml`` +
+  ``.pgm`` (map_server trinary, SLAM frame = the robot's start pose), exported at the
+  natural stop of a frontier exploration of the built-in world ``env1`` with SLAM in
+  the loop: ``maslam explore --world env1 --mode fast --seed 0``, then
+  ``OccupancyGrid.load(OUT / "map.yaml").save("eval/data/env1_explored.yaml")``. The
+  robot's final SLAM pose there was about ``[7.54, 11.23, 0.50]`` (``ENV1_FINAL_POSE``).
+  Keys ``*_520``.
+* **kth**: the real KTH campus plan ``floorplans/kth/50052750/occ_map.npy`` (shared
+  data), in a PARTIAL exploration state that has a frontier: the first lidar-sweep
+  snapshot (below) at or above 50 % of the reachable free area (viewpoints every 2 m).
+  ``explored_kth`` is that snapshot's measured fraction, ``kth_state`` says how it was
+  made. Keys ``*_kth``.
 
-A ground-truth grid is fully known, so it has almost no frontier: the benchmark instead
-*explores* it the way the robot's SLAM map is built. Viewpoints on a lattice of the
-reachable free space, in breadth-first (geodesic) order from the start, each add one
-360-beam, 8 m lidar scan with 2 cm Gaussian range noise to hit/pass counts (a cell is
-occupied when at least half the beams that reached it ended in it). Snapshots are taken
-when the observed share of the reachable free area first reaches 10 %, 20 %, ...; the
-last snapshot (every viewpoint scanned) is the "fully explored" map of the acceptance
-numbers. Both methods run on the same snapshot with the same parameters, alternating, and
-the medians are compared; the raw ground-truth grids are timed too (``*_gt`` keys).
+Time against explored fraction (the plot ONLY, and the ``*_over_fractions`` keys): a
+ground-truth grid is fully known and has no frontier, so the curve uses synthetic
+**lidar-sweep snapshots** of Env-1's ground truth (``maslam.sim.worlds.load_world``;
+a built-in synthetic 520 m^2 office when the simulator's worlds cannot be loaded -- the
+log and ``map_curve`` say which). Viewpoints on a 1 m lattice of the reachable free
+space, in breadth-first (geodesic) order from the start, each add one 360-beam, 8 m
+scan with 2 cm Gaussian range noise to hit/pass counts (a cell is occupied when at
+least half the beams that reached it ended in it). Snapshots are taken when the
+observed share of the reachable free area first reaches 10 %, 20 %, ..., 90 %, and after
+the last viewpoint. Such a sweep leaves (almost) no frontier at its end, which is why
+it is NOT the acceptance map.
 """
 
 from __future__ import annotations
@@ -35,6 +51,15 @@ from numpy.typing import NDArray
 log = logging.getLogger(__name__)
 
 KTH_PLAN = "floorplans/kth/50052750/occ_map.npy"
+#: Package data of this module (shipped: pyproject's ``data/*.pgm``, ``data/*.yaml``).
+DATA_DIR = Path(__file__).resolve().parent / "data"
+#: The real SLAM map of Env-1 at the exploration's natural stop (map_server YAML).
+ENV1_EXPLORED = "env1_explored.yaml"
+#: The robot's final SLAM pose on that map, [x, y, yaw] (m, m, rad), SLAM frame.
+ENV1_FINAL_POSE = (7.54, 11.23, 0.50)
+#: Fraction of the KTH plan's reachable free area of the partial state timed there.
+KTH_FRACTION = 0.5
+BACKENDS = ("sklearn", "numpy")
 
 
 # ----------------------------------------------------------------------------- maps
@@ -77,8 +102,19 @@ def synthetic_office(resolution: float = 0.1) -> tuple[Any, NDArray[np.float64]]
     return grid, np.array([2.0, 10.0, 0.0])
 
 
-def load_520() -> tuple[Any, NDArray[np.float64], str]:
-    """Env-1 ground truth and start, or the synthetic office when Env-1 is unavailable."""
+def load_520() -> tuple[Any, NDArray[np.float64]]:
+    """The shipped real SLAM map of explored Env-1 and the robot's final pose (SLAM frame).
+
+    Raises :class:`maslam.slam.errors.MapFileError` when the package data is missing.
+    """
+    from maslam.slam.grid import OccupancyGrid
+
+    grid = OccupancyGrid.load(DATA_DIR / ENV1_EXPLORED)
+    return grid, np.array(ENV1_FINAL_POSE, dtype=np.float64)
+
+
+def load_curve_world() -> tuple[Any, NDArray[np.float64], str]:
+    """Env-1 ground truth and start for the lidar-sweep curve (synthetic office fallback)."""
     try:
         from maslam.sim.worlds import load_world
 
@@ -156,11 +192,13 @@ def explore_snapshots(
     max_range_m: float = 8.0,
     noise_m: float = 0.02,
     seed: int = 0,
+    stop_at_last_fraction: bool = False,
 ) -> tuple[list[tuple[float, Any, NDArray[np.float64]]], float]:
-    """Lidar-explore ``gt`` from ``start``; ``[(fraction, grid, pose)]`` and the free area.
+    """Lidar-explore ``gt`` from ``start``; ``[(fraction, grid, pose)]`` and the free area (m^2).
 
-    The list holds the first snapshot at or above each fraction and, last, the map after
-    every viewpoint (fraction as measured).
+    The list holds the first snapshot at or above each fraction (fraction as measured,
+    pose = the viewpoint just scanned) and, last, the map after every viewpoint -- unless
+    ``stop_at_last_fraction``, which stops once every fraction has its snapshot.
     """
     from maslam.slam.grid import OccupancyGrid
 
@@ -221,6 +259,8 @@ def explore_snapshots(
             while todo and frac >= todo[0]:
                 todo.pop(0)
                 out.append((frac, grid, pose))
+            if stop_at_last_fraction and not todo:
+                return out, n_expl * res * res
     frac, grid = snapshot()
     i, j = cells[-1]
     out.append((frac, grid, np.array([*gt.cell_to_world([[i, j]])[0], 0.0])))
@@ -245,6 +285,11 @@ def time_pair(fa: Callable[[], Any], fb: Callable[[], Any], repeats: int) -> tup
 
 
 def compare(grid: Any, pose: NDArray[np.float64], params: Any, repeats: int) -> dict[str, float]:
+    """Median ms of structured map + L and of the direct baseline, with their set sizes.
+
+    ``*_candidates`` = L' (boundary ROIs / frontier cells), ``*_feasible`` = L_b (what
+    reaches MeanShift), ``*_L`` = L.
+    """
     from maslam.structure import StructuredMap, direct_boundary_sets
 
     sm = StructuredMap.from_grid(grid, pose, params)
@@ -259,30 +304,89 @@ def compare(grid: Any, pose: NDArray[np.float64], params: Any, repeats: int) -> 
         "direct_ms": td,
         "ratio": td / ts,
         "structured_candidates": len(sm.candidates),
+        "structured_feasible": len(sm.feasible),
         "structured_L": len(sm.boundary_points),
         "direct_candidates": len(db.candidates),
+        "direct_feasible": len(db.feasible),
         "direct_L": len(db.points),
     }
 
 
-def plot_timing(rows: list[dict[str, float]], title: str, path: Path) -> Path:
+def _params(backend: str) -> Any:
+    from maslam.structure import StructureParams
+
+    if backend not in BACKENDS:
+        from maslam.structure.errors import StructureError
+
+        raise StructureError(f"--backend must be one of {', '.join(BACKENDS)}, got {backend!r}")
+    return StructureParams(meanshift_backend=backend)
+
+
+def _log_row(label: str, backend: str, r: dict[str, float]) -> None:
+    log.info(
+        "%s [%s]: structured %7.2f ms (|L'|=%d, |L_b|=%d, |L|=%d)  direct %8.2f ms "
+        "(|L'|=%d, |L_b|=%d, |L|=%d)  ratio %.1fx",
+        label,
+        backend,
+        r["structured_ms"],
+        r["structured_candidates"],
+        r["structured_feasible"],
+        r["structured_L"],
+        r["direct_ms"],
+        r["direct_candidates"],
+        r["direct_feasible"],
+        r["direct_L"],
+        r["ratio"],
+    )
+
+
+def plot_timing(
+    rows: list[dict[str, float]],
+    title: str,
+    path: Path,
+    *,
+    backend: str = "sklearn",
+    other_rows: list[dict[str, float]] | None = None,
+    other_backend: str | None = None,
+    acceptance: dict[str, dict[str, float]] | None = None,
+) -> Path:
+    """Time (ms, log scale) against explored fraction (%) of both methods; PNG at ``path``.
+
+    ``rows``: the lidar-sweep snapshots with the chosen ``backend`` (solid); ``other_rows``:
+    the same snapshots with ``other_backend`` (dashed). ``acceptance``: ``{backend: row}``
+    on the shipped SLAM map, drawn as stars at 100 %.
+    """
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    x = [100 * r["fraction"] for r in rows]
-    fig, ax = plt.subplots(figsize=(6.4, 3.8), dpi=120)
-    ax.plot(x, [r["direct_ms"] for r in rows], "o-", color="tab:red", label="direct extraction")
-    ax.plot(
-        x, [r["structured_ms"] for r in rows], "s-", color="tab:green", label="structured map + L"
-    )
+    fig, ax = plt.subplots(figsize=(7.0, 4.2), dpi=120)
+    styles = [(backend, rows, "-", 1.0)]
+    if other_rows:
+        styles.append((other_backend or "other", other_rows, "--", 0.55))
+    for name, rr, ls, alpha in styles:
+        x = [100 * r["fraction"] for r in rr]
+        ax.plot(
+            x, [r["direct_ms"] for r in rr], marker="o", ls=ls, color="tab:red", alpha=alpha,
+            label=f"direct extraction ({name})",
+        )  # fmt: skip
+        ax.plot(
+            x, [r["structured_ms"] for r in rr], marker="s", ls=ls, color="tab:green",
+            alpha=alpha, label=f"structured map + L ({name})",
+        )  # fmt: skip
+    xa = 104.0  # the SLAM map is drawn just right of the sweep's last snapshot
+    for k, (name, r) in enumerate((acceptance or {}).items()):
+        a = 1.0 if name == backend else 0.55
+        lab = "real SLAM map at the exploration's stop (acceptance)" if k == 0 else None
+        ax.plot(xa, r["direct_ms"], "*", ms=13, color="tab:red", mec="k", alpha=a, label=lab)
+        ax.plot(xa, r["structured_ms"], "*", ms=13, color="tab:green", mec="k", alpha=a)
     ax.set_yscale("log")
-    ax.set_xlabel("explored area (% of the reachable free area)")
+    ax.set_xlabel("explored area (% of the reachable free area), lidar-sweep snapshots")
     ax.set_ylabel("processing time per decision (ms, median)")
     ax.set_title(title, fontsize=9)
     ax.grid(True, which="both", alpha=0.3)
-    ax.legend()
+    ax.legend(fontsize=7, loc="best")
     fig.tight_layout()
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path)
@@ -290,99 +394,121 @@ def plot_timing(rows: list[dict[str, float]], title: str, path: Path) -> Path:
     return path
 
 
-def run_bench(
-    repeats: int, plot: Path | None, kth_path: Path | None, sklearn_repeats: int
-) -> dict[str, Any]:
-    from maslam.structure import StructureParams
-
-    params = StructureParams()
-    gt, start, name = load_520()
-    log.info("520 map: %s, %dx%d cells", name, gt.width, gt.height)
-    fractions = [0.1 * k for k in range(1, 10)]
-    snaps, area = explore_snapshots(gt, start, fractions)
+def _curve(
+    snaps: list[tuple[float, Any, NDArray[np.float64]]], params: Any, repeats: int, name: str
+) -> list[dict[str, float]]:
     rows = []
     for frac, grid, pose in snaps:
         r = compare(grid, pose, params, repeats)
         r["fraction"] = frac
         rows.append(r)
-        log.info(
-            "%s explored %5.1f%%: structured %7.2f ms (|L'|=%d, |L|=%d)  direct %8.2f ms "
-            "(|L'|=%d, |L|=%d)  ratio %.1fx",
-            name,
-            100 * frac,
-            r["structured_ms"],
-            r["structured_candidates"],
-            r["structured_L"],
-            r["direct_ms"],
-            r["direct_candidates"],
-            r["direct_L"],
-            r["ratio"],
-        )
-    full = rows[-1]
-    gt_row = compare(gt, start, params, repeats)
-    result: dict[str, Any] = {
-        "map_520": name,
-        "area_520_m2": round(area, 1),
-        "explored_520": round(full["fraction"], 4),
-    }
-    skl = params.model_copy(update={"meanshift_backend": "sklearn"})
-    if sklearn_repeats > 0:
-        s520 = compare(snaps[-1][1], snaps[-1][2], skl, sklearn_repeats)
-        log.info(
-            "sklearn backend, %s full: structured %.2f ms, direct %.2f ms",
-            name,
-            s520["structured_ms"],
-            s520["direct_ms"],
-        )
+        _log_row(f"curve {name} sweep {100 * frac:5.1f}%", params.meanshift_backend, r)
+    return rows
+
+
+def run_bench(
+    repeats: int,
+    plot: Path | None,
+    kth_path: Path | None,
+    backend: str = "sklearn",
+    other_repeats: int = 5,
+) -> dict[str, Any]:
+    """Every measurement of ``maslam bench structure``; returns the JSON result.
+
+    ``repeats`` timed runs per grid and method with ``backend``; ``other_repeats`` with
+    the other backend on the 520 map and the curve (0: skip the other backend).
+    """
+    params = _params(backend)
+    other = next(b for b in BACKENDS if b != backend)
+    oparams = _params(other)
+
+    # --- acceptance map: the real SLAM map
+    g520, pose520 = load_520()
+    area520 = float(np.count_nonzero(g520.free_mask())) * g520.resolution**2
+    log.info(
+        "520 map: %s (real SLAM map, %dx%d cells, %.0f m^2 free), pose %s",
+        DATA_DIR / ENV1_EXPLORED,
+        g520.width,
+        g520.height,
+        area520,
+        pose520.tolist(),
+    )
+    acc = {backend: compare(g520, pose520, params, repeats)}
+    if other_repeats > 0:
+        acc[other] = compare(g520, pose520, oparams, other_repeats)
+    for b, r in acc.items():
+        _log_row("520 real SLAM map", b, r)
+    main = acc[backend]
+
+    # --- KTH in a partial exploration state
     kth = None
+    result: dict[str, Any] = {"backend": backend, "map_520": f"eval/data/{ENV1_EXPLORED}"}
     if kth_path is not None and kth_path.is_file():
         kgt, kstart = load_kth(kth_path)
-        ksnaps, karea = explore_snapshots(kgt, kstart, [0.5], spacing_m=2.0)
-        kth = compare(ksnaps[-1][1], ksnaps[-1][2], params, repeats)
-        khalf = compare(ksnaps[0][1], ksnaps[0][2], params, repeats)
-        log.info(
-            "kth explored %.1f%% of %.0f m^2: structured %.2f ms (|L'|=%d), direct %.2f ms "
-            "(|L'|=%d), ratio %.1fx; at %.0f%%: %.2f vs %.2f ms",
-            100 * ksnaps[-1][0],
-            karea,
-            kth["structured_ms"],
-            kth["structured_candidates"],
-            kth["direct_ms"],
-            kth["direct_candidates"],
-            kth["ratio"],
-            100 * ksnaps[0][0],
-            khalf["structured_ms"],
-            khalf["direct_ms"],
+        ksnaps, karea = explore_snapshots(
+            kgt, kstart, [KTH_FRACTION], spacing_m=2.0, stop_at_last_fraction=True
         )
-        result.update(area_kth_m2=round(karea, 1), explored_kth=round(ksnaps[-1][0], 4))
+        kfrac, kgrid, kpose = ksnaps[0]
+        kth = compare(kgrid, kpose, params, repeats)
+        _log_row(f"kth lidar sweep {100 * kfrac:.1f}% of {karea:.0f} m^2", backend, kth)
+        result.update(
+            area_kth_m2=round(karea, 1),
+            explored_kth=round(kfrac, 4),
+            kth_state=f"lidar-sweep snapshot at >= {100 * KTH_FRACTION:.0f}% of the reachable "
+            "free area (viewpoints every 2 m)",
+        )
     else:
         log.warning("KTH plan not found (%s); kth keys are null", kth_path)
+
+    # --- time against explored fraction (lidar-sweep snapshots, plot only)
+    gt, start, cname = load_curve_world()
+    log.info(
+        "curve: lidar-sweep snapshots of %s ground truth, %dx%d cells", cname, gt.width, gt.height
+    )
+    snaps, carea = explore_snapshots(gt, start, [0.1 * k for k in range(1, 10)])
+    rows = _curve(snaps, params, repeats, cname)
+    orows = _curve(snaps, oparams, other_repeats, cname) if other_repeats > 0 else None
     if plot is not None:
         p = plot_timing(
             rows,
-            f"{name} ({area:.0f} m$^2$, 0.1 m), lidar-explored; median of {repeats}",
+            f"{cname} ({carea:.0f} m$^2$ reachable, 0.1 m): lidar-sweep snapshots; stars (at "
+            f"104 %): the real SLAM map\nMeanShift backend {backend} (solid)"
+            + (f", {other} (dashed)" if orows else "")
+            + f"; median of {repeats}"
+            + (f" / {other_repeats}" if orows else ""),
             plot,
+            backend=backend,
+            other_rows=orows,
+            other_backend=other,
+            acceptance=acc,
         )
         log.info("timing plot: %s", p)
+
     result.update(
-        structured_ms_median_520=round(full["structured_ms"], 3),
-        direct_ms_median_520=round(full["direct_ms"], 3),
-        ratio_520=round(full["ratio"], 2),
+        structured_ms_median_520=round(main["structured_ms"], 3),
+        direct_ms_median_520=round(main["direct_ms"], 3),
+        ratio_520=round(main["ratio"], 2),
         structured_ms_median_kth=round(kth["structured_ms"], 3) if kth else None,
         direct_ms_median_kth=round(kth["direct_ms"], 3) if kth else None,
         ratio_kth=round(kth["ratio"], 2) if kth else None,
-        structured_ms_median_520_gt=round(gt_row["structured_ms"], 3),
-        direct_ms_median_520_gt=round(gt_row["direct_ms"], 3),
-        ratio_520_gt=round(gt_row["ratio"], 2),
-        ratio_min_over_fractions=round(min(r["ratio"] for r in rows), 2),
-        structured_ms_max_over_fractions=round(max(r["structured_ms"] for r in rows), 3),
-        repeats=repeats,
     )
-    if sklearn_repeats > 0:
-        result.update(
-            structured_ms_median_520_sklearn=round(s520["structured_ms"], 3),
-            direct_ms_median_520_sklearn=round(s520["direct_ms"], 3),
-        )
+    for k in ("candidates", "feasible", "L"):
+        result[f"structured_{k}_520"] = main[f"structured_{k}"]
+        result[f"direct_{k}_520"] = main[f"direct_{k}"]
+    o = acc.get(other)
+    result.update(
+        {
+            f"structured_ms_median_520_{other}": round(o["structured_ms"], 3) if o else None,
+            f"direct_ms_median_520_{other}": round(o["direct_ms"], 3) if o else None,
+            f"ratio_520_{other}": round(o["ratio"], 2) if o else None,
+            "map_curve": cname,
+            "area_curve_m2": round(carea, 1),
+            "ratio_min_over_fractions": round(min(r["ratio"] for r in rows), 2),
+            "structured_ms_max_over_fractions": round(max(r["structured_ms"] for r in rows), 3),
+            "repeats": repeats,
+            f"repeats_{other}": other_repeats,
+        }
+    )
     return result
 
 
@@ -398,9 +524,13 @@ def register(app: typer.Typer, bench_app: typer.Typer) -> None:
         kth: Annotated[
             Path | None, typer.Option(help=f"KTH plan (default: <shared data>/{KTH_PLAN})")
         ] = None,
-        sklearn_repeats: Annotated[
-            int, typer.Option(min=0, help="timed runs with the sklearn MeanShift backend")
-        ] = 3,
+        backend: Annotated[
+            str,
+            typer.Option(help="MeanShift backend of both methods: sklearn (the issue's) or numpy"),
+        ] = "sklearn",
+        other_repeats: Annotated[
+            int, typer.Option(min=0, help="timed runs with the other backend (0: skip it)")
+        ] = 5,
     ) -> None:
         """Structured map + L vs direct frontier extraction on Env-1 and a KTH plan (ms)."""
         from maslam.slam.datasets import shared_data_dir
@@ -408,5 +538,5 @@ def register(app: typer.Typer, bench_app: typer.Typer) -> None:
         if kth is None:
             d = shared_data_dir()
             kth = d / KTH_PLAN if d is not None else None
-        result = run_bench(repeats, plot, kth, sklearn_repeats)
+        result = run_bench(repeats, plot, kth, backend, other_repeats)
         typer.echo(json.dumps(result))
