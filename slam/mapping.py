@@ -41,12 +41,8 @@ class LogOddsGrid:
         self.margin = max(int(np.ceil(margin_m / self.res)), 8)
         self.i0 = 0  # world cell index of array column 0
         self.j0 = 0
-        self.L = np.zeros((0, 0), dtype=np.float32)
-        self.seen = np.zeros((0, 0), dtype=bool)
-
-    def clear(self) -> None:
-        self.L[:] = 0.0
-        self.seen[:] = False
+        self.L = np.zeros((0, 0), dtype=np.float64)
+        self.seen = np.zeros((0, 0), dtype=np.int32)  # how many scans observed each cell
 
     def _ensure(self, imin: int, imax: int, jmin: int, jmax: int) -> None:
         h, w = self.L.shape
@@ -60,20 +56,28 @@ class LogOddsGrid:
             nj0 = min(self.j0, jmin - self.margin)
             ni1 = max(self.i0 + w - 1, imax + self.margin)
             nj1 = max(self.j0 + h - 1, jmax + self.margin)
-        nl = np.zeros((nj1 - nj0 + 1, ni1 - ni0 + 1), dtype=np.float32)
-        ns = np.zeros(nl.shape, dtype=bool)
+        nl = np.zeros((nj1 - nj0 + 1, ni1 - ni0 + 1), dtype=np.float64)
+        ns = np.zeros(nl.shape, dtype=np.int32)
         if w:
             nl[self.j0 - nj0 : self.j0 - nj0 + h, self.i0 - ni0 : self.i0 - ni0 + w] = self.L
             ns[self.j0 - nj0 : self.j0 - nj0 + h, self.i0 - ni0 : self.i0 - ni0 + w] = self.seen
         self.L, self.seen, self.i0, self.j0 = nl, ns, ni0, nj0
 
     def integrate(
-        self, pose: FloatArray, ranges: FloatArray, angles: FloatArray, hit: NDArray[np.bool_]
+        self,
+        pose: FloatArray,
+        ranges: FloatArray,
+        angles: FloatArray,
+        hit: NDArray[np.bool_],
+        sign: int = 1,
     ) -> None:
         """Ray-cast one scan from sensor pose ``pose`` (world frame).
 
         ``ranges``/``angles`` per beam (m, rad, sensor frame); ``hit[k]`` is False for a
         beam that saw nothing within range (free space along it, no end point).
+        ``sign=-1`` removes a scan added before at the same pose exactly: the log-odds
+        are summed without clamping (they are clamped when read), so updates commute
+        and a moved keyframe can be taken out and put back in.
         """
         if len(ranges) == 0:
             return
@@ -94,51 +98,67 @@ class LogOddsGrid:
         hj = np.floor(oy + ex * s[hit]).astype(np.int64)
         alli = np.concatenate([fi, hi, [int(np.floor(ox))]])
         allj = np.concatenate([fj, hj, [int(np.floor(oy))]])
-        self._ensure(int(alli.min()), int(alli.max()), int(allj.min()), int(allj.max()))
-        _h, w = self.L.shape
-        free_ids = np.unique((fj - self.j0) * w + (fi - self.i0))
-        hit_ids = np.unique((hj - self.j0) * w + (hi - self.i0))
-        free_ids = np.setdiff1d(free_ids, hit_ids, assume_unique=True)
-        flat = self.L.reshape(-1)
-        seen = self.seen.reshape(-1)
-        flat[free_ids] += self.l_free
-        flat[hit_ids] += self.l_occ
-        touched = np.concatenate([free_ids, hit_ids])
-        flat[touched] = np.clip(flat[touched], self.l_min, self.l_max)
-        seen[touched] = True
+        imin, imax = int(alli.min()), int(alli.max())
+        jmin, jmax = int(allj.min()), int(allj.max())
+        self._ensure(imin, imax, jmin, jmax)
+        # one update per cell and scan: mark cells in the scan's bounding window
+        ww, hh = imax - imin + 1, jmax - jmin + 1
+        free = np.bincount((fj - jmin) * ww + (fi - imin), minlength=ww * hh) > 0
+        hitm = np.bincount((hj - jmin) * ww + (hi - imin), minlength=ww * hh) > 0
+        free &= ~hitm
+        free = free.reshape(hh, ww)
+        hitm = hitm.reshape(hh, ww)
+        r0, c0 = jmin - self.j0, imin - self.i0
+        win = self.L[r0 : r0 + hh, c0 : c0 + ww]
+        seen = self.seen[r0 : r0 + hh, c0 : c0 + ww]
+        win[free] += sign * self.l_free
+        win[hitm] += sign * self.l_occ
+        seen[free] += sign
+        seen[hitm] += sign
 
     def to_grid(self) -> OccupancyGrid:
         """The grid as an :class:`OccupancyGrid` (``-1`` never observed, ``0..100``)."""
         if self.L.size == 0:
             return OccupancyGrid(np.full((1, 1), -1, np.int8), self.res)
-        p = 1.0 - 1.0 / (1.0 + np.exp(self.L))
+        p = 1.0 - 1.0 / (1.0 + np.exp(np.clip(self.L, self.l_min, self.l_max)))
         data = np.rint(p * 100.0).astype(np.int8)
-        data[~self.seen] = -1
+        data[self.seen <= 0] = -1
         origin = np.array([self.i0 * self.res, self.j0 * self.res, 0.0])
         return OccupancyGrid(data, self.res, origin)
 
 
 class KeyframeMapper:
-    """Occupancy map built from keyframe scans, re-rasterised lazily after pose changes."""
+    """Occupancy map built from keyframe scans, re-rasterised lazily after pose changes.
+
+    When the back-end moves keyframes, only those that moved more than
+    ``move_threshold_m`` / ``move_threshold_rad`` from where they were rasterised are
+    taken out of the grid and put back at their new pose, at the next :meth:`grid`
+    call; if more than ``full_rebuild_fraction`` of them moved, the grid is rebuilt.
+    """
 
     def __init__(
         self,
         resolution: float = 0.1,
         *,
         max_range_m: float = 8.0,
-        move_threshold_m: float = 0.02,
+        move_threshold_m: float = 0.03,
         move_threshold_rad: float = 0.005,
+        full_rebuild_fraction: float = 0.5,
     ) -> None:
         self.resolution = float(resolution)
         self.max_range = float(max_range_m)
         self.move_m = move_threshold_m
         self.move_rad = move_threshold_rad
+        self.full_fraction = full_rebuild_fraction
         self._grid = LogOddsGrid(resolution)
         self._beams: dict[int, tuple[FloatArray, FloatArray, NDArray[np.bool_]]] = {}
-        self._poses: dict[int, FloatArray] = {}
-        self._stale = False
+        self._keys: list[int] = []
+        self._poses = np.zeros((0, 3))  # latest estimates, in self._keys order
+        self._raster = np.zeros((0, 3))  # poses the grid currently holds them at
+        self._index: dict[int, int] = {}
         self._cache: OccupancyGrid | None = None
         self.rebuilds = 0
+        self.partial_updates = 0
 
     def _beams_of(
         self,
@@ -172,47 +192,71 @@ class KeyframeMapper:
         valid = np.asarray(valid, dtype=bool)
         nr = np.zeros_like(valid) if no_return is None else np.asarray(no_return, dtype=bool)
         b = self._beams_of(ranges, angles, valid, nr & ~valid)
+        p = np.asarray(pose, dtype=np.float64).reshape(1, 3)
+        if key in self._index:
+            raise ValueError(f"keyframe {key} already mapped")
+        self._index[key] = len(self._keys)
+        self._keys.append(key)
         self._beams[key] = b
-        self._poses[key] = np.asarray(pose, dtype=np.float64).copy()
-        if not self._stale:
-            self._grid.integrate(self._poses[key], *b)
+        self._poses = np.vstack([self._poses, p])
+        self._raster = np.vstack([self._raster, p])
+        self._grid.integrate(p[0], *b)
         self._cache = None
 
     def update_poses(self, poses: dict[int, FloatArray] | FloatArray) -> bool:
-        """New estimates for keyframes (a dict, or an array ``(K, 3)`` for keys ``0..K-1``);
-        marks the map stale when any keyframe moved noticeably."""
+        """New estimates for keyframes (a dict, or an array ``(K, 3)`` for keys ``0..K-1``).
+
+        Returns True when the map changes (some keyframe moved beyond the thresholds).
+        """
         if isinstance(poses, dict):
-            keys = [k for k in poses if k in self._poses]
-            new = np.array([poses[k] for k in keys], dtype=np.float64).reshape(-1, 3)
+            for k, p in poses.items():
+                if k in self._index:
+                    self._poses[self._index[k]] = p
         else:
-            new = np.asarray(poses, dtype=np.float64).reshape(-1, 3)
-            keys = [k for k in range(len(new)) if k in self._poses]
-            new = new[keys]
-        if not keys:
-            return False
-        old = np.array([self._poses[k] for k in keys])
-        d = np.hypot(new[:, 0] - old[:, 0], new[:, 1] - old[:, 1])
-        a = np.abs(pose2.wrap_angle(new[:, 2] - old[:, 2]))
-        moved = bool(np.any(d > self.move_m) or np.any(a > self.move_rad))
-        for k, p in zip(keys, new, strict=True):
-            self._poses[k] = p
-        if moved:
-            self._stale = True
+            arr = np.asarray(poses, dtype=np.float64).reshape(-1, 3)
+            n = min(len(arr), len(self._keys))
+            if self._keys[:n] == list(range(n)):
+                self._poses[:n] = arr[:n]
+            else:
+                for k in range(len(arr)):
+                    if k in self._index:
+                        self._poses[self._index[k]] = arr[k]
+        moved = self._moved()
+        if moved.any():
             self._cache = None
-        return moved
+        return bool(moved.any())
+
+    def _moved(self) -> NDArray[np.bool_]:
+        d = np.hypot(*(self._poses[:, :2] - self._raster[:, :2]).T)
+        a = np.abs(pose2.wrap_angle(self._poses[:, 2] - self._raster[:, 2]))
+        return (d > self.move_m) | (a > self.move_rad)
 
     def rebuild(self) -> None:
         """Re-rasterise every keyframe at its current pose."""
         self._grid = LogOddsGrid(self.resolution)
-        for k in sorted(self._beams):
-            self._grid.integrate(self._poses[k], *self._beams[k])
-        self._stale = False
+        for k, idx in self._index.items():
+            self._grid.integrate(self._poses[idx], *self._beams[k])
+        self._raster = self._poses.copy()
         self.rebuilds += 1
+        self._cache = None
+
+    def _refresh(self) -> None:
+        moved = np.flatnonzero(self._moved())
+        if len(moved) == 0:
+            return
+        if len(moved) > self.full_fraction * len(self._keys):
+            self.rebuild()
+            return
+        for idx in moved:
+            b = self._beams[self._keys[idx]]
+            self._grid.integrate(self._raster[idx], *b, sign=-1)
+            self._grid.integrate(self._poses[idx], *b)
+            self._raster[idx] = self._poses[idx]
+        self.partial_updates += 1
 
     def grid(self) -> OccupancyGrid:
-        """The current map (rebuilt first if loop closures moved keyframes)."""
-        if self._stale:
-            self.rebuild()
+        """The current map (moved keyframes re-rasterised first)."""
         if self._cache is None:
+            self._refresh()
             self._cache = self._grid.to_grid()
         return self._cache

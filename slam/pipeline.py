@@ -97,6 +97,10 @@ class SlamPipeline:
       loop_min_inlier_ratio / loop_max_rmse_m: ICP verification thresholds;
       loop_min_constraint_ratio: reject a closure whose translational information is
         this degenerate (smallest / largest eigenvalue; corridors slide);
+      loop_unique_offsets_m / loop_unique_skip_ratio / loop_unique_above_m: the
+        ambiguity test (ICP restarts this far along the weakest direction), skipped
+        for closures whose eigenvalue ratio is at least the skip ratio or whose
+        correction is below ``loop_unique_above_m``;
       robust_kernel / robust_k: kernel of loop-closure factors;
       max_speed_mps: an ICP result implying a faster motion than this is rejected;
       max_gap_s: a longer pause between scans resets the motion model.
@@ -132,6 +136,7 @@ class SlamPipeline:
         loop_unique_above_m: float = 0.0,
         shaped_information: bool = True,
         loop_unique_offsets_m: tuple[float, ...] = (0.6,),
+        loop_unique_skip_ratio: float = 0.5,
         robust_kernel: str = "cauchy",
         robust_k: float = 1.0,
         max_speed_mps: float = 3.0,
@@ -158,6 +163,7 @@ class SlamPipeline:
         self.loop_unique_above = loop_unique_above_m
         self._floor = _shaped_information if shaped_information else _add_cov_floor
         self.loop_unique_offsets = tuple(loop_unique_offsets_m)
+        self.loop_unique_skip_ratio = loop_unique_skip_ratio
         self.max_speed = max_speed_mps
         self.max_gap_ns = int(max_gap_s * 1e9)
         self.graph = PoseGraph(robust_kernel=robust_kernel, robust_k=robust_k)
@@ -371,7 +377,8 @@ class SlamPipeline:
                 and np.hypot(corr[0], corr[1]) <= radius
                 and ev[0] >= self.loop_min_ratio * max(ev[1], 1e-12)
             )
-            if ok and np.hypot(corr[0], corr[1]) >= self.loop_unique_above:
+            well_posed = ev[0] >= self.loop_unique_skip_ratio * max(ev[1], 1e-12)
+            if ok and not well_posed and np.hypot(corr[0], corr[1]) >= self.loop_unique_above:
                 ok = self._unique(src, target, res, radius)
             if not ok:
                 self.stats["loop_closures_rejected"] += 1

@@ -148,6 +148,7 @@ def replay_log(
         "max_speed_between_scans_mps": round(max_step_speed, 4),
         "scan_update_ms_mean": round(st["update_ms_total"] / max(st["scans"], 1), 4),
         "map_rebuilds": int(slam.mapper.rebuilds),
+        "map_partial_updates": int(slam.mapper.partial_updates),
         **{k: int(v) for k, v in reader.stats.items()},
     }
     if figure:

@@ -42,3 +42,29 @@ def test_moved_keyframes_trigger_one_rebuild(office, raycast_fn):
     occ1 = np.argwhere(g1.occupied_mask())[:, 1] * 0.1 + g1.origin[0]
     occ2 = np.argwhere(g2.occupied_mask())[:, 1] * 0.1 + g2.origin[0]
     assert abs((occ2.max() - occ1.max()) - 1.0) < 0.15
+
+
+def test_partial_update_equals_full_rebuild(office, raycast_fn):
+    poses = [np.array([0.5 + 0.7 * k, 0.0, 0.1 * k]) for k in range(8)]
+    m = KeyframeMapper(0.1)
+    for k, p in enumerate(poses):
+        r, a = _room_scan(raycast_fn, office, p)
+        m.add_keyframe(k, p, r, a, np.isfinite(r), ~np.isfinite(r))
+    m.grid()
+    moved = np.array(poses)
+    moved[2] += [0.3, -0.2, 0.05]
+    moved[5] += [-0.25, 0.1, -0.04]
+    assert m.update_poses(moved)
+    partial = m.grid()
+    assert m.partial_updates == 1 and m.rebuilds == 0
+    m.rebuild()
+    full = m.grid()
+    assert partial.data.shape == full.data.shape
+    assert np.array_equal(partial.origin, full.origin)
+    assert np.abs(partial.data.astype(int) - full.data.astype(int)).max() <= 1
+    # the moved keyframes really changed the map
+    m2 = KeyframeMapper(0.1)
+    for k, p in enumerate(poses):
+        r, a = _room_scan(raycast_fn, office, p)
+        m2.add_keyframe(k, p, r, a, np.isfinite(r), ~np.isfinite(r))
+    assert (m2.grid().data != full.data).sum() > 20
