@@ -177,3 +177,21 @@ def test_odometry_from_tf_when_no_odometry_topic(tmp_path, loop_drive):
     assert len(back) == 8
     for a, b in zip(frames, back, strict=True):
         assert np.allclose(a.odom[:2], b.odom[:2]) and np.isclose(a.odom[2], b.odom[2])
+
+
+def test_carmen_robotlaser1(tmp_path):
+    n = 5
+    ranges = " ".join(["2.0"] * n)
+    line = (
+        f"ROBOTLASER1 0 -1.5708 3.1416 0.7854 8.0 0.01 0 {n} {ranges} 0 "
+        "0.1 0.2 0.3 1.0 2.0 0.4 0 0 0 0 0 12.5 host 12.5\n"
+    )
+    p = tmp_path / "r.clf"
+    p.write_text(line + "ROBOTLASER1 0 -1.5 3.1 0.7 8.0 0.01 0 5 1 1\n")
+    it = iter(CarmenReader(p))
+    f = next(it)
+    assert f.stamp_ns == 12_500_000_000 and f.scan.n_beams == n
+    assert np.isclose(f.scan.angle_increment, 0.7854, atol=1e-6)
+    assert np.isclose(f.scan.range_max, 8.0) and np.allclose(f.odom, [1.0, 2.0, 0.4])
+    with pytest.raises(LogReadError, match=r"r\.clf:2: ROBOTLASER1 line is too short"):
+        next(it)
