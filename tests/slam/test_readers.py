@@ -195,3 +195,13 @@ def test_carmen_robotlaser1(tmp_path):
     assert np.isclose(f.scan.range_max, 8.0) and np.allclose(f.odom, [1.0, 2.0, 0.4])
     with pytest.raises(LogReadError, match=r"r\.clf:2: ROBOTLASER1 line is too short"):
         next(it)
+
+
+@pytest.mark.parametrize("fmt,ext", [("ros2-mcap", ".mcap"), ("ros2-sqlite3", ".db3")])
+def test_truncated_ros2_bag_is_one_clear_error(tmp_path, loop_drive, fmt, ext):
+    bag = tmp_path / "b"
+    write_bag(bag, _frames(loop_drive), fmt)
+    data = next(bag.glob(f"*{ext}"))
+    data.write_bytes(data.read_bytes()[: data.stat().st_size // 2])
+    with pytest.raises(LogReadError, match=r"b: "):
+        list(open_log(bag))
