@@ -5,6 +5,7 @@ wall times are compared (``ratio = direct / structured``). MeanShift backend
 (``--backend``, default ``sklearn`` = ``sklearn.cluster.MeanShift``, as the issue
 specifies): the SAME backend for both methods in one comparison; the 520 map is also
 timed with the other backend (``*_<other>`` keys) so that a reader sees both.
+Timings are single-threaded by default (``--threads 1``, see :func:`run_bench`).
 
 Maps (0.1 m):
 
@@ -361,7 +362,7 @@ def plot_timing(
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, ax = plt.subplots(figsize=(7.0, 4.2), dpi=120)
+    fig, ax = plt.subplots(figsize=(9.0, 4.2), dpi=120)
     styles = [(backend, rows, "-", 1.0)]
     if other_rows:
         styles.append((other_backend or "other", other_rows, "--", 0.55))
@@ -386,7 +387,7 @@ def plot_timing(
     ax.set_ylabel("processing time per decision (ms, median)")
     ax.set_title(title, fontsize=9)
     ax.grid(True, which="both", alpha=0.3)
-    ax.legend(fontsize=7, loc="best")
+    ax.legend(fontsize=7, loc="center left", bbox_to_anchor=(1.01, 0.5))
     fig.tight_layout()
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path)
@@ -412,12 +413,34 @@ def run_bench(
     kth_path: Path | None,
     backend: str = "sklearn",
     other_repeats: int = 5,
+    threads: int = 1,
 ) -> dict[str, Any]:
     """Every measurement of ``maslam bench structure``; returns the JSON result.
 
     ``repeats`` timed runs per grid and method with ``backend``; ``other_repeats`` with
     the other backend on the 520 map and the curve (0: skip the other backend).
+    ``threads``: BLAS/OpenMP threads during the run (threadpoolctl; 0 = the libraries'
+    default). One thread is the default: sklearn's neighbour queries are OpenMP
+    parallel, and on cores shared with other processes their spin-waits made the same
+    call 4x slower from one run to the next (measured: 43 ms vs 175 ms).
     """
+    import sklearn.cluster  # noqa: F401  (threadpoolctl limits only libraries already loaded)
+    from threadpoolctl import threadpool_limits
+
+    import maslam.structure  # noqa: F401  (numpy/scipy BLAS)
+
+    if threads > 0:
+        with threadpool_limits(limits=threads):
+            result = _run_bench(repeats, plot, kth_path, backend, other_repeats)
+    else:
+        result = _run_bench(repeats, plot, kth_path, backend, other_repeats)
+    result["threads"] = threads
+    return result
+
+
+def _run_bench(
+    repeats: int, plot: Path | None, kth_path: Path | None, backend: str, other_repeats: int
+) -> dict[str, Any]:
     params = _params(backend)
     other = next(b for b in BACKENDS if b != backend)
     oparams = _params(other)
@@ -531,6 +554,9 @@ def register(app: typer.Typer, bench_app: typer.Typer) -> None:
         other_repeats: Annotated[
             int, typer.Option(min=0, help="timed runs with the other backend (0: skip it)")
         ] = 5,
+        threads: Annotated[
+            int, typer.Option(min=0, help="BLAS/OpenMP threads while timing (0: default)")
+        ] = 1,
     ) -> None:
         """Structured map + L vs direct frontier extraction on Env-1 and a KTH plan (ms)."""
         from maslam.slam.datasets import shared_data_dir
@@ -538,5 +564,5 @@ def register(app: typer.Typer, bench_app: typer.Typer) -> None:
         if kth is None:
             d = shared_data_dir()
             kth = d / KTH_PLAN if d is not None else None
-        result = run_bench(repeats, plot, kth, backend, other_repeats)
+        result = run_bench(repeats, plot, kth, backend, other_repeats, threads)
         typer.echo(json.dumps(result))

@@ -63,7 +63,7 @@ def test_run_bench_json_keys_and_plot(tmp_path, monkeypatch):
     )
     out = bs.run_bench(1, tmp_path / "t.png", None, backend="numpy", other_repeats=0)
     json.dumps(out)  # one JSON object
-    assert out["backend"] == "numpy" and out["map_curve"] == "office"
+    assert out["backend"] == "numpy" and out["map_curve"] == "office" and out["threads"] == 1
     for k in ("structured_ms_median_520", "direct_ms_median_520", "ratio_520"):
         assert out[k] > 0
     assert out["ratio_kth"] is None and out["structured_ms_median_kth"] is None
