@@ -36,7 +36,7 @@ app.add_typer(bench_app, name="bench")
 # Modules that contribute commands, in layer order. Each has ``register(app, bench_app)``;
 # the module itself must stay cheap to import (heavy imports inside the commands).
 COMMAND_MODULES = (
-    "maslam.slam.cli",
+    "maslam.eval.slam_commands",
     "maslam.sim.cli",
     "maslam.structure.cli",
     "maslam.planning.cli",

@@ -32,7 +32,7 @@ def builtin_box_rooms(resolution: float = 0.1) -> OccupancyGrid:
 
 
 def run_demo(out: Path) -> Path:
-    from maslam.slam.cli import render_map_job
+    from maslam.eval.slam_commands import render_map_job
 
     data = shared_data_dir()
     willow = data / "floorplans" / "willow_garage" / "willow-full.pgm" if data else None

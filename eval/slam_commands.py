@@ -1,4 +1,8 @@
-"""``maslam map ...`` commands. Heavy imports stay inside the commands."""
+"""``maslam map``, ``replay`` and ``convert``: the CLI of maslam.slam.
+
+It lives in maslam.eval because it composes the root config and run directories (an upper
+layer); maslam.slam itself never imports maslam.eval. Heavy imports stay inside commands.
+"""
 
 from __future__ import annotations
 
