@@ -94,6 +94,7 @@ class ExplorationRun:
         limits: Limits | None = None,
         plan_time_budget_s: float = 0.05,
         planner: str | None = None,
+        lookahead_m: float = 0.35,
         robot_radius_m: float = 0.25,
         inflation_margin_m: float = 0.05,
         max_plan_failures: int = 25,
@@ -114,6 +115,7 @@ class ExplorationRun:
         self.recheck_period_s = recheck_period_s
         self.limits = limits or Limits(v_max=0.45)
         self.plan_budget = plan_time_budget_s
+        self.lookahead_m = lookahead_m
         # OMPL's sampling cannot be re-seeded per query; fast mode (training, tests,
         # determinism) uses the deterministic grid planner unless told otherwise.
         self.planner = planner or ("grid" if mode == "fast" else "rrtconnect")
@@ -190,7 +192,7 @@ class ExplorationRun:
                 return None
             # With the comfort margin first; through tight spots (a door narrowed by map
             # noise) with the bare footprint radius.
-            for margin in dict.fromkeys((self.margin_m, 0.0)):
+            for margin in dict.fromkeys((self.margin_m, min(self.margin_m, 0.05), 0.0)):
                 res = plan(
                     grid,
                     pose,
@@ -322,6 +324,7 @@ class ExplorationRun:
         target: FloatArray | None = None
         next_check = 0.0
         replans = 0
+        scan_world: FloatArray | None = None
         while self.time_s < self.max_time_s:
             if follower is None:
                 nxt = self._decide_and_plan()
@@ -334,14 +337,19 @@ class ExplorationRun:
                     v_max=self.limits.v_max,
                     w_max=self.limits.w_max,
                     control_rate_hz=1.0 / self.dt,
+                    lookahead_m=self.lookahead_m,
+                    blocked_clearance_m=self.robot_radius_m + 0.05,
                 )
-            cmd = follower.step(self.pose_estimate(), self.time_s, None)
+            pose = self.pose_estimate()
+            cmd = follower.step(pose, self.time_s, None, scan_world)
             self.robot.apply_command(cmd.v, cmd.w)
             scans = self.robot.advance(self.dt)
             if scans:
                 odom = self.robot.odometry_pose()
                 gt = self.robot.ground_truth_pose()
                 self._ingest(scans[-1:], [odom], [gt])
+                # The latest scan in the SLAM frame, for the follower's blockage check.
+                scan_world = pose2.transform_points(self._est_scan, scans[-1].points())
             if cmd.status in ("arrived", "failed", "timeout"):
                 if cmd.status == "arrived":
                     self.explorer_reached(target)
