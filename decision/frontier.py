@@ -18,11 +18,10 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 from scipy import ndimage
-from scipy.sparse.csgraph import dijkstra
 
 from maslam.decision.explorer import Decision, register_explorer
 from maslam.planning.costmap import Costmap
-from maslam.planning.grid_search import _graph
+from maslam.planning.grid_search import path_cost_field as grid_path_cost_field
 from maslam.slam.grid import OccupancyGrid
 from maslam.structure.boundary import frontier_mask
 
@@ -36,20 +35,16 @@ def path_cost_field(cm: Costmap, start_xy: NDArray[np.float64]) -> NDArray[np.fl
     Starts from the nearest traversable cell when the start itself is not traversable
     (after a near-collision the robot may sit inside the inflation zone).
     """
-    g, node = _graph(cm)
-    ij = cm.grid.world_to_cell(start_xy[None, :2])[0]
     h, w = cm.traversable.shape
-    out = np.full((h, w), np.inf)
     if not cm.traversable.any():
-        return out
+        return np.full((h, w), np.inf)
+    ij = cm.grid.world_to_cell(start_xy[None, :2])[0]
     i, j = int(np.clip(ij[0], 0, w - 1)), int(np.clip(ij[1], 0, h - 1))
-    if node[j, i] < 0:
+    if not cm.traversable[j, i]:
         jj, ii = np.nonzero(cm.traversable)
         k = int(np.argmin((ii - i) ** 2 + (jj - j) ** 2))
         i, j = int(ii[k]), int(jj[k])
-    dist = dijkstra(g, directed=False, indices=int(node[j, i]))
-    out[cm.traversable] = dist
-    return out
+    return grid_path_cost_field(cm, np.array([i, j]))
 
 
 @register_explorer("frontier")

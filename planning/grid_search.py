@@ -84,6 +84,18 @@ def grid_shortest_path(
     return np.column_stack([ii, jj]).astype(np.int64)
 
 
+def path_cost_field(cm: Costmap, start_ij: NDArray[np.int64]) -> NDArray[np.float64]:
+    """Shortest 8-connected path cost (m) from cell ``start_ij`` ``[i, j]`` to every cell
+    (``inf`` where none, and everywhere when the start cell is not traversable): one
+    Dijkstra sweep, e.g. for an explorer that scores many candidate targets at once."""
+    g, node = _graph(cm)
+    out = np.full(cm.traversable.shape, np.inf)
+    s = int(node[start_ij[1], start_ij[0]])
+    if s >= 0:
+        out[cm.traversable] = dijkstra(g, directed=False, indices=s)
+    return out
+
+
 def polyline_length(path: NDArray[np.float64]) -> float:
     """Length (m) of a polyline ``(N, 2)``."""
     if len(path) < 2:

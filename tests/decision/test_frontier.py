@@ -1,0 +1,62 @@
+"""The frontier explorer on hand-made grids."""
+
+import numpy as np
+import pytest
+
+from maslam.decision.explorer import Decision, make_explorer
+from maslam.planning.costmap import Costmap
+from maslam.planning.grid_search import path_cost_field
+from maslam.slam.grid import OccupancyGrid
+
+
+def corridor(unknown_east: bool = True, wall_gap: bool = False) -> OccupancyGrid:
+    """A 10 m x 2 m corridor (0.1 m), walls north/south/west; east end unknown."""
+    d = np.full((24, 120), -1, np.int8)
+    d[2:22, 0:100] = 0
+    d[1, 0:100] = 100
+    d[22, 0:100] = 100
+    d[1:23, 0] = 100
+    if not unknown_east:
+        d[1:23, 99] = 100
+    return OccupancyGrid(d, 0.1)
+
+
+def test_path_cost_field_is_geodesic():
+    g = corridor(unknown_east=False)
+    cm = Costmap.from_grid(g, robot_radius_m=0.25, margin_m=0.0)
+    cost = path_cost_field(cm, np.array([10, 12]))
+    assert cost[12, 10] == 0.0
+    assert cost[12, 60] == pytest.approx(5.0, abs=1e-9)  # straight along the corridor
+    assert np.isinf(cost[0, 0])  # a wall cell
+
+
+def test_picks_the_open_end_and_faces_it():
+    e = make_explorer("frontier")
+    d = e.decide(corridor(), np.array([1.0, 1.2, 0.0]), None)
+    assert isinstance(d, Decision)
+    assert d.target[0] > 9.0  # near the frontier at x = 10 m
+    assert d.look_at is not None and d.look_at[0] >= d.target[0] - 1e-9
+    assert d.info["frontiers"] >= 1
+
+
+def test_no_frontier_means_done():
+    e = make_explorer("frontier")
+    assert e.decide(corridor(unknown_east=False), np.array([1.0, 1.2, 0.0]), None) is None
+
+
+def test_unreachable_target_is_never_picked_again():
+    e = make_explorer("frontier")
+    g = corridor()
+    pose = np.array([1.0, 1.2, 0.0])
+    first = e.decide(g, pose, None)
+    e.report_unreachable(first.target)
+    second = e.decide(g, pose, None)
+    assert second is None or np.linalg.norm(second.target - first.target) > 0.5
+
+
+def test_frontier_behind_a_wall_is_not_approached_through_it():
+    # Unknown space beyond the closed east wall, 0.2 m away: no reachable approach.
+    g = corridor(unknown_east=False)
+    g.data[2:22, 100:102] = 0  # a free sliver outside the wall, next to unknown
+    e = make_explorer("frontier", approach_m=0.6)
+    assert e.decide(g, np.array([1.0, 1.2, 0.0]), None) is None
