@@ -270,6 +270,11 @@ class ExplorationRun:
             self._ingest(res.scans, list(res.odom_poses), list(res.poses))
             if self._done_by_coverage(self._sample(self.slam.grid())):
                 return
+            if not res.completed and res.length_m < 0.05:
+                # Blocked at once (in contact): do not pick this target again.
+                self.explorer.report_unreachable(_target)
+                self.state.exclude(_target)
+                continue
             self.explorer_reached(_target)
 
     def face_look_at(self, w_max: float = 1.0, min_turn_rad: float = 0.35) -> None:

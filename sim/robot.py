@@ -466,13 +466,17 @@ class FastRobot(_RobotBase):
         """Teleport the robot (ground truth only; odometry is not told)."""
         self._gt = np.asarray(pose, dtype=np.float64).reshape(3).copy()
 
-    def pose_is_free(self, x: float, y: float) -> bool:
-        """True when the footprint centred at ``(x, y)`` (m) touches no non-free cell."""
+    def clearance_at(self, x: float, y: float) -> float:
+        """Clearance (m) of the cell under ``(x, y)``; 0 outside the grid."""
         g = self.world.grid
         ij = g.world_to_cell([[x, y]])[0]
         if not (0 <= ij[0] < g.width and 0 <= ij[1] < g.height):
-            return False
-        return bool(self._clear[ij[1], ij[0]] >= self.robot_radius_m)
+            return 0.0
+        return float(self._clear[ij[1], ij[0]])
+
+    def pose_is_free(self, x: float, y: float) -> bool:
+        """True when the footprint centred at ``(x, y)`` (m) touches no non-free cell."""
+        return self.clearance_at(x, y) >= self.robot_radius_m
 
     def true_ranges(self, pose: ArrayLike | None = None) -> NDArray[np.float32]:
         p = self._gt if pose is None else np.asarray(pose, dtype=np.float64).reshape(3)
@@ -482,14 +486,18 @@ class FastRobot(_RobotBase):
         return self._noisy_scan(self.true_ranges(), self.time_ns)
 
     def _move(self, delta: NDArray[np.float64]) -> bool:
-        """Apply a body-frame motion if the new pose is free; count a collision if not."""
+        """Apply a body-frame motion if the new pose is free, or if it at least increases
+        the clearance (backing out of a contact); count a collision when not free."""
         c, s = math.cos(self._gt[2]), math.sin(self._gt[2])
         nx = self._gt[0] + c * delta[0] - s * delta[1]
         ny = self._gt[1] + s * delta[0] + c * delta[1]
         if (delta[0] != 0.0 or delta[1] != 0.0) and not self.pose_is_free(nx, ny):
+            # In contact: count it, and allow only motion that backs away from the obstacle.
             self._set_collision(True)
-            return False
-        self._set_collision(False)
+            if self.clearance_at(nx, ny) <= self.clearance_at(self._gt[0], self._gt[1]):
+                return False
+        else:
+            self._set_collision(False)
         self._gt = np.array([nx, ny, _wrap(self._gt[2] + delta[2])])
         self.distance_m += math.hypot(delta[0], delta[1])
         self.odometry.update_xyt(float(delta[0]), float(delta[1]), float(delta[2]))
