@@ -30,6 +30,12 @@ class EvalConfig(StrictModel):
         (0.75, 0.93), description="'mostly' and 'essentially' completed fractions"
     )
     max_time_s: float = Field(1800.0, gt=0, description="robot-time limit of one run")
+    explore_margin_m: float = Field(
+        0.15,
+        ge=0,
+        description="comfort clearance (m) beyond the footprint when planning during "
+        "exploration (localization error, corner cutting); tight spots fall back to less",
+    )
 
 
 class MaslamConfig(StrictModel):

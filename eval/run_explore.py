@@ -90,7 +90,7 @@ def run_explore_command(
         limits=Limits(v_max=p.v_max, a_max=p.a_max, j_max=p.j_max, w_max=p.w_max),
         plan_time_budget_s=p.time_budget_s,
         robot_radius_m=p.robot_radius_m,
-        inflation_margin_m=p.inflation_margin_m,
+        inflation_margin_m=max(p.inflation_margin_m, cfg.eval.explore_margin_m),
         frame_every_s=10.0 if gif else None,
         progress=progress,
     )

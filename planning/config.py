@@ -16,7 +16,7 @@ class PlanningConfig(StrictModel):
     time_budget_s: float = Field(0.05, gt=0, description="OMPL solve time budget")
     robot_radius_m: float = Field(0.25, gt=0, description="footprint radius used for inflation")
     inflation_margin_m: float = Field(
-        0.15, ge=0, description="extra clearance beyond the radius (m), for localization error"
+        0.05, ge=0, description="extra clearance beyond the radius (m)"
     )
     unknown_traversable: bool = Field(False, description="plan through unknown cells")
     comfort_clearance_m: float = Field(
