@@ -137,3 +137,39 @@ def test_output_folder_is_a_file(tmp_path, small_world):
     f.write_text("x")
     r = explore(small_world, f)
     assert r.returncode != 0 and "is an existing file" in r.stderr
+
+
+def test_ctrl_c_leaves_valid_partial_outputs(tmp_path):
+    import signal
+    import time
+
+    out = tmp_path / "run"
+    cmd = [
+        sys.executable,
+        "-m",
+        "maslam.eval.cli",
+        "explore",
+        "--world",
+        "env1",
+        "--mode",
+        "fast",
+        "--out",
+        str(out),
+    ]
+    p = subprocess.Popen(cmd, stderr=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
+    # Wait until the run loop reports progress, then interrupt it.
+    deadline = time.monotonic() + 120
+    for line in p.stderr:
+        if "coverage" in line or time.monotonic() > deadline:
+            break
+    time.sleep(2.0)
+    p.send_signal(signal.SIGINT)
+    _, err = p.communicate(timeout=120)
+    assert p.returncode == 130, err[-2000:]
+    assert "Traceback" not in err
+    m = json.loads((out / "metrics.json").read_text())
+    assert m["partial"] is True and m["stop_reason"] == "interrupted"
+    from maslam.slam.grid import OccupancyGrid
+
+    assert OccupancyGrid.load(out / "map.yaml").free_mask().any()
+    assert (out / "trajectory_estimated.tum").read_text().strip()
