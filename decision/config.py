@@ -1,4 +1,9 @@
-"""Parameters of the learned explorer and its training (paper's table as defaults)."""
+"""Parameters of the learned explorer and its training (paper's table as defaults).
+
+Units: metres, square metres, seconds. The reward is
+``r_t = coverage_scale * DeltaC_t - ||L_t - L_{t-1}||_2`` with DeltaC_t in m^2 of newly
+covered explorable area and the distance in metres (see docs/decision.md).
+"""
 
 from __future__ import annotations
 
@@ -9,10 +14,42 @@ from maslam.slam.config import StrictModel
 
 class DecisionConfig(StrictModel):
     method: str = Field("frontier", description="explorer in the registry")
-    coverage_scale: float = Field(0.02, ge=0, description="mu: weight of the coverage gain")
+    coverage_scale: float = Field(
+        0.02, ge=0, description="mu: weight of the coverage gain (reward per m^2 covered)"
+    )
     episode_length: int = Field(40, ge=1, description="decisions per training episode")
-    batch_size: int = Field(32, ge=1)
-    gamma: float = Field(0.99, gt=0, le=1)
-    learning_rate: float = Field(2.5e-4, gt=0)
-    lstm_hidden: int = Field(32, ge=1)
+    batch_size: int = Field(32, ge=1, description="PPO minibatch size (transitions)")
+    gamma: float = Field(0.99, gt=0, le=1, description="discount factor")
+    learning_rate: float = Field(2.5e-4, gt=0, description="Adam learning rate")
+    lstm_hidden: int = Field(32, ge=1, description="LSTM units of the recurrent policy")
     aou: bool = Field(True, description="apply the Action Optimization Unit")
+    # ---- PPO details the paper does not give (sb3 / sb3-contrib defaults otherwise)
+    n_steps: int = Field(128, ge=2, description="rollout length per update (decisions)")
+    n_epochs: int = Field(10, ge=1, description="optimisation epochs per rollout")
+    gae_lambda: float = Field(0.95, gt=0, le=1)
+    clip_range: float = Field(0.2, gt=0)
+    ent_coef: float = Field(0.0, ge=0)
+    cnn_features: int = Field(128, ge=8, description="width of the map encoder's output")
+    # ---- environment (fast mode)
+    generated_worlds: int = Field(
+        16, ge=0, description="generated training offices (seeds 0..N-1) besides env1"
+    )
+    generated_area_m2: float = Field(300.0, ge=20, description="target area of those offices")
+    env1_probability: float = Field(
+        0.25, ge=0, le=1, description="chance an episode uses env1 (else a generated office)"
+    )
+    scan_every_m: float = Field(0.5, gt=0, description="fast-mode scan spacing along a path (m)")
+    approach_m: float = Field(
+        1.0, gt=0, description="AOU / env: a reachable cell within this of a target (m)"
+    )
+    robot_radius_m: float = Field(0.25, gt=0, description="planning footprint radius (m)")
+    margin_m: float = Field(0.05, ge=0, description="planning safety margin (m)")
+    unreachable_penalty: float = Field(
+        0.0, ge=0, description="extra reward penalty for a waypoint the planner cannot reach"
+    )
+    eval_worlds: int = Field(
+        4, ge=0, description="held-out generated offices for periodic evaluation"
+    )
+    eval_seed_offset: int = Field(
+        10_000, ge=0, description="held-out offices use seeds offset + 0..eval_worlds-1"
+    )

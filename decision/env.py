@@ -1,0 +1,303 @@
+"""``maslam/Explore-v0``: one step = one waypoint decision (paper section III-D), fast mode.
+
+Observation (the paper's ``S_t = (O_t, a_{t-1}, A_{t-1})``), a Dict:
+
+* ``"map"``: the structured map ``M' = cat{M_d, M_v, M_p}``, float32 ``(3, F, G)``
+  (``maslam.structure.StructuredMap.tensor``; M_d in {-1, 0, 1}, M_v / M_p in {0, 1});
+* ``"prev_action"``: the previous action ``a_{t-1}`` in ``[-1, 1]^2`` (zeros at reset);
+* ``"completeness"``: ``A_{t-1}``, covered explorable area / explorable area, in [0, 1].
+
+Action: ``Box(-1, 1, (2,))``, mapped to world ``[x, y]`` through the structured map's
+observation frame (``frame.obs_to_world``), refined by the AOU (:mod:`maslam.decision.aou`),
+planned with the grid planner on the current map, driven by :class:`FastRobot` and mapped
+by :class:`FastMapper` with ground-truth poses (cheap; evaluation uses the real SLAM).
+
+Reward ``r_t = mu * DeltaC_t - ||L_t - L_{t-1}||_2`` (``mu = coverage_scale``, 0.02):
+``DeltaC_t`` is the explorable area (m^2) newly covered by the step -- cells of the
+world's explorable mask that the mapper has seen, times the cell area -- and ``L_t`` the
+waypoint (world m) chosen at step t after the AOU (``L_{-1}``: the start position), so the
+distance term is metres between consecutive waypoints. Both are physical units
+independent of the grid resolution; see docs/decision.md for the scale this gives.
+
+Episode: ``episode_length`` (40) decisions (truncation), or terminated when the boundary
+list L is empty (nothing left to explore) or the AOU finds no feasible boundary point.
+Worlds: env1 with probability ``env1_probability``, otherwise one of ``generated_worlds``
+generated offices (seed and flavour drawn from the env's ``np_random``), or an explicit
+``worlds=`` list. All randomness comes from the env's seeded generator.
+"""
+
+from __future__ import annotations
+
+import functools
+import logging
+import math
+import time
+from collections.abc import Sequence
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+from numpy.typing import NDArray
+
+from maslam.decision.aou import ActionOptimizationUnit, AouResult
+from maslam.decision.config import DecisionConfig
+from maslam.decision.errors import DecisionError
+from maslam.planning.costmap import Costmap
+from maslam.planning.planner import plan
+from maslam.sim.generator import FLAVOURS, generate_office
+from maslam.sim.mapping_fast import FastMapper
+from maslam.sim.robot import FastRobot, PathResult
+from maslam.sim.worlds import World, load_world
+from maslam.slam.grid import OccupancyGrid
+from maslam.structure.config import StructureParams
+from maslam.structure.state import StructureState
+from maslam.structure.structured_map import StructuredMap
+
+log = logging.getLogger(__name__)
+
+ENV_ID = "maslam/Explore-v0"
+_FLAVOURS = tuple(FLAVOURS)
+#: a reached waypoint that uncovered less than this (m^2) goes into Q (never again)
+MIN_GAIN_M2 = 0.5
+
+
+@functools.lru_cache(maxsize=64)
+def _office(seed: int, area_m2: float, flavour: str) -> World:
+    return generate_office(seed, target_area_m2=area_m2, flavour=flavour)
+
+
+@functools.lru_cache(maxsize=8)
+def _builtin(name: str) -> World:
+    return load_world(name)
+
+
+def training_world(seed: int, area_m2: float) -> World:
+    """Generated office number ``seed`` (flavour cycles with the seed), cached."""
+    return _office(int(seed), float(area_m2), _FLAVOURS[int(seed) % len(_FLAVOURS)])
+
+
+def reachable_mask(cm: Costmap, xy: NDArray[np.float64]) -> NDArray[np.bool_]:
+    """Traversable cells connected to the robot at ``xy`` (its nearest traversable cell
+    when it stands in the inflation zone); all False when nothing is traversable."""
+    if not cm.traversable.any():
+        return np.zeros(cm.traversable.shape, dtype=bool)
+    h, w = cm.traversable.shape
+    ij = cm.grid.world_to_cell(np.asarray(xy, dtype=np.float64)[None, :2])[0]
+    i, j = int(np.clip(ij[0], 0, w - 1)), int(np.clip(ij[1], 0, h - 1))
+    if not cm.traversable[j, i]:
+        near = cm.nearest_traversable()
+        j, i = int(near[0, j, i]), int(near[1, j, i])
+    return cm.labels == cm.labels[j, i]
+
+
+def approach_point(
+    grid: OccupancyGrid, reach: NDArray[np.bool_], target: NDArray[np.float64], radius_m: float
+) -> NDArray[np.float64] | None:
+    """The target itself when its cell is reachable, else the centre of the nearest
+    reachable cell within ``radius_m`` (m), else None."""
+    ij = grid.world_to_cell(target[None])[0]
+    h, w = reach.shape
+    i, j = int(ij[0]), int(ij[1])
+    if 0 <= i < w and 0 <= j < h and reach[j, i]:
+        return target.copy()
+    r = math.ceil(radius_m / grid.resolution)
+    i0, i1, j0, j1 = max(0, i - r), min(w, i + r + 1), max(0, j - r), min(h, j + r + 1)
+    if i0 >= i1 or j0 >= j1:
+        return None
+    jj, ii = np.nonzero(reach[j0:j1, i0:i1])
+    if len(ii) == 0:
+        return None
+    c = grid.cell_to_world(np.column_stack([ii + i0, jj + j0]))
+    d2 = ((c - target) ** 2).sum(axis=1)
+    k = int(np.argmin(d2))
+    return c[k] if d2[k] <= radius_m**2 + 1e-12 else None
+
+
+class ExploreEnv(gym.Env):
+    """Waypoint-level exploration in the fast simulator (see the module docstring).
+
+    ``config``: a :class:`DecisionConfig` (defaults: the paper's values); keyword
+    ``overrides`` replace its fields. ``worlds``: explicit built-in names or
+    :class:`World` objects to draw from (uniformly) instead of env1 + generated offices.
+    ``structure``: parameters of the structured map.
+    """
+
+    metadata: dict[str, Any] = {"render_modes": []}  # noqa: RUF012
+
+    def __init__(
+        self,
+        config: DecisionConfig | None = None,
+        *,
+        worlds: Sequence[str | World] | None = None,
+        structure: StructureParams | None = None,
+        **overrides: Any,
+    ) -> None:
+        super().__init__()
+        cfg = config if config is not None else DecisionConfig()
+        if overrides:
+            cfg = cfg.model_copy(update=overrides)
+            DecisionConfig.model_validate(cfg.model_dump())
+        self.cfg = cfg
+        self.structure = structure if structure is not None else StructureParams()
+        self._worlds = list(worlds) if worlds is not None else None
+        if self._worlds is not None and not self._worlds:
+            raise DecisionError("ExploreEnv: worlds= is an empty list")
+        if self._worlds is None and cfg.generated_worlds == 0 and cfg.env1_probability < 1:
+            raise DecisionError("ExploreEnv: generated_worlds=0 needs env1_probability=1")
+        f, g = self.structure.map_rows, self.structure.map_cols
+        self.observation_space = spaces.Dict(
+            {
+                "map": spaces.Box(-1.0, 1.0, (3, f, g), dtype=np.float32),
+                "prev_action": spaces.Box(-1.0, 1.0, (2,), dtype=np.float32),
+                "completeness": spaces.Box(0.0, 1.0, (1,), dtype=np.float32),
+            }
+        )
+        self.action_space = spaces.Box(-1.0, 1.0, (2,), dtype=np.float32)
+        self.aou = ActionOptimizationUnit(enabled=cfg.aou, approach_m=cfg.approach_m)
+        self.world: World | None = None
+        self.step_ms: list[float] = []
+
+    # ------------------------------------------------------------------ helpers
+    def _pick_world(self) -> World:
+        rng = self.np_random
+        if self._worlds is not None:
+            w = self._worlds[int(rng.integers(len(self._worlds)))]
+            return _builtin(w) if isinstance(w, str) else w
+        if self.cfg.generated_worlds == 0 or rng.random() < self.cfg.env1_probability:
+            return _builtin("env1")
+        seed = int(rng.integers(self.cfg.generated_worlds))
+        return training_world(seed, self.cfg.generated_area_m2)
+
+    def _integrate(self, res: PathResult) -> None:
+        for pose, scan in zip(res.poses, res.scans, strict=True):
+            self.mapper.integrate(pose, scan)
+        self.grid = self.mapper.to_grid()
+
+    def _covered_m2(self) -> float:
+        assert self.world is not None
+        seen = self.mapper.touched & self.world.explorable_mask
+        return float(np.count_nonzero(seen)) * self.world.grid.resolution**2
+
+    def _observe(self) -> dict[str, NDArray[np.float32]]:
+        self.sm = StructuredMap.from_grid(
+            self.grid, self.robot.ground_truth_pose(), self.structure, self.state
+        )
+        return {
+            "map": self.sm.tensor.copy(),
+            "prev_action": self.prev_action.copy(),
+            "completeness": np.array([self.completeness], dtype=np.float32),
+        }
+
+    @property
+    def completeness(self) -> float:
+        assert self.world is not None
+        return float(min(1.0, self.covered_m2 / self.world.explorable_area_m2))
+
+    # ---------------------------------------------------------------- gym API
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[dict[str, NDArray[np.float32]], dict[str, Any]]:
+        super().reset(seed=seed)
+        self.world = self._pick_world()
+        rseed = int(self.np_random.integers(2**31 - 1))
+        self.robot = FastRobot(self.world, seed=rseed)
+        self.mapper = FastMapper(self.world.grid, max_range=self.robot.lidar.range_max)
+        self._integrate(self.robot.turn(2.0 * math.pi))
+        self.state = StructureState(self.structure)
+        self.covered_m2 = self._covered_m2()
+        self.prev_action = np.zeros(2, dtype=np.float32)
+        self.last_waypoint = self.robot.ground_truth_pose()[:2].copy()
+        self.steps = 0
+        self.path_length_m = 0.0
+        self.time_s = 0.0
+        obs = self._observe()
+        return obs, {"world": self.world.name, "coverage": self.completeness}
+
+    def step(
+        self, action: NDArray[np.float32]
+    ) -> tuple[dict[str, NDArray[np.float32]], float, bool, bool, dict[str, Any]]:
+        if self.world is None:
+            raise DecisionError("ExploreEnv.step() before reset()")
+        t0 = time.perf_counter()
+        a = np.clip(np.asarray(action, dtype=np.float64).reshape(2), -1.0, 1.0)
+        raw = self.sm.frame.obs_to_world(a)
+        pose = self.robot.ground_truth_pose()
+        cm = Costmap.from_grid(
+            self.grid, robot_radius_m=self.cfg.robot_radius_m, margin_m=self.cfg.margin_m
+        )
+        reach = reachable_mask(cm, pose)
+        res: AouResult = self.aou(
+            raw, self.sm.boundary_points, self.grid, self.state, reachable=reach
+        )
+        self.steps += 1
+        self.prev_action = a.astype(np.float32)
+        info: dict[str, Any] = {
+            "raw_target": raw,
+            "aou_reason": res.reason,
+            "aou_fired": res.snapped,
+            "plan_reason": "",
+            "path_length_m": 0.0,
+        }
+        if res.target is None:
+            obs = self._observe()
+            info.update(target=None, coverage=self.completeness, delta_c_m2=0.0)
+            self.step_ms.append((time.perf_counter() - t0) * 1e3)
+            return obs, 0.0, True, False, info
+        target = res.target
+        dist = float(np.linalg.norm(target - self.last_waypoint))
+        self.last_waypoint = target.copy()
+        before = self.covered_m2
+        goal = approach_point(self.grid, reach, target, self.cfg.approach_m)
+        failed = goal is None
+        if goal is not None:
+            pr = plan(
+                cm,
+                pose,
+                goal,
+                planner="grid",
+                robot_radius_m=self.cfg.robot_radius_m,
+                margin_m=self.cfg.margin_m,
+            )
+            info["plan_reason"] = pr.reason
+            if pr.ok and pr.path is not None:
+                path = self.robot.follow_path(
+                    pr.path, scan_every_m=self.cfg.scan_every_m, scan_at_start=False
+                )
+                self._integrate(path)
+                self.path_length_m += path.length_m
+                self.time_s += path.time_s
+                info["path_length_m"] = path.length_m
+            else:
+                failed = True
+        else:
+            info["plan_reason"] = "no_approach"
+        self.covered_m2 = self._covered_m2()
+        gain = self.covered_m2 - before
+        if failed or gain < MIN_GAIN_M2:
+            self.state.exclude(target)
+        reward = self.cfg.coverage_scale * gain - dist
+        if failed:
+            reward -= self.cfg.unreachable_penalty
+        obs = self._observe()
+        terminated = len(self.sm.boundary_points) == 0
+        truncated = not terminated and self.steps >= self.cfg.episode_length
+        info.update(
+            target=target,
+            goal=goal,
+            delta_c_m2=gain,
+            distance_m=dist,
+            coverage=self.completeness,
+            unreachable=failed,
+        )
+        self.step_ms.append((time.perf_counter() - t0) * 1e3)
+        return obs, float(reward), terminated, truncated, info
+
+
+def register_env() -> None:
+    """Register ``maslam/Explore-v0`` with gymnasium (idempotent)."""
+    if ENV_ID not in gym.registry:
+        gym.register(id=ENV_ID, entry_point="maslam.decision.env:ExploreEnv")
+
+
+register_env()

@@ -1,0 +1,124 @@
+"""The waypoint-level gymnasium environment: checkers, spaces, reward, determinism."""
+
+from __future__ import annotations
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+from maslam.decision.env import ENV_ID, ExploreEnv
+from maslam.decision.errors import DecisionError
+from maslam.sim.worlds import World, make_world
+from maslam.slam.grid import OccupancyGrid
+
+
+@pytest.fixture(scope="module")
+def long_hall() -> World:
+    """A 24 m x 4 m walled hall at 0.1 m; the robot starts near the west end facing east,
+    so its 8 m lidar leaves the east part unknown after the first look-around."""
+    d = np.zeros((40, 240), dtype=np.int8)
+    d[[0, -1], :] = 100
+    d[:, [0, -1]] = 100
+    grid = OccupancyGrid(d, 0.1, np.array([0.0, 0.0, 0.0]))
+    return make_world("hall", grid, start=[1.0, 2.0, 0.0])
+
+
+def test_gymnasium_env_checker() -> None:
+    from gymnasium.utils.env_checker import check_env
+
+    env = ExploreEnv(generated_worlds=2, generated_area_m2=120.0, episode_length=5)
+    check_env(env, skip_render_check=True)
+
+
+# The map channels are float32 in [-1, 1] by design (the custom extractor reads them as
+# they are); sb3's checker warns that such a 3-D Box is not a uint8 image.
+@pytest.mark.filterwarnings("ignore:It seems that your observation")
+@pytest.mark.filterwarnings("ignore:The minimal resolution for an image")
+def test_sb3_env_checker() -> None:
+    from stable_baselines3.common.env_checker import check_env
+
+    env = ExploreEnv(generated_worlds=2, generated_area_m2=120.0, episode_length=5)
+    check_env(env, warn=True)
+
+
+def test_registered_id_and_spaces() -> None:
+    env = gym.make(ENV_ID, generated_worlds=1, generated_area_m2=100.0, episode_length=3)
+    obs, _ = env.reset(seed=0)
+    assert obs["map"].shape == (3, 32, 64) and obs["map"].dtype == np.float32
+    assert obs["prev_action"].tolist() == [0.0, 0.0]
+    assert 0.0 < float(obs["completeness"][0]) < 1.0
+    assert env.action_space.shape == (2,)
+    env.close()
+
+
+def test_reward_is_coverage_gain_minus_waypoint_distance(long_hall: World) -> None:
+    env = ExploreEnv(worlds=[long_hall], coverage_scale=0.02)
+    obs, info = env.reset(seed=3)
+    c0 = info["coverage"]
+    # aim at the far east end: unknown space, so the AOU snaps to a boundary point
+    obs, r, _, _, info = env.step(np.array([0.9, -0.5], dtype=np.float32))
+    assert info["aou_fired"] and info["aou_reason"] in ("unknown", "outside")
+    assert info["plan_reason"] == "ok"
+    target = info["target"]
+    # the boundary point lies east of the start, at the frontier of the first view
+    assert target[0] > 5.0
+    dist = float(np.hypot(target[0] - 1.0, target[1] - 2.0))
+    area = long_hall.explorable_area_m2
+    gain = (info["coverage"] - c0) * area
+    assert gain > 5.0  # driving to the frontier uncovers several m^2
+    assert r == pytest.approx(0.02 * gain - dist, abs=1e-6)
+    assert r < 0  # with mu = 0.02 the metres dominate the m^2 (see docs/decision.md)
+    assert info["distance_m"] == pytest.approx(dist)
+    np.testing.assert_allclose(obs["prev_action"], [0.9, -0.5])
+    assert float(obs["completeness"][0]) > c0
+
+    # the same step with a large mu rewards the coverage
+    env2 = ExploreEnv(worlds=[long_hall], coverage_scale=5.0)
+    env2.reset(seed=3)
+    _, r2, *_ = env2.step(np.array([0.9, -0.5], dtype=np.float32))
+    assert r2 == pytest.approx(5.0 * gain - dist, rel=1e-6)
+    assert r2 > 0
+
+
+def test_episode_ends_at_the_decision_limit_or_when_L_is_empty(long_hall: World) -> None:
+    env = ExploreEnv(worlds=[long_hall], episode_length=2)
+    env.reset(seed=0)
+    *_, term, trunc, _ = env.step(np.array([-0.9, -0.9], dtype=np.float32))
+    assert not term and not trunc
+    *_, term, trunc, _ = env.step(np.array([-0.9, -0.9], dtype=np.float32))
+    assert term or trunc
+    # with many decisions, the hall is finished and L runs empty
+    env = ExploreEnv(worlds=[long_hall], episode_length=40)
+    env.reset(seed=0)
+    for _ in range(40):
+        *_, term, trunc, info = env.step(np.array([0.9, -0.5], dtype=np.float32))
+        if term or trunc:
+            break
+    assert term  # natural stop: L empty, or no feasible point of L left
+    assert len(env.sm.boundary_points) == 0 or info["target"] is None
+    assert info["coverage"] > 0.9
+
+
+def test_same_seed_same_episode() -> None:
+    def run(seed: int) -> list[float]:
+        env = ExploreEnv(generated_worlds=3, generated_area_m2=100.0, episode_length=4)
+        env.action_space.seed(seed)
+        _, info = env.reset(seed=seed)
+        out = [info["coverage"]]
+        for _ in range(4):
+            _, r, term, trunc, _ = env.step(env.action_space.sample())
+            out.append(r)
+            if term or trunc:
+                break
+        return out
+
+    a, b = run(7), run(7)
+    assert a == b
+    assert run(7) != run(8)
+
+
+def test_bad_config() -> None:
+    with pytest.raises(DecisionError, match="empty list"):
+        ExploreEnv(worlds=[])
+    with pytest.raises(DecisionError, match="before reset"):
+        ExploreEnv().step(np.zeros(2, dtype=np.float32))
