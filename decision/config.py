@@ -30,6 +30,12 @@ class DecisionConfig(StrictModel):
     clip_range: float = Field(0.2, gt=0)
     ent_coef: float = Field(0.0, ge=0)
     cnn_features: int = Field(128, ge=8, description="width of the map encoder's output")
+    torch_threads: int = Field(
+        1,
+        ge=1,
+        description="torch intra-op threads for training and inference; the network is tiny "
+        "and 2 threads on shared cores made one forward pass ~60x slower (14 ms vs 0.2 ms)",
+    )
     # ---- environment (fast mode)
     generated_worlds: int = Field(
         16, ge=0, description="generated training offices (seeds 0..N-1) besides env1"

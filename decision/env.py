@@ -40,7 +40,12 @@ import numpy as np
 from gymnasium import spaces
 from numpy.typing import NDArray
 
-from maslam.decision.aou import ActionOptimizationUnit, AouResult
+from maslam.decision.aou import (
+    ActionOptimizationUnit,
+    AouResult,
+    approach_point,
+    reachable_mask,
+)
 from maslam.decision.config import DecisionConfig
 from maslam.decision.errors import DecisionError
 from maslam.planning.costmap import Costmap
@@ -49,7 +54,6 @@ from maslam.sim.generator import FLAVOURS, generate_office
 from maslam.sim.mapping_fast import FastMapper
 from maslam.sim.robot import FastRobot, PathResult
 from maslam.sim.worlds import World, load_world
-from maslam.slam.grid import OccupancyGrid
 from maslam.structure.config import StructureParams
 from maslam.structure.state import StructureState
 from maslam.structure.structured_map import StructuredMap
@@ -75,43 +79,6 @@ def _builtin(name: str) -> World:
 def training_world(seed: int, area_m2: float) -> World:
     """Generated office number ``seed`` (flavour cycles with the seed), cached."""
     return _office(int(seed), float(area_m2), _FLAVOURS[int(seed) % len(_FLAVOURS)])
-
-
-def reachable_mask(cm: Costmap, xy: NDArray[np.float64]) -> NDArray[np.bool_]:
-    """Traversable cells connected to the robot at ``xy`` (its nearest traversable cell
-    when it stands in the inflation zone); all False when nothing is traversable."""
-    if not cm.traversable.any():
-        return np.zeros(cm.traversable.shape, dtype=bool)
-    h, w = cm.traversable.shape
-    ij = cm.grid.world_to_cell(np.asarray(xy, dtype=np.float64)[None, :2])[0]
-    i, j = int(np.clip(ij[0], 0, w - 1)), int(np.clip(ij[1], 0, h - 1))
-    if not cm.traversable[j, i]:
-        near = cm.nearest_traversable()
-        j, i = int(near[0, j, i]), int(near[1, j, i])
-    return cm.labels == cm.labels[j, i]
-
-
-def approach_point(
-    grid: OccupancyGrid, reach: NDArray[np.bool_], target: NDArray[np.float64], radius_m: float
-) -> NDArray[np.float64] | None:
-    """The target itself when its cell is reachable, else the centre of the nearest
-    reachable cell within ``radius_m`` (m), else None."""
-    ij = grid.world_to_cell(target[None])[0]
-    h, w = reach.shape
-    i, j = int(ij[0]), int(ij[1])
-    if 0 <= i < w and 0 <= j < h and reach[j, i]:
-        return target.copy()
-    r = math.ceil(radius_m / grid.resolution)
-    i0, i1, j0, j1 = max(0, i - r), min(w, i + r + 1), max(0, j - r), min(h, j + r + 1)
-    if i0 >= i1 or j0 >= j1:
-        return None
-    jj, ii = np.nonzero(reach[j0:j1, i0:i1])
-    if len(ii) == 0:
-        return None
-    c = grid.cell_to_world(np.column_stack([ii + i0, jj + j0]))
-    d2 = ((c - target) ** 2).sum(axis=1)
-    k = int(np.argmin(d2))
-    return c[k] if d2[k] <= radius_m**2 + 1e-12 else None
 
 
 class ExploreEnv(gym.Env):

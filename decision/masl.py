@@ -1,0 +1,199 @@
+"""The ``ma-slam`` explorer: structured map -> RecurrentPPO policy -> AOU -> waypoint.
+
+Usable as a library, without the simulator::
+
+    ex = MaSlamExplorer(weights="runs/train/model.zip")
+    ex.reset()
+    d = ex.decide(grid, pose, state)     # Decision (target world m) or None when L is empty
+
+Each decision builds the structured map (M', L) of the SLAM ``grid`` at ``pose``, feeds
+``{map, prev_action, completeness}`` to the policy with the LSTM state carried over from
+the previous decision (reset by :meth:`reset`: the first decision of a run is an
+episode start), maps the action to the world through the structured map's frame and
+applies the AOU. The returned target is a reachable cell at (or within ``approach_m``
+of) the AOU's point; ``look_at`` is the AOU's point itself (the boundary to face).
+
+Weights: ``weights=`` path, else ``decision/weights/ma-slam.zip`` in the package. A
+missing file, a file that is no RecurrentPPO policy, or a policy trained on another
+observation shape is a :class:`DecisionError` naming the file and the expected shape.
+
+``completeness`` (the paper's ``A_{t-1}``): in training it is the covered fraction of the
+world's explorable area; a deployed robot does not know that area, so it is
+``known free area / explorable_area_m2`` when that is given, else an estimate: known free
+area / (known free + unknown area inside the bounding box of the known cells).
+"""
+
+from __future__ import annotations
+
+import logging
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from maslam.decision.aou import ActionOptimizationUnit, approach_point, reachable_mask
+from maslam.decision.errors import DecisionError
+from maslam.decision.explorer import Decision, register_explorer
+from maslam.planning.costmap import Costmap
+from maslam.slam.grid import OccupancyGrid
+from maslam.structure.config import StructureParams
+from maslam.structure.state import StructureState
+from maslam.structure.structured_map import StructuredMap
+
+log = logging.getLogger(__name__)
+
+WEIGHTS_DIR = Path(__file__).resolve().parent / "weights"
+DEFAULT_WEIGHTS = WEIGHTS_DIR / "ma-slam.zip"
+
+
+def load_policy(path: str | Path, expected_map_shape: tuple[int, int, int]) -> Any:
+    """Load a RecurrentPPO policy (CPU) and check its map observation shape."""
+    p = Path(path)
+    if not p.is_file():
+        raise DecisionError(
+            f"{p}: ma-slam weights file not found (train one with `maslam train --out DIR` "
+            f"and pass weights=DIR/model.zip); expected observation map shape "
+            f"{tuple(expected_map_shape)}"
+        )
+    from sb3_contrib import RecurrentPPO
+
+    try:
+        model = RecurrentPPO.load(str(p), device="cpu")
+    except Exception as e:  # zip/pickle/torch errors of every kind
+        raise DecisionError(f"{p}: not a RecurrentPPO policy file ({type(e).__name__}: {e})") from e
+    space = getattr(model, "observation_space", None)
+    spaces_ = getattr(space, "spaces", None)
+    if not spaces_ or "map" not in spaces_:
+        raise DecisionError(
+            f"{p}: policy observation is not the ma-slam Dict (map, prev_action, completeness); "
+            f"expected map shape {tuple(expected_map_shape)}"
+        )
+    got = tuple(int(v) for v in spaces_["map"].shape)
+    if got != tuple(expected_map_shape):
+        raise DecisionError(
+            f"{p}: policy was trained on observation map shape {got}, expected "
+            f"{tuple(expected_map_shape)} (structure.map_rows/map_cols)"
+        )
+    return model
+
+
+def map_completeness(grid: OccupancyGrid, explorable_area_m2: float | None = None) -> float:
+    """``A``: known free area / ``explorable_area_m2``, or the bounding-box estimate."""
+    free = grid.free_mask()
+    free_m2 = float(np.count_nonzero(free)) * grid.cell_area_m2
+    if explorable_area_m2 is not None and explorable_area_m2 > 0:
+        return float(min(1.0, free_m2 / explorable_area_m2))
+    known = ~grid.unknown_mask()
+    if not known.any():
+        return 0.0
+    jj, ii = np.nonzero(known)
+    box = grid.unknown_mask()[jj.min() : jj.max() + 1, ii.min() : ii.max() + 1]
+    unk_m2 = float(np.count_nonzero(box)) * grid.cell_area_m2
+    return free_m2 / (free_m2 + unk_m2) if free_m2 + unk_m2 > 0 else 0.0
+
+
+@register_explorer("ma-slam")
+class MaSlamExplorer:
+    """The paper's learned explorer (PPO + LSTM over the structured map, then the AOU)."""
+
+    name = "ma-slam"
+
+    def __init__(
+        self,
+        *,
+        weights: str | Path | None = None,
+        model: Any = None,
+        aou: bool = True,
+        deterministic: bool = True,
+        structure: StructureParams | None = None,
+        robot_radius_m: float = 0.25,
+        margin_m: float = 0.05,
+        approach_m: float = 1.0,
+        explorable_area_m2: float | None = None,
+        torch_threads: int = 1,
+        **_: Any,
+    ) -> None:
+        self.structure = structure if structure is not None else StructureParams()
+        shape = (3, self.structure.map_rows, self.structure.map_cols)
+        self.weights = Path(weights) if weights is not None else DEFAULT_WEIGHTS
+        if model is None:
+            import torch
+
+            torch.set_num_threads(torch_threads)
+            model = load_policy(self.weights, shape)
+        self.model = model
+        self.deterministic = deterministic
+        self.robot_radius_m = robot_radius_m
+        self.margin_m = margin_m
+        self.approach_m = approach_m
+        self.explorable_area_m2 = explorable_area_m2
+        self.aou = ActionOptimizationUnit(enabled=aou, approach_m=approach_m)
+        self._own_state = StructureState(self.structure)
+        self._state: StructureState = self._own_state
+        self.reset()
+
+    def reset(self, seed: int | None = None) -> None:
+        """New run: LSTM state cleared (next decision is an episode start), own state,
+        AOU counters and the previous action reset."""
+        self.lstm_state: Any = None
+        self.episode_start = True
+        self.prev_action = np.zeros(2, dtype=np.float32)
+        self._own_state.reset()
+        self._state = self._own_state
+        self.aou.reset_counters()
+        if seed is not None:
+            import torch
+
+            torch.manual_seed(seed)
+
+    def report_unreachable(self, target: NDArray[np.float64]) -> None:
+        self._state.exclude(np.asarray(target, dtype=np.float64)[:2])
+
+    def observation(self, sm: StructuredMap, grid: OccupancyGrid) -> dict[str, NDArray[np.float32]]:
+        """The policy input for one decision."""
+        return {
+            "map": sm.tensor,
+            "prev_action": self.prev_action.copy(),
+            "completeness": np.array(
+                [map_completeness(grid, self.explorable_area_m2)], dtype=np.float32
+            ),
+        }
+
+    def decide(
+        self, grid: OccupancyGrid, pose: NDArray[np.float64], context: Any = None
+    ) -> Decision | None:
+        state = context if isinstance(context, StructureState) else self._own_state
+        self._state = state
+        pose = np.asarray(pose, dtype=np.float64).reshape(3)
+        sm = StructuredMap.from_grid(grid, pose, state.params, state)
+        if len(sm.boundary_points) == 0:
+            return None
+        obs = self.observation(sm, grid)
+        action, self.lstm_state = self.model.predict(
+            obs,
+            state=self.lstm_state,
+            episode_start=np.array([self.episode_start]),
+            deterministic=self.deterministic,
+        )
+        self.episode_start = False
+        a = np.clip(np.asarray(action, dtype=np.float64).reshape(2), -1.0, 1.0)
+        self.prev_action = a.astype(np.float32)
+        raw = sm.frame.obs_to_world(a)
+        cm = Costmap.from_grid(grid, robot_radius_m=self.robot_radius_m, margin_m=self.margin_m)
+        reach = reachable_mask(cm, pose)
+        res = self.aou(raw, sm.boundary_points, grid, state, reachable=reach)
+        if res.target is None:
+            return None
+        goal = approach_point(grid, reach, res.target, self.approach_m)
+        return Decision(
+            target=goal if goal is not None else res.target,
+            look_at=res.target,
+            info={
+                "action": a.tolist(),
+                "raw_target": raw.tolist(),
+                "aou_reason": res.reason,
+                "aou_fired": res.snapped,
+                "boundary_points": len(sm.boundary_points),
+            },
+        )

@@ -1,0 +1,165 @@
+"""Training of the MA-SLAM policy: RecurrentPPO on ``maslam/Explore-v0`` (fast mode).
+
+:func:`train` writes into ``out``:
+
+* ``model.zip`` -- the final policy (``RecurrentPPO.save``), loadable by the ``ma-slam``
+  explorer (:mod:`maslam.decision.masl`);
+* ``model.json`` -- what produced it: timesteps, seed, wall time (s), observation shape,
+  the decision config;
+* ``progress.csv`` -- sb3's training log (one row per PPO update);
+* ``monitor.csv`` -- one row per training episode (return ``r``, length ``l``, time ``t``);
+* ``checkpoints/`` -- ``ckpt_<steps>_steps.zip`` every ``checkpoint_every`` decisions;
+* ``eval/`` -- periodic evaluation on held-out generated offices (``evaluations.npz``,
+  ``best_model.zip``) when ``eval_every > 0``;
+* ``learning_curve.png`` -- episode return over decisions (rolling mean).
+
+torch and stable-baselines3 are imported here; the CLI imports this module lazily.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from maslam.decision.config import DecisionConfig
+from maslam.decision.env import ExploreEnv, training_world
+
+log = logging.getLogger(__name__)
+
+MODEL_FILE = "model.zip"
+META_FILE = "model.json"
+
+
+@dataclass(frozen=True)
+class TrainResult:
+    """Where the outputs went and how long it took (s, wall clock)."""
+
+    model_path: Path
+    meta_path: Path
+    out_dir: Path
+    timesteps: int
+    wall_s: float
+    episodes: int
+
+
+def held_out_worlds(cfg: DecisionConfig) -> list[Any]:
+    """The generated offices used for periodic evaluation (never trained on)."""
+    return [
+        training_world(cfg.eval_seed_offset + i, cfg.generated_area_m2)
+        for i in range(cfg.eval_worlds)
+    ]
+
+
+def plot_learning_curve(monitor_csv: Path, out_png: Path, window: int = 20) -> Path | None:
+    """Episode return against cumulative decisions (rolling mean of ``window`` episodes)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    rows = monitor_csv.read_text().splitlines()[2:]  # a JSON line, then the header
+    if not rows:
+        log.warning("no finished episode in %s: no learning curve", monitor_csv)
+        return None
+    data = np.array([[float(v) for v in r.split(",")[:2]] for r in rows])
+    ret, length = data[:, 0], data[:, 1]
+    steps = np.cumsum(length)
+    k = max(1, min(window, len(ret)))
+    smooth = np.convolve(ret, np.ones(k) / k, mode="valid")
+    fig, ax = plt.subplots(figsize=(6, 3.5))
+    ax.plot(steps, ret, ".", alpha=0.3, label="episode return")
+    ax.plot(steps[k - 1 :], smooth, "-", label=f"rolling mean ({k})")
+    ax.set_xlabel("decisions (env steps)")
+    ax.set_ylabel("return")
+    ax.legend()
+    fig.tight_layout()
+    fig.savefig(out_png, dpi=120)
+    plt.close(fig)
+    return out_png
+
+
+def train(
+    timesteps: int,
+    out: str | Path,
+    *,
+    seed: int = 0,
+    cfg: DecisionConfig | None = None,
+    checkpoint_every: int = 10_000,
+    eval_every: int = 0,
+    eval_episodes: int = 4,
+    progress_bar: bool = False,
+    env: Any = None,
+) -> TrainResult:
+    """Train RecurrentPPO for ``timesteps`` decisions with ``seed``; write into ``out``.
+
+    ``env``: an :class:`ExploreEnv` to train on (default: env1 + generated offices from
+    ``cfg``). ``checkpoint_every`` / ``eval_every``: decisions between checkpoints /
+    held-out evaluations (0: none).
+    """
+    from stable_baselines3.common.callbacks import CheckpointCallback, EvalCallback
+    from stable_baselines3.common.logger import configure
+    from stable_baselines3.common.monitor import Monitor
+
+    from maslam.decision.policy import make_model
+
+    cfg = cfg if cfg is not None else DecisionConfig()
+    out_dir = Path(out)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    base = env if env is not None else ExploreEnv(cfg)
+    train_env = Monitor(base, str(out_dir / "monitor.csv"), info_keywords=("coverage",))
+    model = make_model(train_env, cfg, seed=seed)
+    model.set_logger(configure(str(out_dir), ["csv"]))
+    callbacks: list[Any] = []
+    if checkpoint_every > 0:
+        callbacks.append(
+            CheckpointCallback(checkpoint_every, str(out_dir / "checkpoints"), name_prefix="ckpt")
+        )
+    if eval_every > 0 and cfg.eval_worlds > 0:
+        eval_env = Monitor(ExploreEnv(cfg, worlds=held_out_worlds(cfg)))
+        callbacks.append(
+            EvalCallback(
+                eval_env,
+                n_eval_episodes=eval_episodes,
+                eval_freq=eval_every,
+                log_path=str(out_dir / "eval"),
+                best_model_save_path=str(out_dir / "eval"),
+                deterministic=True,
+                verbose=0,
+            )
+        )
+    t0 = time.perf_counter()
+    model.learn(total_timesteps=timesteps, callback=callbacks or None, progress_bar=progress_bar)
+    wall = time.perf_counter() - t0
+    model_path = out_dir / MODEL_FILE
+    model.save(str(model_path))
+    episodes = len(train_env.get_episode_rewards())
+    meta = {
+        "timesteps": int(model.num_timesteps),
+        "requested_timesteps": int(timesteps),
+        "seed": int(seed),
+        "wall_s": round(wall, 2),
+        "episodes": episodes,
+        "observation_shape": list(base.observation_space["map"].shape),
+        "decision_config": cfg.model_dump(),
+    }
+    meta_path = out_dir / META_FILE
+    meta_path.write_text(json.dumps(meta, indent=2) + "\n")
+    train_env.close()
+    try:
+        plot_learning_curve(out_dir / "monitor.csv", out_dir / "learning_curve.png")
+    except (OSError, ValueError) as e:  # a plot must not lose a finished training
+        log.warning("learning curve not written: %s", e)
+    log.info(
+        "trained %d decisions (%d episodes) in %.1f s -> %s",
+        model.num_timesteps,
+        episodes,
+        wall,
+        model_path,
+    )
+    return TrainResult(model_path, meta_path, out_dir, int(model.num_timesteps), wall, episodes)
