@@ -20,7 +20,8 @@ observation shape is a :class:`DecisionError` naming the file and the expected s
 ``completeness`` (the paper's ``A_{t-1}``): in training it is the covered fraction of the
 world's explorable area; a deployed robot does not know that area, so it is
 ``known free area / explorable_area_m2`` when that is given, else an estimate: known free
-area / (known free + unknown area inside the bounding box of the known cells).
+area / (known free + unknown area inside the bounding box of the known cells grown by
+2 m). The benchmark knows each world's explorable area and should pass it.
 """
 
 from __future__ import annotations
@@ -78,8 +79,12 @@ def load_policy(path: str | Path, expected_map_shape: tuple[int, int, int]) -> A
     return model
 
 
-def map_completeness(grid: OccupancyGrid, explorable_area_m2: float | None = None) -> float:
-    """``A``: known free area / ``explorable_area_m2``, or the bounding-box estimate."""
+def map_completeness(
+    grid: OccupancyGrid, explorable_area_m2: float | None = None, *, pad_m: float = 2.0
+) -> float:
+    """``A``: known free area / ``explorable_area_m2`` (m^2), or, without it, the estimate
+    known free / (known free + unknown area inside the known cells' bounding box grown by
+    ``pad_m`` metres, clipped to the grid)."""
     free = grid.free_mask()
     free_m2 = float(np.count_nonzero(free)) * grid.cell_area_m2
     if explorable_area_m2 is not None and explorable_area_m2 > 0:
@@ -88,7 +93,9 @@ def map_completeness(grid: OccupancyGrid, explorable_area_m2: float | None = Non
     if not known.any():
         return 0.0
     jj, ii = np.nonzero(known)
-    box = grid.unknown_mask()[jj.min() : jj.max() + 1, ii.min() : ii.max() + 1]
+    k = round(pad_m / grid.resolution)
+    j0, i0 = max(0, int(jj.min()) - k), max(0, int(ii.min()) - k)
+    box = grid.unknown_mask()[j0 : int(jj.max()) + k + 1, i0 : int(ii.max()) + k + 1]
     unk_m2 = float(np.count_nonzero(box)) * grid.cell_area_m2
     return free_m2 / (free_m2 + unk_m2) if free_m2 + unk_m2 > 0 else 0.0
 

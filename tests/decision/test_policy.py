@@ -1,0 +1,161 @@
+"""The policy: a 256-step training smoke run, save/reload, determinism, the ma-slam explorer."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from maslam.decision.config import DecisionConfig
+from maslam.decision.env import ExploreEnv
+from maslam.decision.errors import DecisionError
+from maslam.decision.masl import MaSlamExplorer, load_policy, map_completeness
+from maslam.slam.grid import OccupancyGrid
+from maslam.structure.config import StructureParams
+from maslam.structure.state import StructureState
+
+SMOKE_CFG = DecisionConfig(
+    n_steps=64,
+    n_epochs=2,
+    generated_worlds=2,
+    generated_area_m2=120.0,
+    env1_probability=0.0,
+    episode_length=10,
+    eval_worlds=1,
+)
+
+
+@pytest.fixture(scope="module")
+def trained(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    from maslam.decision.train import train
+
+    out = tmp_path_factory.mktemp("train")
+    res = train(256, out, seed=0, cfg=SMOKE_CFG, checkpoint_every=128, eval_every=0)
+    assert res.timesteps == 256
+    return out
+
+
+@pytest.fixture
+def half_known() -> OccupancyGrid:
+    """10 m x 4 m at 0.1 m: x < 5 m known free (walled), x >= 5 m unknown."""
+    d = np.full((40, 100), -1, dtype=np.int8)
+    d[:, :50] = 0
+    d[[0, -1], :50] = 100
+    d[:, 0] = 100
+    return OccupancyGrid(d, 0.1, np.array([0.0, 0.0, 0.0]))
+
+
+POSE = np.array([2.0, 2.0, 0.0])
+
+
+def test_smoke_training_writes_its_outputs(trained: Path) -> None:
+    assert (trained / "model.zip").is_file()
+    meta = json.loads((trained / "model.json").read_text())
+    assert meta["timesteps"] == 256 and meta["seed"] == 0
+    assert meta["observation_shape"] == [3, 32, 64]
+    assert meta["decision_config"]["batch_size"] == 32
+    assert (trained / "checkpoints" / "ckpt_256_steps.zip").is_file()
+    rows = (trained / "progress.csv").read_text().splitlines()
+    assert len(rows) >= 3  # header + one row per update (256 / 64 = 4 updates)
+    assert len((trained / "monitor.csv").read_text().splitlines()) > 2
+
+
+def test_paper_hyper_parameters_are_the_defaults() -> None:
+    from maslam.decision.policy import MapFeatures, ppo_kwargs
+
+    kw = ppo_kwargs(DecisionConfig())
+    assert (kw["batch_size"], kw["gamma"], kw["learning_rate"]) == (32, 0.99, 2.5e-4)
+    assert kw["policy_kwargs"]["lstm_hidden_size"] == 32
+    assert kw["policy_kwargs"]["features_extractor_class"] is MapFeatures
+
+
+def test_reload_gives_the_same_deterministic_actions(trained: Path) -> None:
+    from sb3_contrib import RecurrentPPO
+
+    a = RecurrentPPO.load(str(trained / "model.zip"), device="cpu")
+    b = RecurrentPPO.load(str(trained / "model.zip"), device="cpu")
+    env = ExploreEnv(SMOKE_CFG)
+    obs, _ = env.reset(seed=5)
+    sa = sb = None
+    start = np.array([True])
+    for _ in range(4):
+        act_a, sa = a.predict(obs, state=sa, episode_start=start, deterministic=True)
+        act_b, sb = b.predict(obs, state=sb, episode_start=start, deterministic=True)
+        np.testing.assert_array_equal(act_a, act_b)
+        obs, *_ = env.step(act_a)
+        start = np.array([False])
+    # stochastic actions are reproducible with the same torch seed
+    import torch
+
+    def sample(seed: int) -> np.ndarray:
+        torch.manual_seed(seed)
+        act, _ = a.predict(obs, state=None, episode_start=np.array([True]), deterministic=False)
+        return act
+
+    np.testing.assert_array_equal(sample(1), sample(1))
+    assert not np.array_equal(sample(1), sample(2))
+
+
+def test_explorer_keeps_and_resets_the_lstm_state(trained: Path, half_known: OccupancyGrid) -> None:
+    ex = MaSlamExplorer(weights=trained / "model.zip")
+    ex.reset()
+    d1 = ex.decide(half_known, POSE, StructureState())
+    assert d1 is not None and ex.lstm_state is not None
+    h1 = [np.copy(x) for x in ex.lstm_state[0]]
+    d2 = ex.decide(half_known, POSE, StructureState())
+    assert d2 is not None
+    # the second decision fed the first one's LSTM state: the hidden state moved on
+    assert not all(np.array_equal(x, y) for x, y in zip(h1, ex.lstm_state[0], strict=True))
+    ex.reset()
+    assert ex.lstm_state is None and ex.episode_start
+    d3 = ex.decide(half_known, POSE, StructureState())
+    assert d3 is not None
+    assert d3.info["action"] == d1.info["action"]  # a fresh run starts from a zero state
+    # the AOU keeps the target on the known side (the unknown half is x >= 5 m)
+    assert d1.look_at is not None and d1.target[0] < 5.5
+    assert ex.aou.calls == 1
+
+
+def test_explorer_stops_when_L_is_empty(trained: Path, box_grid: OccupancyGrid) -> None:
+    ex = MaSlamExplorer(weights=trained / "model.zip")
+    assert ex.decide(box_grid, np.array([2.0, 0.0, 0.0]), StructureState()) is None
+
+
+def test_registered_as_ma_slam(trained: Path) -> None:
+    from maslam.decision.explorer import make_explorer
+
+    ex = make_explorer("ma-slam", weights=trained / "model.zip")
+    assert ex.name == "ma-slam"
+
+
+def test_missing_weights_name_the_file(tmp_path: Path) -> None:
+    missing = tmp_path / "nope.zip"
+    with pytest.raises(DecisionError, match=r"nope\.zip.*not found.*\(3, 32, 64\)"):
+        MaSlamExplorer(weights=missing)
+    bad = tmp_path / "bad.zip"
+    bad.write_text("not a zip")
+    with pytest.raises(DecisionError, match=r"bad\.zip: not a RecurrentPPO"):
+        load_policy(bad, (3, 32, 64))
+
+
+def test_weights_from_another_observation_shape(tmp_path: Path) -> None:
+    from maslam.decision.policy import make_model
+
+    small = StructureParams(map_rows=16, map_cols=32)
+    env = ExploreEnv(SMOKE_CFG, structure=small)
+    path = tmp_path / "small.zip"
+    make_model(env, SMOKE_CFG).save(str(path))
+    with pytest.raises(DecisionError, match=r"small\.zip.*\(3, 16, 32\).*expected \(3, 32, 64\)"):
+        MaSlamExplorer(weights=path)
+    # the same file is fine for the matching structure parameters
+    assert MaSlamExplorer(weights=path, structure=small).structure.map_rows == 16
+
+
+def test_map_completeness(half_known: OccupancyGrid) -> None:
+    free_m2 = float(np.count_nonzero(half_known.free_mask())) * 0.01
+    assert map_completeness(half_known, 2 * free_m2) == pytest.approx(0.5)
+    # no explorable area given: unknown cells within 2 m (20 columns) of the known box count
+    unknown_m2 = 40 * 20 * 0.01
+    assert map_completeness(half_known) == pytest.approx(free_m2 / (free_m2 + unknown_m2))
