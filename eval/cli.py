@@ -91,12 +91,24 @@ def config_dump(
 
 
 @app.command("demo")
-def demo(out: Annotated[Path, typer.Option(help="output folder")] = Path("runs/demo")) -> None:
-    """Run the main job on an embedded default and print where its outputs are."""
+def demo(
+    out: Annotated[Path, typer.Option(help="output folder")] = Path("runs/demo"),
+    maps_only: Annotated[
+        bool, typer.Option("--maps-only", help="only render a map (seconds, no exploration)")
+    ] = False,
+) -> None:
+    """Run the main job on a built-in default and print where its outputs are.
+
+    The main job is an exploration of the built-in world env4 in fast mode with SLAM in the
+    loop (about half a minute); ``--maps-only`` renders the Willow Garage map instead.
+    """
     from maslam.eval.demo import run_demo
 
-    result = run_demo(out)
+    result = run_demo(out, explore=not maps_only)
     typer.echo(f"demo outputs: {result.resolve()}")
+    if not maps_only:
+        typer.echo(f"  map:     {(result / 'map.png').resolve()}")
+        typer.echo(f"  metrics: {(result / 'metrics.json').resolve()}")
 
 
 for _name in COMMAND_MODULES:

@@ -1,9 +1,8 @@
-"""The README's demo job.
+"""The README's demo job: an exploration of a built-in world with SLAM in the loop.
 
-Until the exploration loop exists, the furthest-along real pipeline is map I/O: read
-the real Willow Garage office map from ``../shared/data`` (or, when that folder is
-absent, a built-in box-room grid), and write its PNG rendering, map_server files and a
-summary into the output folder.
+``--maps-only`` keeps the earlier, quicker job: read the real Willow Garage office map
+from ``../shared/data`` (or, when that folder is absent, a built-in box-room grid) and
+write its PNG rendering, map_server files and a summary into the output folder.
 """
 
 from __future__ import annotations
@@ -31,7 +30,24 @@ def builtin_box_rooms(resolution: float = 0.1) -> OccupancyGrid:
     return OccupancyGrid(d, resolution)
 
 
-def run_demo(out: Path) -> Path:
+def run_demo(out: Path, *, explore: bool = True) -> Path:
+    """The main job: explore env4 (fast mode, frontier, seed 0) into ``out``; with
+    ``explore=False``, the map-rendering job below."""
+    if explore:
+        from maslam.eval.config import load_config
+        from maslam.eval.run_explore import run_explore_command
+
+        log.info("demo: exploring the built-in world env4 (fast mode, SLAM in the loop)")
+        run_explore_command(
+            load_config(),
+            world="env4",
+            method="frontier",
+            seed=0,
+            out=out,
+            mode="fast",
+            max_time_s=None,
+        )
+        return out
     from maslam.eval.slam_commands import render_map_job
 
     data = shared_data_dir()

@@ -76,7 +76,7 @@ def test_output_folder_is_a_file(tmp_path, box_grid):
 
 def test_demo_prints_output_folder(tmp_path):
     out = tmp_path / "demo"
-    r = run("demo", "--out", str(out))
+    r = run("demo", "--maps-only", "--out", str(out))
     assert r.returncode == 0, r.stderr
     assert str(out.resolve()) in r.stdout
     assert (out / "map.png").is_file() and (out / "summary.json").is_file()
