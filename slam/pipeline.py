@@ -101,6 +101,10 @@ class SlamPipeline:
         ambiguity test (ICP restarts this far along the weakest direction), skipped
         for closures whose eigenvalue ratio is at least the skip ratio or whose
         correction is below ``loop_unique_above_m``;
+      loop_recheck_above_m / loop_recheck_above_rad: a closure that corrects the
+        estimate by more than this is re-checked from the estimate itself: ICP with
+        a ``loop_recheck_gate_m`` gate started at the graph's guess must not find a
+        second good fit there (else the closure is rejected as inconsistent);
       robust_kernel / robust_k: kernel of loop-closure factors;
       max_speed_mps: an ICP result implying a faster motion than this is rejected;
       max_gap_s: a longer pause between scans resets the motion model.
@@ -137,6 +141,9 @@ class SlamPipeline:
         shaped_information: bool = True,
         loop_unique_offsets_m: tuple[float, ...] = (0.6,),
         loop_unique_skip_ratio: float = 0.5,
+        loop_recheck_above_m: float = 0.15,
+        loop_recheck_above_rad: float = 0.05,
+        loop_recheck_gate_m: float = 0.3,
         robust_kernel: str = "cauchy",
         robust_k: float = 1.0,
         max_speed_mps: float = 3.0,
@@ -164,6 +171,9 @@ class SlamPipeline:
         self._floor = _shaped_information if shaped_information else _add_cov_floor
         self.loop_unique_offsets = tuple(loop_unique_offsets_m)
         self.loop_unique_skip_ratio = loop_unique_skip_ratio
+        self.loop_recheck_above = loop_recheck_above_m
+        self.loop_recheck_above_rad = loop_recheck_above_rad
+        self.loop_recheck_gate = loop_recheck_gate_m
         self.max_speed = max_speed_mps
         self.max_gap_ns = int(max_gap_s * 1e9)
         self.graph = PoseGraph(robust_kernel=robust_kernel, robust_k=robust_k)
@@ -188,6 +198,7 @@ class SlamPipeline:
             "loop_closures_rejected": 0,
             "loop_candidates_tested": 0,
             "loop_closures_ambiguous": 0,
+            "loop_closures_inconsistent": 0,
             "registration_failures": 0,
             "skipped_scans_few_points": 0,
             "skipped_scans_bad_timestamp": 0,
@@ -196,6 +207,8 @@ class SlamPipeline:
             "update_ms_total": 0.0,
         }
         self.loop_edges: list[tuple[int, int]] = []
+        # (candidate key, key, ICP T_j_key, travel since the last closure (m), accepted)
+        self.loop_log: list[tuple[int, int, FloatArray, float, bool]] = []
 
     # ------------------------------------------------------------------ helpers
     def _odom_information(self, delta: FloatArray) -> FloatArray:
@@ -378,8 +391,15 @@ class SlamPipeline:
                 and ev[0] >= self.loop_min_ratio * max(ev[1], 1e-12)
             )
             well_posed = ev[0] >= self.loop_unique_skip_ratio * max(ev[1], 1e-12)
-            if ok and not well_posed and np.hypot(corr[0], corr[1]) >= self.loop_unique_above:
+            shift = float(np.hypot(corr[0], corr[1]))
+            big = shift >= self.loop_recheck_above or abs(corr[2]) >= self.loop_recheck_above_rad
+            if ok and ((not well_posed and shift >= self.loop_unique_above) or big):
                 ok = self._unique(src, target, res, radius)
+            if ok and big:
+                ok = self._consistent_with_guess(src, target, res, guess)
+            self.loop_log.append(
+                (int(j), key, res.pose.copy(), self._travel - self._travel_at_last_loop, bool(ok))
+            )
             if not ok:
                 self.stats["loop_closures_rejected"] += 1
                 continue
@@ -389,6 +409,35 @@ class SlamPipeline:
             self.stats["loop_closures_accepted"] += 1
             self._travel_at_last_loop = self._travel
             self._last_loop_key = key
+
+    def _consistent_with_guess(
+        self, src: FloatArray, target: PointMap, res: RegistrationResult, guess: FloatArray
+    ) -> bool:
+        """False when the graph's own estimate ``guess`` also fits well, away from ``res``.
+
+        A closure that moves the estimate far is only trusted if the place where the
+        graph already puts the robot does *not* fit: ICP restarted at ``guess`` with a
+        tight gate (it cannot slide away) must not settle on a different good fit.
+        Two good fits (the estimate and the closure) mean the place is repetitive (a
+        corridor with doors, a 180 deg scan in a symmetric room), and the wide-gate
+        search may have slid to the wrong copy.
+        """
+        r = icp_2d(
+            src,
+            target,
+            guess,
+            max_correspondence_m=self.loop_recheck_gate,
+            min_correspondence_m=0.1,
+            max_iterations=30,
+        )
+        d = pose2.between(res.pose, r.pose)
+        other = np.hypot(d[0], d[1]) > 0.5 * self.loop_recheck_above or abs(d[2]) > (
+            0.5 * self.loop_recheck_above_rad
+        )
+        if other and r.inlier_ratio >= 0.9 * self.loop_min_inlier and r.rmse <= self.loop_max_rmse:
+            self.stats["loop_closures_inconsistent"] += 1
+            return False
+        return True
 
     def _unique(
         self, src: FloatArray, target: PointMap, res: RegistrationResult, radius: float
