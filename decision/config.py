@@ -23,6 +23,9 @@ class DecisionConfig(StrictModel):
     learning_rate: float = Field(2.5e-4, gt=0, description="Adam learning rate")
     lstm_hidden: int = Field(32, ge=1, description="LSTM units of the recurrent policy")
     aou: bool = Field(True, description="apply the Action Optimization Unit")
+    weights: str | None = Field(
+        None, description="ma-slam policy file (.zip); null: decision/weights/ma-slam.zip"
+    )
     # ---- PPO details the paper does not give (sb3 / sb3-contrib defaults otherwise)
     n_steps: int = Field(128, ge=2, description="rollout length per update (decisions)")
     n_epochs: int = Field(10, ge=1, description="optimisation epochs per rollout")

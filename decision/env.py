@@ -62,7 +62,8 @@ log = logging.getLogger(__name__)
 
 ENV_ID = "maslam/Explore-v0"
 _FLAVOURS = tuple(FLAVOURS)
-#: a reached waypoint that uncovered less than this (m^2) goes into Q (never again)
+#: a reached waypoint that uncovered less than this (m^2) goes into Q (never again);
+#: the ma-slam explorer applies the same rule (``maslam.decision.masl.MIN_GAIN_M2``)
 MIN_GAIN_M2 = 0.5
 
 

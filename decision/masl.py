@@ -46,6 +46,9 @@ log = logging.getLogger(__name__)
 
 WEIGHTS_DIR = Path(__file__).resolve().parent / "weights"
 DEFAULT_WEIGHTS = WEIGHTS_DIR / "ma-slam.zip"
+#: a reached target whose trip uncovered less than this (m^2 of known area) goes into Q,
+#: as in the training environment (``maslam.decision.env.MIN_GAIN_M2``)
+MIN_GAIN_M2 = 0.5
 
 
 def load_policy(path: str | Path, expected_map_shape: tuple[int, int, int]) -> Any:
@@ -145,6 +148,9 @@ class MaSlamExplorer:
         AOU counters and the previous action reset."""
         self.lstm_state: Any = None
         self.episode_start = True
+        self._last_target: NDArray[np.float64] | None = None
+        self._last_known_m2 = 0.0
+        self._reached = False
         self.prev_action = np.zeros(2, dtype=np.float32)
         self._own_state.reset()
         self._state = self._own_state
@@ -156,6 +162,12 @@ class MaSlamExplorer:
 
     def report_unreachable(self, target: NDArray[np.float64]) -> None:
         self._state.exclude(np.asarray(target, dtype=np.float64)[:2])
+        self._last_target = None
+
+    def report_reached(self, target: NDArray[np.float64]) -> None:
+        """The robot arrived: if the next map shows < MIN_GAIN_M2 of new known area, the
+        boundary point is excluded (it cannot be observed from there)."""
+        self._reached = True
 
     def observation(self, sm: StructuredMap, grid: OccupancyGrid) -> dict[str, NDArray[np.float32]]:
         """The policy input for one decision."""
@@ -173,6 +185,14 @@ class MaSlamExplorer:
         state = context if isinstance(context, StructureState) else self._own_state
         self._state = state
         pose = np.asarray(pose, dtype=np.float64).reshape(3)
+        known_m2 = float(np.count_nonzero(~grid.unknown_mask())) * grid.cell_area_m2
+        if (
+            self._reached
+            and self._last_target is not None
+            and known_m2 - self._last_known_m2 < MIN_GAIN_M2
+        ):
+            state.exclude(self._last_target)
+        self._reached = False
         sm = StructuredMap.from_grid(grid, pose, state.params, state)
         if len(sm.boundary_points) == 0:
             return None
@@ -193,6 +213,8 @@ class MaSlamExplorer:
         if res.target is None:
             return None
         goal = approach_point(grid, reach, res.target, self.approach_m)
+        self._last_target = res.target.copy()
+        self._last_known_m2 = known_m2
         return Decision(
             target=goal if goal is not None else res.target,
             look_at=res.target,

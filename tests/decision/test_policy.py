@@ -159,3 +159,18 @@ def test_map_completeness(half_known: OccupancyGrid) -> None:
     # no explorable area given: unknown cells within 2 m (20 columns) of the known box count
     unknown_m2 = 40 * 20 * 0.01
     assert map_completeness(half_known) == pytest.approx(free_m2 / (free_m2 + unknown_m2))
+
+
+def test_reached_target_without_gain_goes_into_q(trained: Path, half_known: OccupancyGrid) -> None:
+    ex = MaSlamExplorer(weights=trained / "model.zip")
+    state = StructureState()
+    d = ex.decide(half_known, POSE, state)
+    assert d is not None and d.look_at is not None
+    ex.report_reached(d.target)
+    ex.decide(half_known, POSE, state)  # same map: the trip showed nothing new
+    assert bool(state.is_excluded(d.look_at)[0])
+    # without report_reached nothing is excluded
+    ex2, state2 = MaSlamExplorer(weights=trained / "model.zip"), StructureState()
+    d = ex2.decide(half_known, POSE, state2)
+    ex2.decide(half_known, POSE, state2)
+    assert d is not None and not bool(state2.is_excluded(d.look_at)[0])
