@@ -16,9 +16,9 @@ def register(app: typer.Typer, bench_app: typer.Typer) -> None:
 
     @app.command("train")
     def train_cmd(
-        timesteps: Annotated[int, typer.Option(min=1, help="decisions (env steps) to train")] = (
-            200_000
-        ),
+        timesteps: Annotated[
+            int, typer.Option(min=1, help="decisions (env steps) to train; ~18/s on one core")
+        ] = 100_000,
         seed: Annotated[int, typer.Option(help="seed of the policy and the environment")] = 0,
         out: Annotated[Path, typer.Option(help="output folder")] = Path("runs/train"),
         checkpoint_every: Annotated[
