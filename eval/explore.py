@@ -155,6 +155,14 @@ class ExplorationRun:
             r.gt_poses.append(np.asarray(gt, dtype=np.float64).copy())
             r.odom_poses.append(self._odom_scan)
 
+    def _ingest_advance(self, scans: list, states: list | None = None) -> None:
+        """Feed the scans of one ``advance()`` with the odometry and ground truth sampled
+        at each scan's own time (``robot.scan_poses``)."""
+        if not scans:
+            return
+        states = self.robot.scan_poses if states is None else states
+        self._ingest(scans, [o for o, _ in states], [g for _, g in states])
+
     def pose_estimate(self) -> FloatArray:
         """SLAM pose at the last scan, carried forward by the odometry since then."""
         delta = pose2.between(self._odom_scan, self.robot.odometry_pose())
@@ -249,9 +257,7 @@ class ExplorationRun:
         scans: list = []
         while not scans:
             scans = self.robot.advance(self.dt)
-        odom = self.robot.odometry_pose()
-        gt = self.robot.ground_truth_pose()
-        self._ingest(scans[-1:], [odom], [gt])
+        self._ingest_advance(scans[-1:], self.robot.scan_poses[-1:])
         self._sample(self.slam.grid())
 
     def _run_fast(self) -> None:
@@ -299,10 +305,7 @@ class ExplorationRun:
             before = self.pose_estimate()[2]
             self.robot.apply_command(0.0, w)
             scans = self.robot.advance(step)
-            if scans:
-                self._ingest(
-                    scans[-1:], [self.robot.odometry_pose()], [self.robot.ground_truth_pose()]
-                )
+            self._ingest_advance(scans)
             remaining -= abs(float(pose2.wrap_angle(self.pose_estimate()[2] - before)))
             if abs(float(pose2.wrap_angle(self.pose_estimate()[2] - before))) < 1e-4:
                 break  # blocked: not turning
@@ -350,9 +353,7 @@ class ExplorationRun:
             self.robot.apply_command(cmd.v, cmd.w)
             scans = self.robot.advance(self.dt)
             if scans:
-                odom = self.robot.odometry_pose()
-                gt = self.robot.ground_truth_pose()
-                self._ingest(scans[-1:], [odom], [gt])
+                self._ingest_advance(scans)
                 # The latest scan in the SLAM frame, for the follower's blockage check.
                 scan_world = pose2.transform_points(self._est_scan, scans[-1].points())
             if cmd.status in ("arrived", "failed", "timeout"):

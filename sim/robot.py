@@ -169,6 +169,10 @@ class _RobotBase:
         self.distance_m = 0.0
         self._v = 0.0
         self._w = 0.0
+        # (odometry pose, ground-truth pose) at the time of each scan the last advance()
+        # returned, in the same order: odometry read at the end of a control step would be
+        # up to one physics step per control step late, which matters in fast turns.
+        self.scan_poses: list[tuple[NDArray[np.float64], NDArray[np.float64]]] = []
 
     def apply_command(self, v: float, w: float) -> None:
         """Command ``v`` (m/s) and ``w`` (rad/s), clipped to the speed limits."""
@@ -370,6 +374,7 @@ class PhysicsRobot(_RobotBase):
         pb, cid, rid = self._pb, self._cid, self._robot
         self._goal_ns += round(dt_s * 1e9)
         scans: list[LaserScan] = []
+        self.scan_poses = []
         world_bodies = self._world_bodies
         while self.time_ns + self.physics_dt_ns <= self._goal_ns:
             pb.stepSimulation(physicsClientId=cid)
@@ -384,6 +389,7 @@ class PhysicsRobot(_RobotBase):
             if self.time_ns >= self._next_scan_ns:
                 if self.lidar_enabled:
                     scans.append(self.scan())
+                    self.scan_poses.append((self.odometry.pose, self._gt.copy()))
                 self._next_scan_ns += self.lidar.period_ns
         return scans
 
@@ -509,6 +515,7 @@ class FastRobot(_RobotBase):
             raise SimError(f"advance needs dt >= 0 s, got {dt_s}")
         self._goal_ns += round(dt_s * 1e9)
         scans: list[LaserScan] = []
+        self.scan_poses = []
         while self.time_ns < self._goal_ns:
             h_ns = min(
                 self.step_ns, self._goal_ns - self.time_ns, self._next_scan_ns - self.time_ns
@@ -525,6 +532,7 @@ class FastRobot(_RobotBase):
             if self.time_ns >= self._next_scan_ns:
                 if self.lidar_enabled:
                     scans.append(self.scan())
+                    self.scan_poses.append((self.odometry.pose, self._gt.copy()))
                 self._next_scan_ns += self.lidar.period_ns
         return scans
 

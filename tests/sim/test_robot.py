@@ -191,3 +191,18 @@ def test_robot_from_config():
     assert robot.command[0] == 0.3
     with pytest.raises(SimError):
         robot_from_config(SimConfig(mode="warp"))
+
+
+@pytest.mark.parametrize("cls", [PhysicsRobot, FastRobot])
+def test_scan_poses_are_sampled_at_scan_time(big_box, cls):
+    robot = cls(big_box, **NOISE_OFF)
+    robot.apply_command(0.0, 1.0)  # a fast in-place turn: end-of-step poses would lag
+    for _ in range(5):
+        scans = robot.advance(0.25)
+        assert len(robot.scan_poses) == len(scans)
+    odom, gt = robot.scan_poses[-1]
+    # The last scan of the step was taken before its end: its pose differs from "now".
+    t_scan = scans[-1].stamp_ns * 1e-9
+    assert t_scan < robot.time_ns * 1e-9
+    assert abs(pose2.wrap_angle(gt[2] - robot.ground_truth_pose()[2])) > 0.01
+    np.testing.assert_allclose(pose2.between(odom, gt), 0.0, atol=1e-6)  # noise off
