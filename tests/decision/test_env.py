@@ -122,3 +122,16 @@ def test_bad_config() -> None:
         ExploreEnv(worlds=[])
     with pytest.raises(DecisionError, match="before reset"):
         ExploreEnv().step(np.zeros(2, dtype=np.float32))
+
+
+def test_aou_off_sends_the_raw_target_and_penalises_failure(long_hall: World) -> None:
+    env = ExploreEnv(worlds=[long_hall], aou=False, unreachable_penalty=1.0)
+    env.reset(seed=3)
+    _, r, _, _, info = env.step(np.array([0.9, -0.5], dtype=np.float32))
+    assert info["aou_reason"] == "off" and not info["aou_fired"]
+    np.testing.assert_allclose(info["target"], info["raw_target"])
+    # the raw target (x = 24.3 m) lies past the known part and the grid: not driven to
+    assert info["unreachable"] and info["path_length_m"] == 0.0
+    assert r == pytest.approx(-info["distance_m"] - 1.0)
+    assert bool(env.state.is_excluded(info["target"])[0])
+    assert env.aou.fired == 0 and env.aou.calls == 1
