@@ -62,9 +62,12 @@ def run_explore_command(
 
     if mode not in ("physics", "fast"):
         raise EvalError(f"unknown mode {mode!r}; valid modes: physics, fast")
-    # Explorers judge reachability with the bare footprint; the planner adds the margin.
-    explorer = make_explorer(method, robot_radius_m=cfg.planning.robot_radius_m)
     w = load_world(world, resolution=resolution)
+    # Explorers judge reachability with the bare footprint; the planner adds the margin.
+    kwargs: dict[str, Any] = {"robot_radius_m": cfg.planning.robot_radius_m}
+    if method == "ma-slam":
+        kwargs.update(weights=cfg.decision.weights, explorable_area_m2=w.explorable_area_m2)
+    explorer = make_explorer(method, **kwargs)
     out = prepare_run_dir(out, cfg)
     explorer.reset(seed)
     robot = make_robot(w, mode, seed=seed)
