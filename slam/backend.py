@@ -56,6 +56,10 @@ class PoseGraph:
     ``add_pose(key, initial)``, ``add_prior``, ``add_between(..., robust=...)`` fill the
     buffers; ``optimize()`` pushes them into iSAM2 and clears them; ``estimates()``
     returns every pose as ``(N, 3)`` in key order; ``marginal_covariance(key)``.
+    Estimates are kept as one numpy array (keys 0, 1, 2, ... need no reordering).
+    ``full_every > 1`` reads back only the newest ``tail_keys`` estimates after an
+    update that just extends the chain (every estimate every ``full_every`` updates
+    and after any loop closure or prior); the default 1 reads all of them every time.
     """
 
     def __init__(
@@ -65,6 +69,8 @@ class PoseGraph:
         relinearize_skip: int = 1,
         robust_kernel: str = "cauchy",
         robust_k: float = 1.0,
+        tail_keys: int = 10,
+        full_every: int = 1,
     ) -> None:
         params = gtsam.ISAM2Params()
         params.setRelinearizeThreshold(relinearize_threshold)
@@ -74,8 +80,19 @@ class PoseGraph:
         self._new_values = gtsam.Values()
         self._all_factors = gtsam.NonlinearFactorGraph()  # for g2o export
         self._keys: list[int] = []
-        self._estimate: gtsam.Values = gtsam.Values()
+        self._estimate: gtsam.Values | None = gtsam.Values()
         self._initial: dict[int, FloatArray] = {}
+        # Estimates as numpy, in self._keys order, for the first len(self._est) keys.
+        self._est = np.zeros((0, 3))
+        self._index: dict[int, int] = {}
+        self._sequential = True  # keys are 0, 1, 2, ... (GTSAM's Values order)
+        self._needs_full = True  # a factor other than a chain extension is buffered
+        self._pending_chain = False  # the one chain-extension factor is buffered
+        self.tail_keys = max(1, int(tail_keys))
+        self.full_every = max(1, int(full_every))
+        self._since_full = 0
+        self.full_estimates = 0
+        self.partial_estimates = 0
         self.robust_kernel = robust_kernel
         self.robust_k = robust_k
         self.n_factors = 0
@@ -90,10 +107,14 @@ class PoseGraph:
             raise SlamError(f"pose {key} already in the graph")
         self._new_values.insert(key, _p2(initial))
         self._initial[key] = np.asarray(initial, dtype=np.float64).copy()
+        if key != len(self._keys):
+            self._sequential = False
+        self._index[key] = len(self._keys)
         self._keys.append(key)
 
     def add_prior(self, key: int, pose: FloatArray, information: FloatArray) -> None:
         f = gtsam.PriorFactorPose2(key, _p2(pose), _gaussian(information))
+        self._needs_full = True
         self._new_factors.add(f)
         self._all_factors.add(f)
         self.n_factors += 1
@@ -111,38 +132,76 @@ class PoseGraph:
         base = _gaussian(information)
         noise = _robust(self.robust_kernel, base, self.robust_k) if robust else base
         f = gtsam.BetweenFactorPose2(key1, key2, _p2(measured), noise)
+        # A factor that ties two existing poses (a loop closure) moves old estimates; one
+        # that only attaches a new pose to the last one leaves them where they are.
+        n_old = len(self._est)
+        if not robust and key1 == n_old - 1 and key2 == n_old and not self._pending_chain:
+            self._pending_chain = True
+        else:
+            self._needs_full = True
         self._new_factors.add(f)
         self._all_factors.add(gtsam.BetweenFactorPose2(key1, key2, _p2(measured), base))
         self.n_factors += 1
 
     # ------------------------------------------------------------------ solving
     def optimize(self, extra_iterations: int = 0) -> None:
-        """Hand the buffered factors/values to iSAM2 (then clear them) and re-estimate."""
+        """Hand the buffered factors/values to iSAM2 (then clear them) and re-estimate.
+
+        When the buffered factors only extend the chain (one new pose tied to the last
+        one), older poses barely move, so only the newest ``tail_keys`` estimates are
+        read back, and every estimate once every ``full_every`` such updates; after any
+        other factor (a loop closure, a prior) every estimate is read back at once.
+        """
         try:
             self._isam.update(self._new_factors, self._new_values)
             for _ in range(extra_iterations):
                 self._isam.update()
         except RuntimeError as e:  # gtsam raises IndeterminantLinearSystem etc.
             raise SlamError(f"pose-graph optimisation failed: {e}") from e
+        n_old = len(self._est)
+        partial = (
+            self._pending_chain
+            and not self._needs_full
+            and extra_iterations == 0
+            and self._sequential
+            and len(self._keys) == n_old + 1
+            and self._since_full + 1 < self.full_every
+        )
+        if partial:
+            self._estimate = None  # a full gtsam.Values is built on demand only
+            lo = max(0, len(self._keys) - self.tail_keys)
+            tail = [_arr(self._isam.calculateEstimatePose2(k)) for k in self._keys[lo:]]
+            self._est = np.vstack([self._est[:lo], np.asarray(tail).reshape(-1, 3)])
+            self._since_full += 1
+            self.partial_estimates += 1
+        else:
+            self._estimate = self._isam.calculateEstimate()
+            if self._sequential:  # GTSAM's Values are ordered by key: 0, 1, 2, ...
+                arr = np.asarray(gtsam.utilities.extractPose2(self._estimate)).reshape(-1, 3)
+            else:
+                arr = np.array([_arr(self._estimate.atPose2(k)) for k in self._keys])
+            self._est = np.array(arr, dtype=np.float64).reshape(-1, 3)
+            self._since_full = 0
+            self.full_estimates += 1
         self._new_factors = gtsam.NonlinearFactorGraph()
         self._new_values = gtsam.Values()
-        self._estimate = self._isam.calculateEstimate()
+        self._needs_full = False
+        self._pending_chain = False
 
     def estimate(self, key: int) -> FloatArray:
-        if self._estimate.exists(key):
-            return _arr(self._estimate.atPose2(key))
+        i = self._index.get(key)
+        if i is not None and i < len(self._est):
+            return self._est[i].copy()
         return self._initial[key].copy()
 
     def estimates(self) -> FloatArray:
         """All poses ``(N, 3)`` in insertion order (buffered ones at their initial value)."""
         if not self._keys:
             return np.zeros((0, 3))
-        if self._new_values.size() == 0 and self._estimate.size() == len(self._keys):
-            arr = np.asarray(gtsam.utilities.extractPose2(self._estimate)).reshape(-1, 3)
-            order = np.asarray(list(self._estimate.keys()), dtype=np.int64)
-            pos = {int(k): i for i, k in enumerate(order)}
-            return arr[[pos[k] for k in self._keys]]
-        return np.array([self.estimate(k) for k in self._keys])
+        if len(self._est) == len(self._keys):
+            return self._est.copy()
+        rest = [self._initial[k] for k in self._keys[len(self._est) :]]
+        return np.vstack([self._est, np.asarray(rest).reshape(-1, 3)])
 
     def keys(self) -> list[int]:
         return list(self._keys)

@@ -68,3 +68,32 @@ def test_bad_kernel_and_missing_file(tmp_path):
         read_g2o(tmp_path / "missing.g2o")
     with pytest.raises(SlamError, match="already"):
         g.add_pose(0, np.zeros(3))
+
+
+def _chain(g: PoseGraph, truth: np.ndarray, rng: np.random.Generator) -> None:
+    g.add_pose(0, truth[0])
+    g.add_prior(0, truth[0], np.diag([1e6] * 3))
+    g.optimize()
+    for i in range(1, len(truth)):
+        m = pose2.between(truth[i - 1], truth[i]) + rng.normal(0.0, 0.02, 3)
+        g.add_pose(i, pose2.compose(g.estimates()[-1], m))
+        g.add_between(i - 1, i, m, np.diag([100.0, 100.0, 400.0]))
+        g.optimize()
+
+
+def test_partial_estimates_match_full_ones_in_the_tail_and_after_a_loop():
+    truth, _, _ = _square_graph(False)
+    full = PoseGraph()
+    part = PoseGraph(tail_keys=4, full_every=50)
+    _chain(full, truth, np.random.default_rng(3))
+    _chain(part, truth, np.random.default_rng(3))
+    assert part.partial_estimates > 0 and full.partial_estimates == 0
+    a, b = full.estimates(), part.estimates()
+    assert a.shape == b.shape == (16, 3)
+    assert np.allclose(a[-4:], b[-4:], atol=1e-9)
+    loop = pose2.between(truth[15], truth[0])
+    for g in (full, part):
+        g.add_between(15, 0, loop, np.diag([100.0, 100.0, 1e3]), robust=True)
+        g.optimize()
+    assert np.allclose(full.estimates(), part.estimates(), atol=1e-9)
+    assert np.allclose(part.estimate(7), part.estimates()[7])
