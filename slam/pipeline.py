@@ -94,6 +94,8 @@ class SlamPipeline:
       loop_min_travel_m: a candidate must lie this far back along the trajectory;
       loop_max_candidates: ICP checks per keyframe; loop_cooldown_keyframes: no new
         search until this many keyframes after an accepted closure;
+      loop_every_keyframes: search only at every k-th keyframe (consecutive keyframes
+        see nearly the same place, so this halves the search cost at k=2);
       loop_min_inlier_ratio / loop_max_rmse_m: ICP verification thresholds;
       loop_min_constraint_ratio: reject a closure whose translational information is
         this degenerate (smallest / largest eigenvalue; corridors slide);
@@ -133,6 +135,7 @@ class SlamPipeline:
         loop_min_travel_m: float = 8.0,
         loop_max_candidates: int = 2,
         loop_cooldown_keyframes: int = 2,
+        loop_every_keyframes: int = 2,
         loop_submap_half: int = 15,
         loop_min_inlier_ratio: float = 0.6,
         loop_max_rmse_m: float = 0.05,
@@ -162,6 +165,7 @@ class SlamPipeline:
         self.loop_min_travel = loop_min_travel_m
         self.loop_max_candidates = loop_max_candidates
         self.loop_cooldown = loop_cooldown_keyframes
+        self.loop_every = max(1, int(loop_every_keyframes))
         self._last_loop_key = -(10**9)
         self.loop_half = loop_submap_half
         self.loop_min_inlier = loop_min_inlier_ratio
@@ -348,7 +352,7 @@ class SlamPipeline:
 
     # ------------------------------------------------------------------ loops
     def _search_loops(self, key: int, pose: FloatArray) -> None:
-        if key - self._last_loop_key < self.loop_cooldown:
+        if key - self._last_loop_key < self.loop_cooldown or key % self.loop_every:
             return
         r0, per_m, rmax = self.loop_radius
         radius = min(rmax, r0 + per_m * (self._travel - self._travel_at_last_loop))
