@@ -446,6 +446,39 @@ class PathResult:
     completed: bool
 
 
+class _Recording:
+    """Scans (with ground-truth and odometry poses) taken along one fast-mode motion, and
+    the :class:`PathResult` they make; ``finish`` re-arms the robot's scan clock."""
+
+    def __init__(self, robot: FastRobot) -> None:
+        self.robot = robot
+        self.scans: list[LaserScan] = []
+        self.poses: list[NDArray[np.float64]] = []
+        self.odoms: list[NDArray[np.float64]] = []
+        self.t0 = robot.time_ns
+        self.d0 = robot.distance_m
+
+    def take(self) -> None:
+        r = self.robot
+        self.poses.append(r._gt.copy())
+        self.odoms.append(r.odometry.pose)
+        if r.lidar_enabled:
+            self.scans.append(r.scan())
+
+    def finish(self, completed: bool) -> PathResult:
+        r = self.robot
+        r._goal_ns = max(r._goal_ns, r.time_ns)
+        r._next_scan_ns = r.time_ns + r.lidar.period_ns
+        return PathResult(
+            scans=self.scans,
+            poses=np.asarray(self.poses).reshape(-1, 3),
+            odom_poses=np.asarray(self.odoms).reshape(-1, 3),
+            length_m=r.distance_m - self.d0,
+            time_s=(r.time_ns - self.t0) * 1e-9,
+            completed=completed,
+        )
+
+
 class FastRobot(_RobotBase):
     """Kinematic robot on the ground-truth grid with the numpy lidar (training mode).
 
@@ -559,30 +592,11 @@ class FastRobot(_RobotBase):
         limit, scanning every ``scan_every_rad`` of turning and at the end."""
         if not scan_every_rad > 0:
             raise SimError("turn needs scan_every_rad > 0")
-        scans: list[LaserScan] = []
-        poses: list[NDArray[np.float64]] = []
-        odoms: list[NDArray[np.float64]] = []
-        t0 = self.time_ns
-
-        def take() -> None:
-            poses.append(self._gt.copy())
-            odoms.append(self.odometry.pose)
-            if self.lidar_enabled:
-                scans.append(self.scan())
-
-        since_rad, _ = self._turn_in_place(float(angle_rad), scan_every_rad, 0.0, take)
-        if since_rad > 0 or not poses:
-            take()
-        self._goal_ns = max(self._goal_ns, self.time_ns)
-        self._next_scan_ns = self.time_ns + self.lidar.period_ns
-        return PathResult(
-            scans=scans,
-            poses=np.asarray(poses).reshape(-1, 3),
-            odom_poses=np.asarray(odoms).reshape(-1, 3),
-            length_m=0.0,
-            time_s=(self.time_ns - t0) * 1e-9,
-            completed=True,
-        )
+        rec = _Recording(self)
+        since_rad, _ = self._turn_in_place(float(angle_rad), scan_every_rad, 0.0, rec.take)
+        if since_rad > 0 or not rec.poses:
+            rec.take()
+        return rec.finish(completed=True)
 
     def follow_path(
         self,
@@ -605,18 +619,8 @@ class FastRobot(_RobotBase):
         pts = np.asarray(path_xy, dtype=np.float64).reshape(-1, 2)
         if not (scan_every_m > 0 and scan_every_rad > 0):
             raise SimError("follow_path needs scan_every_m > 0 and scan_every_rad > 0")
-        scans: list[LaserScan] = []
-        poses: list[NDArray[np.float64]] = []
-        odoms: list[NDArray[np.float64]] = []
-        t0 = self.time_ns
-        d0 = self.distance_m
-
-        def take() -> None:
-            poses.append(self._gt.copy())
-            odoms.append(self.odometry.pose)
-            if self.lidar_enabled:
-                scans.append(self.scan())
-
+        rec = _Recording(self)
+        take = rec.take
         if scan_at_start:
             take()
         since_m, since_rad = 0.0, 0.0
@@ -653,18 +657,9 @@ class FastRobot(_RobotBase):
                     since_m, since_rad = 0.0, 0.0
             if not completed:
                 break
-        if since_m > 0 or since_rad > 0 or not poses:
+        if since_m > 0 or since_rad > 0 or not rec.poses:
             take()
-        self._goal_ns = max(self._goal_ns, self.time_ns)
-        self._next_scan_ns = self.time_ns + self.lidar.period_ns
-        return PathResult(
-            scans=scans,
-            poses=np.asarray(poses).reshape(-1, 3),
-            odom_poses=np.asarray(odoms).reshape(-1, 3),
-            length_m=self.distance_m - d0,
-            time_s=(self.time_ns - t0) * 1e-9,
-            completed=completed,
-        )
+        return rec.finish(completed)
 
 
 def robot_from_config(cfg: SimConfig, world: World | None = None) -> PhysicsRobot | FastRobot:
