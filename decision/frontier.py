@@ -64,7 +64,6 @@ class FrontierExplorer:
         gain_scale: float = 1.0,
         blacklist_radius_m: float = 0.5,
         min_target_distance_m: float = 0.3,
-        **_: Any,
     ) -> None:
         self.robot_radius_m = robot_radius_m
         self.margin_m = margin_m

@@ -82,18 +82,3 @@ class CoverageLog:
             "length_m": np.asarray(self.lengths_m),
             "coverage": np.asarray(self.coverage),
         }
-
-
-def ate_rmse(estimate: NDArray[np.float64], truth: NDArray[np.float64]) -> float:
-    """RMSE (m) of position error between two matched (N, 3) trajectories in one frame."""
-    if estimate.shape != truth.shape or estimate.ndim != 2 or len(estimate) == 0:
-        raise EvalError("ATE needs two matched, non-empty (N, 3) trajectories")
-    d = estimate[:, :2] - truth[:, :2]
-    return float(np.sqrt(np.mean(np.sum(d * d, axis=1))))
-
-
-def path_length(xy: NDArray[np.float64]) -> float:
-    """Polyline length (m) of (N, 2) points."""
-    if len(xy) < 2:
-        return 0.0
-    return float(np.sum(np.linalg.norm(np.diff(xy[:, :2], axis=0), axis=1)))

@@ -221,11 +221,15 @@ class ExplorationRun:
                 return np.asarray(decision.target, dtype=np.float64), res.path
             log.debug("target %s unreachable (%s)", decision.target, res.reason)
             self.record.unreachable += 1
-            self.explorer.report_unreachable(decision.target)
-            self.state.exclude(decision.target)
+            self._give_up(decision.target)
             failures += 1
         self.record.stop_reason = "too many planning failures"
         return None
+
+    def _give_up(self, target: FloatArray) -> None:
+        """``target`` could not be reached: the explorer and the exclusion set Q learn it."""
+        self.explorer.report_unreachable(target)
+        self.state.exclude(target)
 
     def _done_by_coverage(self, cov: float) -> bool:
         return self.stop_coverage is not None and cov >= self.stop_coverage
@@ -266,7 +270,7 @@ class ExplorationRun:
             if nxt is None:
                 self.record.natural_stop = not self.record.stop_reason
                 return
-            _target, path = nxt
+            target, path = nxt
             est = self.pose_estimate()
             gt = self.robot.ground_truth_pose()
             # Execute the SLAM-frame path relative to the true pose.
@@ -278,10 +282,9 @@ class ExplorationRun:
                 return
             if not res.completed and res.length_m < 0.05:
                 # Blocked at once (in contact): do not pick this target again.
-                self.explorer.report_unreachable(_target)
-                self.state.exclude(_target)
+                self._give_up(target)
                 continue
-            self.explorer_reached(_target)
+            self.explorer_reached(target)
 
     def face_look_at(self, w_max: float = 1.0, min_turn_rad: float = 0.35) -> None:
         """On arrival, turn in place to face the decision's ``look_at`` point, scanning at
@@ -306,8 +309,9 @@ class ExplorationRun:
             self.robot.apply_command(0.0, w)
             scans = self.robot.advance(step)
             self._ingest_advance(scans)
-            remaining -= abs(float(pose2.wrap_angle(self.pose_estimate()[2] - before)))
-            if abs(float(pose2.wrap_angle(self.pose_estimate()[2] - before))) < 1e-4:
+            turned = abs(float(pose2.wrap_angle(self.pose_estimate()[2] - before)))
+            remaining -= turned
+            if turned < 1e-4:
                 break  # blocked: not turning
         self.robot.apply_command(0.0, 0.0)
 
@@ -360,8 +364,7 @@ class ExplorationRun:
                 if cmd.status == "arrived":
                     self.explorer_reached(target)
                 else:
-                    self.explorer.report_unreachable(target)
-                    self.state.exclude(target)
+                    self._give_up(target)
                 follower = None
                 replans = 0
                 continue
@@ -369,8 +372,7 @@ class ExplorationRun:
                 replans += 1
                 follower = None
                 if replans > 3:
-                    self.explorer.report_unreachable(target)
-                    self.state.exclude(target)
+                    self._give_up(target)
                     replans = 0
                 continue
             if self.time_s >= next_check:

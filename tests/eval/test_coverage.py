@@ -1,7 +1,7 @@
 import numpy as np
 import pytest
 
-from maslam.eval.coverage import CoverageLog, CoverageScorer, ate_rmse, path_length
+from maslam.eval.coverage import CoverageLog, CoverageScorer
 from maslam.eval.errors import EvalError
 from maslam.slam.grid import OccupancyGrid
 
@@ -45,14 +45,3 @@ def test_coverage_log_thresholds():
     assert log.first_reaching(0.99) == (None, None)
     with pytest.raises(EvalError):
         log.add(5, 1, 0.99)
-
-
-def test_ate_and_length():
-    a = np.zeros((4, 3))
-    b = a.copy()
-    b[:, 0] = 3.0
-    b[:, 1] = 4.0
-    assert ate_rmse(a, b) == pytest.approx(5.0)
-    assert path_length(np.array([[0, 0], [3, 4], [3, 5]], float)) == pytest.approx(6.0)
-    with pytest.raises(EvalError):
-        ate_rmse(a, b[:2])
