@@ -1,8 +1,9 @@
 """Parameters of the learned explorer and its training (paper's table as defaults).
 
 Units: metres, square metres, seconds. The reward is
-``r_t = coverage_scale * DeltaC_t - ||L_t - L_{t-1}||_2`` with DeltaC_t in m^2 of newly
-covered explorable area and the distance in metres (see docs/decision.md).
+``r_t = coverage_scale * DeltaC_t - ||L_t - L_{t-1}||_2`` with DeltaC_t the newly covered
+explorable area counted in cells of ``coverage_unit_m2`` (0.01 m^2: the paper's 0.1 m
+resolution, whatever the grid's own) and the distance in metres (see docs/decision.md).
 """
 
 from __future__ import annotations
@@ -15,7 +16,13 @@ from maslam.slam.config import StrictModel
 class DecisionConfig(StrictModel):
     method: str = Field("frontier", description="explorer in the registry")
     coverage_scale: float = Field(
-        0.02, ge=0, description="mu: weight of the coverage gain (reward per m^2 covered)"
+        0.02, ge=0, description="mu: weight of the coverage gain (reward per coverage unit)"
+    )
+    coverage_unit_m2: float = Field(
+        0.01,
+        gt=0,
+        description="area of one coverage unit of DeltaC (m^2); 0.01 = one 0.1 m cell, the "
+        "paper's resolution, so mu = 0.02 per cell = 2.0 per m^2",
     )
     episode_length: int = Field(40, ge=1, description="decisions per training episode")
     batch_size: int = Field(32, ge=1, description="PPO minibatch size (transitions)")

@@ -13,11 +13,12 @@ planned with the grid planner on the current map, driven by :class:`FastRobot` a
 by :class:`FastMapper` with ground-truth poses (cheap; evaluation uses the real SLAM).
 
 Reward ``r_t = mu * DeltaC_t - ||L_t - L_{t-1}||_2`` (``mu = coverage_scale``, 0.02):
-``DeltaC_t`` is the explorable area (m^2) newly covered by the step -- cells of the
-world's explorable mask that the mapper has seen, times the cell area -- and ``L_t`` the
+``DeltaC_t`` is the explorable area newly covered by the step -- cells of the world's
+explorable mask that the mapper has seen, times the cell area -- counted in units of
+``coverage_unit_m2`` (0.01 m^2, one cell at the paper's 0.1 m resolution), and ``L_t`` the
 waypoint (world m) chosen at step t after the AOU (``L_{-1}``: the start position), so the
-distance term is metres between consecutive waypoints. Both are physical units
-independent of the grid resolution; see docs/decision.md for the scale this gives.
+distance term is metres between consecutive waypoints. Both are independent of the
+grid's own resolution; see docs/decision.md for the scale this gives.
 
 Episode: ``episode_length`` (40) decisions (truncation), or terminated when the boundary
 list L is empty (nothing left to explore) or the AOU finds no feasible boundary point.
@@ -244,7 +245,7 @@ class ExploreEnv(gym.Env):
         gain = self.covered_m2 - before
         if failed or gain < MIN_GAIN_M2:
             self.state.exclude(target)
-        reward = self.cfg.coverage_scale * gain - dist
+        reward = self.cfg.coverage_scale * gain / self.cfg.coverage_unit_m2 - dist
         if failed:
             reward -= self.cfg.unreachable_penalty
         obs = self._observe()

@@ -95,14 +95,21 @@ def train(
     eval_episodes: int = 4,
     progress_bar: bool = False,
     env: Any = None,
+    max_wall_s: float | None = None,
 ) -> TrainResult:
     """Train RecurrentPPO for ``timesteps`` decisions with ``seed``; write into ``out``.
 
     ``env``: an :class:`ExploreEnv` to train on (default: env1 + generated offices from
     ``cfg``). ``checkpoint_every`` / ``eval_every``: decisions between checkpoints /
-    held-out evaluations (0: none).
+    held-out evaluations (0: none). ``max_wall_s``: stop early (and save as usual) once
+    training has run this many seconds of wall time; ``model.json`` then records fewer
+    ``timesteps`` than ``requested_timesteps``.
     """
-    from stable_baselines3.common.callbacks import CheckpointCallback, EvalCallback
+    from stable_baselines3.common.callbacks import (
+        BaseCallback,
+        CheckpointCallback,
+        EvalCallback,
+    )
     from stable_baselines3.common.logger import configure
     from stable_baselines3.common.monitor import Monitor
 
@@ -116,6 +123,14 @@ def train(
     model = make_model(train_env, cfg, seed=seed)
     model.set_logger(configure(str(out_dir), ["csv"]))
     callbacks: list[Any] = []
+    t0 = time.perf_counter()
+
+    class _WallBudget(BaseCallback):
+        def _on_step(self) -> bool:
+            return max_wall_s is None or time.perf_counter() - t0 < max_wall_s
+
+    if max_wall_s is not None:
+        callbacks.append(_WallBudget())
     if checkpoint_every > 0:
         callbacks.append(
             CheckpointCallback(checkpoint_every, str(out_dir / "checkpoints"), name_prefix="ckpt")
@@ -133,7 +148,6 @@ def train(
                 verbose=0,
             )
         )
-    t0 = time.perf_counter()
     model.learn(total_timesteps=timesteps, callback=callbacks or None, progress_bar=progress_bar)
     wall = time.perf_counter() - t0
     model_path = out_dir / MODEL_FILE
@@ -144,6 +158,8 @@ def train(
         "requested_timesteps": int(timesteps),
         "seed": int(seed),
         "wall_s": round(wall, 2),
+        "max_wall_s": max_wall_s,
+        "stopped_by_wall_budget": bool(model.num_timesteps < timesteps),
         "episodes": episodes,
         "observation_shape": list(base.observation_space["map"].shape),
         "decision_config": cfg.model_dump(),

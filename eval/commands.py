@@ -57,8 +57,57 @@ def explore(
         raise typer.Exit(130)
 
 
+def train(
+    timesteps: Annotated[
+        int, typer.Option(min=1, help="decisions (env steps) to train; ~20/s on one core")
+    ] = 100_000,
+    seed: Annotated[int, typer.Option(help="seed of the policy and the environment")] = 0,
+    out: Annotated[Path, typer.Option(help="output folder")] = Path("runs/train"),
+    checkpoint_every: Annotated[
+        int, typer.Option(min=0, help="decisions between checkpoints (0: none)")
+    ] = 10_000,
+    eval_every: Annotated[
+        int, typer.Option(min=0, help="decisions between held-out evaluations (0: none)")
+    ] = 10_000,
+    eval_episodes: Annotated[int, typer.Option(min=1, help="episodes per evaluation")] = 4,
+    max_wall_min: Annotated[
+        float | None, typer.Option(min=0.1, help="stop (and save) after this many minutes")
+    ] = None,
+    progress: Annotated[bool, typer.Option(help="show a progress bar")] = True,
+    config: Annotated[Path | None, typer.Option("--config", "-c", help="YAML config")] = None,
+) -> None:
+    """Train the MA-SLAM policy (RecurrentPPO, fast mode) on env1 + generated offices.
+
+    The ``decision:`` section of the config (file, then ``MASLAM__DECISION__*``
+    variables) sets the environment, network and PPO parameters; the resolved config
+    is written to ``OUT/config.yaml``.
+    """
+    from maslam.decision.train import train as run_training
+    from maslam.eval.config import load_config
+    from maslam.eval.rundir import prepare_run_dir
+
+    cfg = load_config(config)
+    prepare_run_dir(out, cfg)
+    res = run_training(
+        timesteps,
+        out,
+        seed=seed,
+        cfg=cfg.decision,
+        checkpoint_every=checkpoint_every,
+        eval_every=eval_every,
+        eval_episodes=eval_episodes,
+        progress_bar=progress,
+        max_wall_s=None if max_wall_min is None else 60.0 * max_wall_min,
+    )
+    typer.echo(
+        f"trained {res.timesteps} decisions ({res.episodes} episodes) in {res.wall_s:.1f} s: "
+        f"{res.model_path}"
+    )
+
+
 def register(app: typer.Typer, bench_app: typer.Typer) -> None:
     """Add this module's commands to the ``maslam`` app (and its ``bench`` group)."""
     app.command("explore")(explore)
+    app.command("train")(train)
     for mod in (bench_slam, bench_structure, bench_planning):
         mod.register(app, bench_app)

@@ -66,18 +66,19 @@ def test_reward_is_coverage_gain_minus_waypoint_distance(long_hall: World) -> No
     area = long_hall.explorable_area_m2
     gain = (info["coverage"] - c0) * area
     assert gain > 5.0  # driving to the frontier uncovers several m^2
-    assert r == pytest.approx(0.02 * gain - dist, abs=1e-6)
-    assert r < 0  # with mu = 0.02 the metres dominate the m^2 (see docs/decision.md)
+    # DeltaC counted in 0.1 m cells (0.01 m^2): mu = 0.02 per cell = 2.0 per m^2
+    assert r == pytest.approx(2.0 * gain - dist, abs=1e-6)
+    assert r > 0  # a frontier step uncovers more cells than it costs metres
     assert info["distance_m"] == pytest.approx(dist)
     np.testing.assert_allclose(obs["prev_action"], [0.9, -0.5])
     assert float(obs["completeness"][0]) > c0
 
-    # the same step with a large mu rewards the coverage
-    env2 = ExploreEnv(worlds=[long_hall], coverage_scale=5.0)
+    # the same step with DeltaC in m^2 (the unit 1 m^2): the metres dominate
+    env2 = ExploreEnv(worlds=[long_hall], coverage_unit_m2=1.0)
     env2.reset(seed=3)
     _, r2, *_ = env2.step(np.array([0.9, -0.5], dtype=np.float32))
-    assert r2 == pytest.approx(5.0 * gain - dist, rel=1e-6)
-    assert r2 > 0
+    assert r2 == pytest.approx(0.02 * gain - dist, rel=1e-6)
+    assert r2 < 0
 
 
 def test_episode_ends_at_the_decision_limit_or_when_L_is_empty(long_hall: World) -> None:

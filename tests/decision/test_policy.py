@@ -174,3 +174,30 @@ def test_reached_target_without_gain_goes_into_q(trained: Path, half_known: Occu
     d = ex2.decide(half_known, POSE, state2)
     ex2.decide(half_known, POSE, state2)
     assert d is not None and not bool(state2.is_excluded(d.look_at)[0])
+
+
+def test_train_command_reads_the_config_and_stops_at_its_wall_budget(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    from typer.testing import CliRunner
+
+    from maslam.eval.cli import app
+
+    for k, v in {
+        "N_STEPS": "32",
+        "N_EPOCHS": "1",
+        "GENERATED_WORLDS": "1",
+        "GENERATED_AREA_M2": "100",
+        "ENV1_PROBABILITY": "0",
+        "EPISODE_LENGTH": "5",
+    }.items():
+        monkeypatch.setenv(f"MASLAM__DECISION__{k}", v)
+    out = tmp_path / "train"
+    args = ["train", "--timesteps", "100000", "--max-wall-min", "0.1", "--out", str(out)]
+    res = CliRunner().invoke(app, [*args, "--checkpoint-every", "0", "--eval-every", "0"])
+    assert res.exit_code == 0, res.output
+    meta = json.loads((out / "model.json").read_text())
+    assert meta["stopped_by_wall_budget"] and 0 < meta["timesteps"] < 100000
+    assert meta["decision_config"]["n_steps"] == 32
+    assert "n_steps: 32" in (out / "config.yaml").read_text()
+    assert (out / "model.zip").is_file()
