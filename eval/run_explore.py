@@ -58,7 +58,7 @@ def run_explore_command(
     from maslam.planning import Limits
     from maslam.sim.robot import make_robot
     from maslam.sim.worlds import load_world
-    from maslam.slam.pipeline import SlamPipeline
+    from maslam.slam.replay import pipeline_from_config
 
     if mode not in ("physics", "fast"):
         raise EvalError(f"unknown mode {mode!r}; valid modes: physics, fast")
@@ -71,14 +71,7 @@ def run_explore_command(
     out = prepare_run_dir(out, cfg)
     explorer.reset(seed)
     robot = make_robot(w, mode, seed=seed)
-    slam = SlamPipeline(
-        map_resolution_m=cfg.slam.map_resolution_m,
-        keyframe_distance_m=cfg.slam.keyframe_distance_m,
-        keyframe_angle_rad=cfg.slam.keyframe_angle_rad,
-        max_range_m=cfg.slam.max_range_m,
-        loop_closure=cfg.slam.loop_closure,
-        robust_kernel=cfg.slam.robust_kernel,
-    )
+    slam = pipeline_from_config(cfg.slam)
     p = cfg.planning
     progress = _Progress()
     run = ExplorationRun(

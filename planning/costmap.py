@@ -153,7 +153,9 @@ class Costmap:
         """Every cell ``[i, j]`` the grid-frame segment ``a -> b`` (m) passes through.
 
         Exact traversal: the segment is cut at every grid line it crosses and the cell of
-        each piece's midpoint is taken, so no cell is skipped however short the piece.
+        each piece's midpoint is taken, so no cell is skipped however short the piece. A
+        segment through a grid corner exactly also gets the two cells it only touches
+        there (a supercover, as the grid planner, which never cuts a corner).
         """
         a = np.asarray(a, dtype=np.float64).reshape(2) / self.resolution
         b = np.asarray(b, dtype=np.float64).reshape(2) / self.resolution
@@ -168,7 +170,21 @@ class Costmap:
         t = np.sort(np.concatenate(ts))
         mid = 0.5 * (t[:-1] + t[1:])
         pts = a + mid[:, None] * d
-        return np.floor(pts).astype(np.int64)
+        cells = np.floor(pts).astype(np.int64)
+        if len(ts) == 3:  # both axes crossed: a crossing exactly through a grid corner
+            tx, ty = ts[1], np.sort(ts[2])
+            k = np.clip(np.searchsorted(ty, tx), 1, len(ty) - 1) if len(ty) > 1 else None
+            near = (
+                np.minimum(np.abs(ty[k - 1] - tx), np.abs(ty[k] - tx))
+                if k is not None
+                else np.abs(ty[0] - tx)
+            )
+            corner_t = tx[near < 1e-9]
+            if corner_t.size:
+                c = np.rint(a + corner_t[:, None] * d).astype(np.int64)
+                around = np.array([[-1, -1], [0, -1], [-1, 0], [0, 0]], dtype=np.int64)
+                cells = np.vstack([cells, (c[:, None, :] + around[None]).reshape(-1, 2)])
+        return cells
 
     def segment_valid_local(self, a: ArrayLike, b: ArrayLike) -> bool:
         """Whether every cell on the grid-frame segment ``a -> b`` (m) is traversable.
@@ -196,7 +212,7 @@ class Costmap:
 
     def _walk(self, u0: float, v0: float, u1: float, v1: float) -> bool:
         """Pure-Python exact cell walk (Amanatides-Woo) in cell units; the same cells as
-        :meth:`segment_cells_local` (a corner touched exactly is passed diagonally)."""
+        :meth:`segment_cells_local` (a corner passed exactly checks its side cells)."""
         free = self._free_dist()
         h, w = self.traversable.shape
         i, j = math.floor(u0), math.floor(v0)
@@ -215,12 +231,12 @@ class Costmap:
                 return False
             if i == i_end and j == j_end:
                 return True
-            if t_u < t_v:
+            if t_u < t_v - 1e-9:
                 if t_u > 1.0:
                     return True
                 i += si
                 t_u += t_du
-            elif t_v < t_u:
+            elif t_v < t_u - 1e-9:
                 if t_v > 1.0:
                     return True
                 j += sj
@@ -228,6 +244,10 @@ class Costmap:
             else:
                 if t_u > 1.0:
                     return True
+                # through a corner exactly: the two cells touched there must be clear too
+                for ci, cj in ((i + si, j), (i, j + sj)):
+                    if ci < 0 or cj < 0 or ci >= w or cj >= h or free[cj][ci] <= 0.0:
+                        return False
                 i += si
                 j += sj
                 t_u += t_du

@@ -147,7 +147,7 @@ class Follower:
         s0 = min(self.s_proj + 0.2, self.s_end)
         s1 = min(self.s_proj + self.blocked_check_m, self.s_end)
         n = max(2, math.ceil((s1 - s0) / 0.05) + 1)
-        return np.array([self.traj.point_at_s(s)[0] for s in np.linspace(s0, s1, n)])
+        return self.traj.points_at_s(np.linspace(s0, s1, n))
 
     def path_blocked(self, grid: OccupancyGrid | None, scan_points_world: ArrayLike | None) -> bool:
         """Whether an occupied cell or a scan point lies within ``blocked_clearance_m`` of

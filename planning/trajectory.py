@@ -154,6 +154,16 @@ class Trajectory:
         f = 0.0 if ln <= 0 else (s - float(ps[k])) / ln
         return self.path[k] + f * seg, math.atan2(seg[1], seg[0])
 
+    def points_at_s(self, s: ArrayLike) -> NDArray[np.float64]:
+        """Positions ``(M, 2)`` (m) at the arc lengths ``s (M,)`` (clamped), vectorised."""
+        ps = self.path_s
+        q = np.clip(np.asarray(s, dtype=np.float64).reshape(-1), 0.0, float(ps[-1]))
+        if len(ps) < 2 or ps[-1] <= 0.0:
+            return np.repeat(self.path[:1], len(q), axis=0)
+        return np.column_stack(
+            [np.interp(q, ps, self.path[:, 0]), np.interp(q, ps, self.path[:, 1])]
+        )
+
     def sample(self, t: float) -> tuple[NDArray[np.float64], float, float]:
         """``(xy (2,) m, yaw rad, v m/s)`` of the reference at time ``t`` (s)."""
         s, v, _ = self.state_at(t)

@@ -31,3 +31,12 @@ class SlamConfig(StrictModel):
         0.6, gt=0, le=1, description="loop closure: share of scan points within 0.1 m"
     )
     loop_max_rmse_m: float = Field(0.05, gt=0, description="loop closure: max ICP RMSE (m)")
+    min_update_distance_m: float = Field(
+        0.2,
+        ge=0,
+        description="with odometry, scans that moved less than this since the last matched "
+        "scan (and turned less than min_update_angle_rad) are placed by odometry, not matched",
+    )
+    min_update_angle_rad: float = Field(
+        0.2, ge=0, description="see min_update_distance_m (rad); 0 and 0: match every scan"
+    )

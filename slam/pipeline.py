@@ -109,7 +109,15 @@ class SlamPipeline:
         second good fit there (else the closure is rejected as inconsistent);
       robust_kernel / robust_k: kernel of loop-closure factors;
       max_speed_mps: an ICP result implying a faster motion than this is rejected;
-      max_gap_s: a longer pause between scans resets the motion model.
+      max_gap_s: a longer pause between scans resets the motion model;
+      min_update_distance_m / min_update_angle_rad: with odometry, a scan whose
+        odometry increment since the last *matched* scan is below both is not matched:
+        its pose is that scan's pose composed with the odometry increment, and it
+        joins the trajectory (the "minimum travel" gate of slam_toolbox / GMapping's
+        linear/angular update). 0 matches every scan;
+      front_gate_m / front_gate_decay / front_tolerance: the scan-to-local-map ICP's
+        first correspondence gate (m), its shrink factor per iteration, and its
+        convergence tolerance (m and rad per step).
     """
 
     def __init__(
@@ -151,7 +159,14 @@ class SlamPipeline:
         robust_k: float = 1.0,
         max_speed_mps: float = 3.0,
         max_gap_s: float = 5.0,
+        min_update_distance_m: float = 0.2,
+        min_update_angle_rad: float = 0.2,
+        front_gate_m: float = 1.0,
+        front_gate_decay: float = 0.6,
+        front_tolerance: float = 1e-4,
     ) -> None:
+        self.front_gate = (float(front_gate_m), float(front_gate_decay), float(front_tolerance))
+        self.min_update = (float(min_update_distance_m), float(min_update_angle_rad))
         self.match_range_m = match_range_m
         self.kf_dist = keyframe_distance_m
         self.kf_angle = keyframe_angle_rad
@@ -191,7 +206,9 @@ class SlamPipeline:
         self._rel: list[FloatArray] = []  # pose of each scan in its keyframe's frame
         self._last_pose: FloatArray | None = None
         self._last_odom: FloatArray | None = None
-        self._last_stamp: int | None = None
+        self._last_stamp: int | None = None  # last matched scan
+        self._seen_stamp: int | None = None  # last scan of any kind
+        self._odom_only_pose: FloatArray | None = None
         self._velocity = np.zeros(3)  # per-second body increment (scan-only prediction)
         self._travel = 0.0
         self._travel_at_last_loop = 0.0
@@ -206,6 +223,7 @@ class SlamPipeline:
             "registration_failures": 0,
             "skipped_scans_few_points": 0,
             "skipped_scans_bad_timestamp": 0,
+            "scans_odometry_only": 0,
             "time_gaps": 0,
             "invalid_beams": 0,
             "update_ms_total": 0.0,
@@ -252,12 +270,33 @@ class SlamPipeline:
         """Add one scan (and the odometry pose at its time, any fixed frame) -> map pose."""
         t0 = time.perf_counter()
         stamp = int(scan.stamp_ns)
-        if self._last_stamp is not None and stamp <= self._last_stamp:
+        if self._seen_stamp is not None and stamp <= self._seen_stamp:
             self.stats["skipped_scans_bad_timestamp"] += 1
-            return self._last_pose.copy()
+            return self._current_pose()
         odom = None if odom_pose is None else np.asarray(odom_pose, dtype=np.float64)
         if odom is not None and not np.all(np.isfinite(odom)):
             odom = None
+        prev_seen, self._seen_stamp = self._seen_stamp, stamp
+        if (
+            odom is not None
+            and self._last_odom is not None
+            and self._last_pose is not None
+            and prev_seen is not None
+            and stamp - prev_seen <= self.max_gap_ns
+        ):
+            inc = pose2.between(self._last_odom, odom)
+            if np.hypot(inc[0], inc[1]) < self.min_update[0] and abs(inc[2]) < self.min_update[1]:
+                pose = pose2.compose(self._last_pose, inc)
+                ki = len(self._kfs) - 1
+                self._times.append(stamp)
+                self._anchor.append(ki)
+                self._rel.append(pose2.between(self._kf_est[ki], pose))
+                self._odom_only_pose = pose
+                self.stats["scans"] += 1
+                self.stats["scans_odometry_only"] += 1
+                self.stats["update_ms_total"] += (time.perf_counter() - t0) * 1e3
+                return pose.copy()
+        self._odom_only_pose = None
         pts, valid = self._scan_points(scan)
         self.stats["invalid_beams"] += int((~valid).sum())
         self.stats["scans"] += 1
@@ -271,7 +310,7 @@ class SlamPipeline:
             return pose.copy()
 
         dt_ns = stamp - self._last_stamp
-        gap = dt_ns > self.max_gap_ns
+        gap = prev_seen is None or stamp - prev_seen > self.max_gap_ns
         if gap:
             self.stats["time_gaps"] += 1
             self._velocity[:] = 0.0
@@ -289,7 +328,13 @@ class SlamPipeline:
             res = None
         else:
             res = icp_2d(
-                pts, self._local_map(), guess, prior_information=prior, max_correspondence_m=1.0
+                pts,
+                self._local_map(),
+                guess,
+                prior_information=prior,
+                max_correspondence_m=self.front_gate[0],
+                gate_decay=self.front_gate[1],
+                tolerance=self.front_gate[2],
             )
             jump = np.hypot(*(res.pose[:2] - self._last_pose[:2]))
             limit = self.max_speed * max(dt_ns * 1e-9, 0.1) + 0.2
@@ -317,6 +362,11 @@ class SlamPipeline:
             pose = self._kf_est[-1].copy()
         self._finish(stamp, pose, odom, t0)
         return pose.copy()
+
+    def _current_pose(self) -> FloatArray:
+        """The pose of the latest accepted scan (matched or odometry-only)."""
+        p = self._odom_only_pose if self._odom_only_pose is not None else self._last_pose
+        return np.zeros(3) if p is None else p.copy()
 
     def _finish(self, stamp: int, pose: FloatArray, odom: FloatArray | None, t0: float) -> None:
         if self._last_pose is not None and self._last_stamp is not None:

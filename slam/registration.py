@@ -116,11 +116,13 @@ def icp_2d(
     inlier_dist_m: float = 0.1,
     prior_information: FloatArray | None = None,
     tolerance: float = 1e-5,
+    gate_decay: float = 0.8,
 ) -> RegistrationResult:
     """Point-to-line ICP of ``source`` (points ``(M, 2)`` in the source frame) onto ``target``.
 
     Starts at ``initial`` (``T_target_source``) and shrinks the correspondence gate from
-    ``max_correspondence_m`` to ``min_correspondence_m``; residuals get a Huber weight.
+    ``max_correspondence_m`` to ``min_correspondence_m`` (by ``gate_decay`` per
+    iteration, by half after a converged step); residuals get a Huber weight.
     ``prior_information`` (3x3, in the source body frame, like a ``BetweenFactor``'s
     noise) pulls the estimate towards ``initial`` (a Gauss-Newton prior): pass the
     odometry information so that directions the scan leaves unconstrained (corridors)
@@ -186,7 +188,7 @@ def icp_2d(
                 break
             gate = max(min_correspondence_m, gate * 0.5)
         else:
-            gate = max(min_correspondence_m, gate * 0.8)
+            gate = max(min_correspondence_m, gate * gate_decay)
     c, s = np.cos(pose[2]), np.sin(pose[2])
     p = src @ np.array([[c, s], [-s, c]]) + pose[:2]
     d, idx = target.tree.query(p, k=1, distance_upper_bound=inlier_dist_m)

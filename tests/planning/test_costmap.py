@@ -50,3 +50,20 @@ def test_corridor_and_door_have_traversable_centres():
 def test_bad_radius_is_an_error():
     with pytest.raises(PlanningError, match="robot_radius_m"):
         Costmap.from_grid(corridor_grid(), robot_radius_m=0.0)
+
+
+@pytest.mark.parametrize("size", [10, 60])  # a short segment (cell walk) and a long one
+def test_a_segment_through_a_blocked_cells_corner_is_invalid(size: int) -> None:
+    d = np.zeros((size, size), dtype=np.int8)
+    c = size // 2
+    d[c, c] = 100  # only this cell is blocked with a 1 cm footprint
+    cm = Costmap.from_grid(OccupancyGrid(d, 0.1, np.zeros(3)), robot_radius_m=0.01, margin_m=0.0)
+    assert cm.traversable.sum() == size * size - 1
+    corner = np.array([c * 0.1, c * 0.1])  # the blocked cell's lower-left corner
+    # through that corner only, and not at the segment's midpoint (checked on its own)
+    back, ahead = (0.45, 0.25) if size == 10 else (2.95, 1.05)
+    a, b = corner + [-back, back], corner + [ahead, -ahead]
+    assert not cm.segment_valid_local(a, b)
+    assert not cm.segment_valid_local(b, a)
+    # shifted by a millimetre the segment clears the corner on the free side
+    assert cm.segment_valid_local(a - 0.001, b - 0.001)

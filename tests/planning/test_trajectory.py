@@ -95,3 +95,12 @@ def test_bad_inputs():
         smooth(np.zeros((3, 3)))
     with pytest.raises(PlanningError, match="a_max"):
         Limits(a_max=0.0)
+
+
+def test_points_at_s_matches_point_at_s_with_clamping() -> None:
+    t = smooth(np.array([[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [1.0, 1.0], [3.0, 2.0]]))
+    ss = np.linspace(-1.0, t.length_m + 1.0, 57)
+    loop = np.array([t.point_at_s(s)[0] for s in ss])
+    np.testing.assert_allclose(t.points_at_s(ss), loop, atol=1e-12)
+    np.testing.assert_allclose(t.points_at_s([-5.0]), [[0.0, 0.0]])
+    np.testing.assert_allclose(t.points_at_s([99.0]), [[3.0, 2.0]])

@@ -53,7 +53,7 @@ def test_scan_only_mode(loop_drive):
 
 
 def test_bad_timestamps_and_empty_scans_are_counted(loop_drive):
-    p = SlamPipeline()
+    p = SlamPipeline(min_update_distance_m=0.0, min_update_angle_rad=0.0)  # match every scan
     s0, s1 = loop_drive.scans[:2]
     p.process(s0, loop_drive.odom[0])
     p.process(s0, loop_drive.odom[0])  # duplicate stamp
@@ -75,3 +75,21 @@ def test_bad_timestamps_and_empty_scans_are_counted(loop_drive):
     assert p.stats["time_gaps"] == 1
     t, _ = p.trajectory()
     assert np.all(np.diff(t) > 0)
+
+
+def test_small_odometry_steps_are_placed_by_odometry_not_matched(loop_drive):
+    every = SlamPipeline(min_update_distance_m=0.0, min_update_angle_rad=0.0)
+    gated = SlamPipeline(min_update_distance_m=0.25, min_update_angle_rad=0.25)
+    n = 120
+    for s, o in zip(loop_drive.scans[:n], loop_drive.odom[:n], strict=True):
+        every.process(s, o)
+        gated.process(s, o)
+    assert every.stats["scans_odometry_only"] == 0
+    # 0.1 m per scan: at most every 3rd scan (0.3 m) is matched, the rest by odometry
+    assert gated.stats["scans_odometry_only"] >= n // 2
+    assert gated.stats["scans"] == every.stats["scans"] == n
+    t_e, p_e = every.trajectory()
+    t_g, p_g = gated.trajectory()
+    np.testing.assert_array_equal(t_e, t_g)  # every scan is in the trajectory
+    # both stay on the truth's shape (same start frame): per-pose difference is small
+    assert np.abs(p_g[:, :2] - p_e[:, :2]).max() < 0.1

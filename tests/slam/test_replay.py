@@ -69,7 +69,9 @@ def test_bad_input_is_counted_not_fatal(tmp_path, loop_drive):
     assert s["time_gaps"] == 1
     assert s["invalid_beams"] >= 90
     assert s["scans"] == 40
-    assert s["max_speed_between_scans_mps"] < 1.5
+    # the drive moves at 1 m/s; a scan matched after odometry-only ones may correct the
+    # pose by a few cm (one 0.1 s step at up to ~1.6 m/s), a diverged pose jumps metres
+    assert s["max_speed_between_scans_mps"] < 2.0
 
 
 def test_duplicate_timestamps_in_a_bag(tmp_path, loop_drive):
