@@ -62,7 +62,7 @@ def test_a_segment_through_a_blocked_cells_corner_is_invalid(size: int) -> None:
     corner = np.array([c * 0.1, c * 0.1])  # the blocked cell's lower-left corner
     # through that corner only, and not at the segment's midpoint (checked on its own)
     back, ahead = (0.45, 0.25) if size == 10 else (2.95, 1.05)
-    a, b = corner + [-back, back], corner + [ahead, -ahead]
+    a, b = corner + np.array([-back, back]), corner + np.array([ahead, -ahead])
     assert not cm.segment_valid_local(a, b)
     assert not cm.segment_valid_local(b, a)
     # shifted by a millimetre the segment clears the corner on the free side
