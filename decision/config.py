@@ -39,6 +39,9 @@ class DecisionConfig(StrictModel):
     gae_lambda: float = Field(0.95, gt=0, le=1)
     clip_range: float = Field(0.2, gt=0)
     ent_coef: float = Field(0.0, ge=0)
+    normalize_reward: bool = Field(
+        True, description="PPO sees rewards scaled by a running return std (VecNormalize)"
+    )
     cnn_features: int = Field(128, ge=8, description="width of the map encoder's output")
     torch_threads: int = Field(
         1,

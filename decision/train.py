@@ -112,6 +112,7 @@ def train(
     )
     from stable_baselines3.common.logger import configure
     from stable_baselines3.common.monitor import Monitor
+    from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
 
     from maslam.decision.policy import make_model
 
@@ -120,7 +121,16 @@ def train(
     out_dir.mkdir(parents=True, exist_ok=True)
     base = env if env is not None else ExploreEnv(cfg)
     train_env = Monitor(base, str(out_dir / "monitor.csv"), info_keywords=("coverage",))
-    model = make_model(train_env, cfg, seed=seed)
+    # Returns are O(100) (DeltaC in cells); the value loss would swamp the policy's
+    # gradient in the shared map encoder, so PPO sees rewards divided by a running
+    # std of the return (observations untouched: the saved policy needs no wrapper).
+    vec_env = VecNormalize(
+        DummyVecEnv([lambda: train_env]),
+        norm_obs=False,
+        norm_reward=cfg.normalize_reward,
+        gamma=cfg.gamma,
+    )
+    model = make_model(vec_env, cfg, seed=seed)
     model.set_logger(configure(str(out_dir), ["csv"]))
     callbacks: list[Any] = []
     t0 = time.perf_counter()
@@ -136,7 +146,12 @@ def train(
             CheckpointCallback(checkpoint_every, str(out_dir / "checkpoints"), name_prefix="ckpt")
         )
     if eval_every > 0 and cfg.eval_worlds > 0:
-        eval_env = Monitor(ExploreEnv(cfg, worlds=held_out_worlds(cfg)))
+        eval_env = VecNormalize(
+            DummyVecEnv([lambda: Monitor(ExploreEnv(cfg, worlds=held_out_worlds(cfg)))]),
+            norm_obs=False,
+            norm_reward=False,
+            training=False,
+        )
         callbacks.append(
             EvalCallback(
                 eval_env,

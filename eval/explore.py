@@ -41,6 +41,10 @@ from maslam.structure.state import StructureState
 
 log = logging.getLogger(__name__)
 
+#: the follower's blockage check tolerates scan points this much (m) inside the path's
+#: planned clearance: range noise, and walls sampled between map cells
+BLOCKED_NOISE_M = 0.03
+
 FloatArray = NDArray[np.float64]
 
 
@@ -138,6 +142,7 @@ class ExplorationRun:
         self._odom_scan = np.zeros(3)  # odometry at the last scan
         self._next_frame_s = 0.0
         self._look_at: FloatArray | None = None
+        self._plan_margin = self.margin_m  # safety margin of the current path (m)
 
     # ------------------------------------------------------------------ helpers
     @property
@@ -212,6 +217,7 @@ class ExplorationRun:
                     margin_m=margin,
                 )
                 if res.ok:
+                    self._plan_margin = margin
                     break
             self.record.decision_ms.append((time.perf_counter() - t0) * 1e3)
             self.record.decisions += 1
@@ -350,7 +356,12 @@ class ExplorationRun:
                     w_max=self.limits.w_max,
                     control_rate_hz=1.0 / self.dt,
                     lookahead_m=self.lookahead_m,
-                    blocked_clearance_m=self.robot_radius_m + 0.05,
+                    # a path planned through a tight spot with a smaller margin must not
+                    # be reported blocked by the walls it was planned to pass; lidar noise
+                    # (cm) puts wall points slightly inside the planned clearance
+                    blocked_clearance_m=self.robot_radius_m
+                    + min(0.05, self._plan_margin)
+                    - BLOCKED_NOISE_M,
                 )
             pose = self.pose_estimate()
             cmd = follower.step(pose, self.time_s, None, scan_world)
