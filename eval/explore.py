@@ -105,6 +105,8 @@ class ExplorationRun:
         frame_every_s: float | None = None,
         stop_coverage: float | None = None,
         progress: Callable[[RunRecord], None] | None = None,
+        fallback_margins_m: tuple[float, ...] = (0.05, 0.0),
+        goal_snap_m: float = 0.5,
     ) -> None:
         if mode not in ("physics", "fast"):
             raise EvalError(f"mode must be physics or fast, got {mode!r}")
@@ -125,6 +127,11 @@ class ExplorationRun:
         self.planner = planner or ("grid" if mode == "fast" else "rrtconnect")
         self.robot_radius_m = robot_radius_m
         self.margin_m = inflation_margin_m
+        if any(not m >= 0 for m in fallback_margins_m):
+            raise EvalError(f"fallback margins must be >= 0 m, got {fallback_margins_m}")
+        # with the comfort margin first, then smaller ones through tight spots
+        self.margins = tuple(dict.fromkeys((inflation_margin_m, *fallback_margins_m)))
+        self.goal_snap_m = goal_snap_m
         self.max_plan_failures = max_plan_failures
         self.frame_every_s = frame_every_s
         self.stop_coverage = stop_coverage
@@ -204,8 +211,8 @@ class ExplorationRun:
                 self.record.decision_ms.append((time.perf_counter() - t0) * 1e3)
                 return None
             # With the comfort margin first; through tight spots (a door narrowed by map
-            # noise) with the bare footprint radius.
-            for margin in dict.fromkeys((self.margin_m, min(self.margin_m, 0.05), 0.0)):
+            # noise) with the fallback margins.
+            for margin in self.margins:
                 res = plan(
                     grid,
                     pose,
@@ -215,6 +222,7 @@ class ExplorationRun:
                     seed=self.seed + self.record.decisions,
                     robot_radius_m=self.robot_radius_m,
                     margin_m=margin,
+                    goal_snap_m=self.goal_snap_m,
                 )
                 if res.ok:
                     self._plan_margin = margin

@@ -177,7 +177,8 @@ def plan(
     the result), otherwise the reason is ``"timeout"``. ``seed`` seeds OMPL (effective
     once per process, before its first use). A start inside the inflation zone first
     escapes to the nearest traversable cell (``escaped_start``); a goal in the inflation
-    zone moves to the nearest traversable cell within ``goal_snap_m`` (0: reported as
+    zone moves to the nearest traversable cell within ``goal_snap_m`` that the start can
+    reach (0, or none there: reported as
     ``goal_blocked``), a goal in unknown or occupied space is ``goal_blocked``.
     """
     t0 = time.perf_counter()
@@ -211,19 +212,14 @@ def plan(
     if not (0 <= g_ij[0] < w and 0 <= g_ij[1] < h):
         return _fail("goal_blocked", t0, planner)
     goal_pts = [g_l]
+    snap_goal = False
     if not cm.traversable[g_ij[1], g_ij[0]]:
         known_free = not cm.occupied[g_ij[1], g_ij[0]] and (
             cm.unknown_traversable or not cm.unknown[g_ij[1], g_ij[0]]
         )
         if goal_snap_m <= 0 or not known_free or not cm.traversable.any():
             return _fail("goal_blocked", t0, planner)
-        near = cm.nearest_traversable()
-        tj, ti = int(near[0, g_ij[1], g_ij[0]]), int(near[1, g_ij[1], g_ij[0]])
-        snapped = cm.cell_centres_local([[ti, tj]])[0]
-        if np.linalg.norm(snapped - g_l) > goal_snap_m:
-            return _fail("goal_blocked", t0, planner)
-        g_l, g_ij = snapped, np.array([ti, tj])
-        goal_pts = [g_l]
+        snap_goal = True
 
     # ---------------------------------------------------------------- start
     s_ij = cm.local_cells(s_l[None])[0]
@@ -239,6 +235,14 @@ def plan(
         s_l = target
         s_ij = cm.local_cells(s_l[None])[0]
         escaped = True
+
+    if snap_goal:  # the nearest traversable cell within goal_snap_m the start can reach
+        snapped_ij = _snap_in_component(cm, g_l, goal_snap_m, int(cm.labels[s_ij[1], s_ij[0]]))
+        if snapped_ij is None:
+            return _fail("goal_blocked", t0, planner)
+        g_ij = snapped_ij
+        g_l = cm.cell_centres_local(g_ij[None])[0]
+        goal_pts = [g_l]
 
     # --------------------------------------------------------- connectivity
     ls = cm.labels[s_ij[1], s_ij[0]]
@@ -300,6 +304,26 @@ def plan(
         escaped_start=escaped,
         planner=used,
     )
+
+
+def _snap_in_component(
+    cm: Costmap, g_l: NDArray[np.float64], radius_m: float, label: int
+) -> NDArray[np.int64] | None:
+    """The traversable cell ``[i, j]`` of component ``label`` nearest to the grid-frame
+    point ``g_l`` (m) within ``radius_m``, or ``None`` (label 0: the start has none)."""
+    if label == 0:
+        return None
+    h, w = cm.shape
+    r = math.ceil(radius_m / cm.resolution) + 1
+    gi, gj = (int(v) for v in cm.local_cells(g_l[None])[0])
+    i0, i1, j0, j1 = max(gi - r, 0), min(gi + r + 1, w), max(gj - r, 0), min(gj + r + 1, h)
+    jj, ii = np.nonzero(cm.labels[j0:j1, i0:i1] == label)
+    if len(ii) == 0:
+        return None
+    cells = np.column_stack([ii + i0, jj + j0])
+    d = np.linalg.norm(cm.cell_centres_local(cells) - g_l, axis=1)
+    k = int(np.argmin(d))
+    return cells[k].astype(np.int64) if d[k] <= radius_m else None
 
 
 def _valid_local(cm: Costmap, pts: NDArray[np.float64]) -> bool:

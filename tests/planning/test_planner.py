@@ -148,3 +148,19 @@ def test_timeout_without_fallback_and_bad_arguments():
         plan(cm, a, b, planner="astar")
     with pytest.raises(PlanningError, match="time_budget_s"):
         plan(cm, a, b, time_budget_s=0.0)
+
+
+def test_goal_snap_stays_in_the_component_the_start_can_reach() -> None:
+    """A goal beside a wall snaps to a reachable cell, never to the wall's far side."""
+    d = np.zeros((30, 60), dtype=np.int8)  # 6 m x 3 m at 0.1 m
+    d[[0, -1], :] = 100
+    d[:, [0, -1]] = 100
+    d[:, 30] = 100  # a closed wall at x = 3.0 .. 3.1 m
+    g = OccupancyGrid(d, 0.1, np.zeros(3))
+    start, goal = np.array([1.0, 1.5]), np.array([3.3, 1.5])  # goal 0.2 m past the wall
+    kw = {"planner": "grid", "robot_radius_m": 0.25, "margin_m": 0.05}
+    # the nearest traversable cells (x = 3.45 m) lie beyond the wall: not reachable
+    assert plan(g, start, goal, goal_snap_m=0.5, **kw).reason == "goal_blocked"
+    # a wider snap radius reaches the start's side of the wall (x = 2.65 m)
+    r = plan(g, start, goal, goal_snap_m=0.7, **kw)
+    assert r.ok and r.path[-1][0] == pytest.approx(2.65) and r.path[-1][0] < 3.0
