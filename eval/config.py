@@ -41,12 +41,6 @@ class EvalConfig(StrictModel):
         description="margins (m) tried in turn when no path exists with explore_margin_m "
         "(a door narrowed by map noise); 0 plans at the bare footprint",
     )
-    explore_goal_snap_m: float = Field(
-        0.5,
-        ge=0,
-        description="a target inside the inflation zone (next to a wall) is approached at "
-        "the nearest traversable cell within this distance (m)",
-    )
 
 
 class MaslamConfig(StrictModel):

@@ -88,7 +88,7 @@ def run_explore_command(
         robot_radius_m=p.robot_radius_m,
         inflation_margin_m=max(p.inflation_margin_m, cfg.eval.explore_margin_m),
         fallback_margins_m=cfg.eval.explore_fallback_margins_m,
-        goal_snap_m=cfg.eval.explore_goal_snap_m,
+        goal_snap_m=p.goal_snap_m,
         frame_every_s=10.0 if gif else None,
         progress=progress,
     )

@@ -26,10 +26,11 @@ class PlanningConfig(StrictModel):
         "towards where the free space allows it (m); 0 disables the push",
     )
     goal_snap_m: float = Field(
-        0.0,
+        0.5,
         ge=0,
-        description="a known goal inside the inflation zone moves to the nearest traversable "
-        "cell within this distance (m); 0 reports goal_blocked instead",
+        description="a known goal inside the inflation zone (beside a wall) moves to the "
+        "nearest traversable cell the start can reach within this distance (m); 0 reports "
+        "goal_blocked instead (used by the exploration loop)",
     )
     grid_fallback: bool = Field(
         True, description="use the grid search when OMPL finds no path within the budget"
