@@ -96,8 +96,25 @@ def replay(
     config: Annotated[Path | None, typer.Option("--config", "-c", help="YAML file")] = None,
     progress: Annotated[bool, typer.Option(help="show a progress bar")] = True,
     figure: Annotated[bool, typer.Option(help="also write figure.png (map + path)")] = False,
+    decide: Annotated[
+        bool,
+        typer.Option(
+            "--decide",
+            help="shadow mode: the explorer decides every --decide-every keyframes "
+            "(decisions.json, decisions.png)",
+        ),
+    ] = False,
+    decide_every: Annotated[int, typer.Option(min=1, help="keyframes between decisions")] = 20,
+    method: Annotated[str, typer.Option(help="explorer used by --decide")] = "ma-slam",
+    weights: Annotated[
+        Path | None, typer.Option(help="ma-slam policy for --decide (default: shipped)")
+    ] = None,
 ) -> None:
-    """Replay a log through SLAM: map.pgm/.yaml/.png, trajectory.tum, graph.g2o, summary.json."""
+    """Replay a log through SLAM: map.pgm/.yaml/.png, trajectory.tum, graph.g2o, summary.json.
+
+    With ``--decide``, the explorer (``ma-slam`` by default) also decides along the log
+    without driving anything (shadow mode) and its waypoints are drawn over the map.
+    """
     import json
 
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn
@@ -107,6 +124,15 @@ def replay(
     from maslam.slam.replay import pipeline_from_config, replay_log
 
     cfg = load_config(config)
+    shadow = None
+    if decide:
+        from maslam.decision.explorer import make_explorer
+        from maslam.eval.shadow import ShadowDecider
+
+        kwargs: dict = {"robot_radius_m": cfg.planning.robot_radius_m}
+        if method == "ma-slam":
+            kwargs["weights"] = weights or cfg.decision.weights
+        shadow = ShadowDecider(make_explorer(method, **kwargs), every_keyframes=decide_every)
     out = prepare_run_dir(out, cfg)
     slam = pipeline_from_config(cfg.slam)
     with Progress(
@@ -126,6 +152,11 @@ def replay(
             pipeline=slam,
             figure=figure,
             progress=lambda n: bar.update(task, completed=n),
+            on_scan=shadow,
+        )
+    if shadow is not None:
+        summary["shadow"] = shadow.write(
+            slam, out, title=f"{log_file.name}: {method} decisions (shadow mode)"
         )
     typer.echo(json.dumps(summary))
 

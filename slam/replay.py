@@ -83,8 +83,13 @@ def replay_log(
     pipeline: SlamPipeline | None = None,
     progress: Callable[[int], None] | None = None,
     figure: bool = False,
+    on_scan: Callable[[SlamPipeline, NDArray[np.float64]], None] | None = None,
 ) -> dict[str, Any]:
-    """Run a log through SLAM and write the output folder; returns the summary dict."""
+    """Run a log through SLAM and write the output folder; returns the summary dict.
+
+    ``on_scan(pipeline, pose)`` is called after every processed scan with the pose it
+    returned (map frame): a hook for shadow-mode decisions on a recorded log.
+    """
     reader = open_log(log_path, scan_topic=scan_topic, odom_topic=odom_topic)
     slam = pipeline if pipeline is not None else pipeline_from_config()
     out = Path(out)
@@ -107,7 +112,9 @@ def replay_log(
             scan = cloud_to_scan(frame.cloud, frame.stamp_ns)
         if scan is None:
             continue
-        slam.process(scan, odom)
+        pose = slam.process(scan, odom)
+        if on_scan is not None:
+            on_scan(slam, pose)
         odom_used += odom is not None
         t = scan.stamp_ns
         first_ns = t if first_ns is None else min(first_ns, t)

@@ -201,3 +201,13 @@ def test_train_command_reads_the_config_and_stops_at_its_wall_budget(
     assert meta["decision_config"]["n_steps"] == 32
     assert "n_steps: 32" in (out / "config.yaml").read_text()
     assert (out / "model.zip").is_file()
+
+
+def test_bench_decision_times_whole_decisions() -> None:
+    from maslam.decision.bench import run_bench_decision
+
+    r = run_bench_decision(worlds=["env4"], decisions_per_world=3, untrained=True)
+    assert 1 <= r["decisions"] <= 3 and r["weights"] == "untrained"
+    # a decision includes its global plan, so it costs at least as much as the plan
+    assert r["decision_ms_p95"] >= r["decision_ms_mean"] * 0.5 > 0
+    assert r["decision_ms_mean"] >= r["plan_ms_mean"] > 0
