@@ -62,7 +62,13 @@ def run_explore_command(
 
     if mode not in ("physics", "fast"):
         raise EvalError(f"unknown mode {mode!r}; valid modes: physics, fast")
-    w = load_world(world, resolution=resolution)
+    w = load_world(world, resolution=resolution, robot_radius_m=cfg.sim.robot_radius_m)
+    if cfg.planning.robot_radius_m < cfg.sim.robot_radius_m:
+        log.warning(
+            "planning.robot_radius_m %.3f m < sim.robot_radius_m %.3f m: paths may touch walls",
+            cfg.planning.robot_radius_m,
+            cfg.sim.robot_radius_m,
+        )
     # Explorers judge reachability with the bare footprint; the planner adds the margin.
     kwargs: dict[str, Any] = {"robot_radius_m": cfg.planning.robot_radius_m}
     if method == "ma-slam":

@@ -625,6 +625,8 @@ def load_raster(
             grid = OccupancyGrid.from_image(path, res)
             if not np.any(grid.unknown_mask()):
                 grid = _enclose(grid)
+        if suffix != ".npy":
+            grid = solidify_unknown(grid, where=where)
     except MapFileError as e:
         msg = str(e)
         raise WorldError(msg if msg.startswith(where) else f"{where}: {msg}") from e
@@ -637,6 +639,53 @@ def load_raster(
         robot_radius_m=robot_radius_m,
         where=where,
         source=where,
+    )
+
+
+def solidify_unknown(
+    grid: OccupancyGrid, *, speck_cells: int = 4, where: str = "map"
+) -> OccupancyGrid:
+    """Make a map_server map a consistent simulator world.
+
+    In a SLAM-made map, unknown (grey) cells also lie *inside* the building: specks of
+    sensor noise and unobserved patches beside free space. The simulator's collision
+    check treats every non-free cell as solid while the lidar only hits occupied ones,
+    so such cells would be invisible walls. Here unknown blobs of at most
+    ``speck_cells`` cells that touch no occupied cell become free (noise), and every
+    other unknown cell next to a free cell (8-neighbourhood) becomes occupied: a
+    one-cell skin the lidar sees where the robot would collide. Deeper unknown stays.
+    """
+    unk = grid.unknown_mask()
+    if not unk.any():
+        return grid
+    data = grid.data.copy()
+    occ = grid.occupied_mask()
+    lab, n = ndimage.label(unk, structure=np.ones((3, 3), dtype=bool))
+    sizes = np.bincount(lab.ravel(), minlength=n + 1)
+    touches_occ = np.zeros(n + 1, dtype=bool)
+    near_occ = ndimage.binary_dilation(occ, structure=np.ones((3, 3), dtype=bool))
+    touches_occ[np.unique(lab[near_occ & unk])] = True
+    speck = (sizes <= speck_cells) & ~touches_occ
+    speck[0] = False
+    to_free = speck[lab] & unk
+    data[to_free] = FREE
+    free = (data >= 0) & (data < grid.free_threshold)
+    skin = ndimage.binary_dilation(free, structure=np.ones((3, 3), dtype=bool)) & (data == UNKNOWN)
+    data[skin] = OCC
+    log.info(
+        "%s: %d unknown specks (%d cells) made free, %d unknown cells beside free space "
+        "made occupied",
+        where,
+        int(speck.sum()),
+        int(to_free.sum()),
+        int(skin.sum()),
+    )
+    return OccupancyGrid(
+        data,
+        grid.resolution,
+        grid.origin.copy(),
+        free_threshold=grid.free_threshold,
+        occupied_threshold=grid.occupied_threshold,
     )
 
 

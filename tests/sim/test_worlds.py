@@ -256,3 +256,27 @@ def test_bad_inputs_misc(tmp_path):
     with pytest.raises(WorldError) as e:
         load_world(q)
     one_line_error(e, str(q), "walls")
+
+
+def test_unknown_cells_of_a_raster_map_become_visible_walls_or_free_specks() -> None:
+    from maslam.sim.worlds import solidify_unknown
+    from maslam.slam.grid import OccupancyGrid
+
+    d = np.zeros((20, 20), dtype=np.int8)
+    d[[0, -1], :] = 100
+    d[:, [0, -1]] = 100
+    d[5, 5:7] = -1  # a 2-cell speck inside free space: map noise
+    d[10:16, 10:16] = -1  # a 6 x 6 unobserved patch
+    g = solidify_unknown(OccupancyGrid(d, 0.1, np.zeros(3)))
+    assert (g.data[5, 5:7] == 0).all()  # the speck is free
+    ring = np.zeros((20, 20), dtype=bool)
+    ring[10:16, 10:16] = True
+    ring[11:15, 11:15] = False
+    assert (g.data[ring] == 100).all()  # its skin next to free space is a wall now
+    assert (g.data[11:15, 11:15] == -1).all()  # behind the skin it stays unknown
+    # no non-free cell next to free space is left that a lidar would not hit
+    free = g.free_mask()
+    from scipy import ndimage
+
+    beside = ndimage.binary_dilation(free, structure=np.ones((3, 3), dtype=bool))
+    assert not (beside & g.unknown_mask()).any()
