@@ -38,6 +38,7 @@ from maslam.decision.errors import DecisionError
 from maslam.decision.explorer import Decision, register_explorer
 from maslam.planning.costmap import Costmap
 from maslam.slam.grid import OccupancyGrid
+from maslam.structure.boundary import direct_boundary_points
 from maslam.structure.config import StructureParams
 from maslam.structure.state import StructureState
 from maslam.structure.structured_map import StructuredMap
@@ -122,6 +123,7 @@ class MaSlamExplorer:
         approach_m: float = 1.0,
         explorable_area_m2: float | None = None,
         torch_threads: int = 1,
+        direct_fallback: bool = True,
         **_: Any,
     ) -> None:
         self.structure = structure if structure is not None else StructureParams()
@@ -138,6 +140,8 @@ class MaSlamExplorer:
         self.margin_m = margin_m
         self.approach_m = approach_m
         self.explorable_area_m2 = explorable_area_m2
+        self.direct_fallback = direct_fallback
+        self.fallbacks = 0  # decisions that used the direct-extraction L
         self.aou = ActionOptimizationUnit(enabled=aou, approach_m=approach_m)
         self._own_state = StructureState(self.structure)
         self._state: StructureState = self._own_state
@@ -155,6 +159,7 @@ class MaSlamExplorer:
         self._own_state.reset()
         self._state = self._own_state
         self.aou.reset_counters()
+        self.fallbacks = 0
         if seed is not None:
             import torch
 
@@ -194,8 +199,17 @@ class MaSlamExplorer:
             state.exclude(self._last_target)
         self._reached = False
         sm = StructuredMap.from_grid(grid, pose, state.params, state)
-        if len(sm.boundary_points) == 0:
+        boundary = sm.boundary_points
+        fallback = False
+        if len(boundary) == 0 and self.direct_fallback:
+            # The structured map's density screening drops small frontier remnants, so
+            # its L can run empty a few per cent short of the end; the full-resolution
+            # frontier's L (same screening, same MeanShift) then still offers targets.
+            boundary = direct_boundary_points(grid, state.params, state)
+            fallback = len(boundary) > 0
+        if len(boundary) == 0:
             return None
+        self.fallbacks += fallback
         obs = self.observation(sm, grid)
         action, self.lstm_state = self.model.predict(
             obs,
@@ -209,7 +223,7 @@ class MaSlamExplorer:
         raw = sm.frame.obs_to_world(a)
         cm = Costmap.from_grid(grid, robot_radius_m=self.robot_radius_m, margin_m=self.margin_m)
         reach = reachable_mask(cm, pose)
-        res = self.aou(raw, sm.boundary_points, grid, state, reachable=reach)
+        res = self.aou(raw, boundary, grid, state, reachable=reach)
         if res.target is None:
             return None
         goal = approach_point(grid, reach, res.target, self.approach_m)
@@ -223,6 +237,7 @@ class MaSlamExplorer:
                 "raw_target": raw.tolist(),
                 "aou_reason": res.reason,
                 "aou_fired": res.snapped,
-                "boundary_points": len(sm.boundary_points),
+                "boundary_points": len(boundary),
+                "direct_fallback": fallback,
             },
         )

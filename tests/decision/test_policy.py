@@ -211,3 +211,22 @@ def test_bench_decision_times_whole_decisions() -> None:
     # a decision includes its global plan, so it costs at least as much as the plan
     assert r["decision_ms_p95"] >= r["decision_ms_mean"] * 0.5 > 0
     assert r["decision_ms_mean"] >= r["plan_ms_mean"] > 0
+
+
+def test_direct_L_takes_over_when_the_structured_L_runs_empty(trained: Path) -> None:
+    # the frontier runs exactly along an ROI edge (column 48 = 12 ROIs of 4): no boundary
+    # ROI, so the structured map's L is empty while frontier cells remain
+    d = np.full((40, 100), -1, dtype=np.int8)
+    d[:, :48] = 0
+    d[[0, -1], :48] = 100
+    d[:, 0] = 100
+    g = OccupancyGrid(d, 0.1, np.array([0.0, 0.0, 0.0]))
+    from maslam.structure.structured_map import StructuredMap
+
+    assert len(StructuredMap.from_grid(g, POSE, StructureParams(), None).boundary_points) == 0
+    off = MaSlamExplorer(weights=trained / "model.zip", direct_fallback=False)
+    assert off.decide(g, POSE, StructureState()) is None
+    on = MaSlamExplorer(weights=trained / "model.zip")
+    dec = on.decide(g, POSE, StructureState())
+    assert dec is not None and dec.info["direct_fallback"] and on.fallbacks == 1
+    assert dec.look_at is not None and 4.0 < dec.look_at[0] < 5.2  # at the frontier x=4.8
