@@ -19,6 +19,7 @@ Two modes share everything but the motion:
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 import math
 import time
@@ -107,6 +108,7 @@ class ExplorationRun:
         progress: Callable[[RunRecord], None] | None = None,
         fallback_margins_m: tuple[float, ...] = (0.05, 0.0),
         goal_snap_m: float = 0.5,
+        tight_speed_mps: float = 0.25,
     ) -> None:
         if mode not in ("physics", "fast"):
             raise EvalError(f"mode must be physics or fast, got {mode!r}")
@@ -132,6 +134,7 @@ class ExplorationRun:
         # with the comfort margin first, then smaller ones through tight spots
         self.margins = tuple(dict.fromkeys((inflation_margin_m, *fallback_margins_m)))
         self.goal_snap_m = goal_snap_m
+        self.tight_speed_mps = tight_speed_mps  # speed cap on fallback-margin paths
         self.max_plan_failures = max_plan_failures
         self.frame_every_s = frame_every_s
         self.stop_coverage = stop_coverage
@@ -358,9 +361,16 @@ class ExplorationRun:
                     self.record.natural_stop = not self.record.stop_reason
                     return
                 target, path = nxt
+                limits = self.limits
+                if self._plan_margin < self.margin_m:
+                    # planned through a tight spot: creep, so that corner cutting and
+                    # tracking lag stay inside the smaller margin
+                    limits = dataclasses.replace(
+                        limits, v_max=min(limits.v_max, self.tight_speed_mps)
+                    )
                 follower = Follower(
-                    smooth(path, self.limits),
-                    v_max=self.limits.v_max,
+                    smooth(path, limits),
+                    v_max=limits.v_max,
                     w_max=self.limits.w_max,
                     control_rate_hz=1.0 / self.dt,
                     lookahead_m=self.lookahead_m,
