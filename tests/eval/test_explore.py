@@ -150,19 +150,20 @@ def test_ctrl_c_leaves_valid_partial_outputs(tmp_path):
         "maslam.eval.cli",
         "explore",
         "--world",
-        "env1",
+        "env2",
         "--mode",
         "fast",
         "--out",
         str(out),
     ]
     p = subprocess.Popen(cmd, stderr=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
-    # Wait until the run loop reports progress, then interrupt it.
+    # Wait until the run loop reports progress, then interrupt it (a whole fast env2 run
+    # takes ~15 s or more, so half a second later it is surely still exploring).
     deadline = time.monotonic() + 120
     for line in p.stderr:
         if "coverage" in line or time.monotonic() > deadline:
             break
-    time.sleep(2.0)
+    time.sleep(0.5)
     p.send_signal(signal.SIGINT)
     _, err = p.communicate(timeout=120)
     assert p.returncode == 130, err[-2000:]
