@@ -360,6 +360,8 @@ class ExplorationRun:
                 if nxt is None:
                     self.record.natural_stop = not self.record.stop_reason
                     return
+                if target is None or not np.allclose(nxt[0], target):
+                    replans = 0  # blocked-replan count is per target
                 target, path = nxt
                 limits = self.limits
                 if self._plan_margin < self.margin_m:
@@ -381,8 +383,12 @@ class ExplorationRun:
                     + min(0.05, self._plan_margin)
                     - BLOCKED_NOISE_M,
                 )
+                grid_now = self.slam.grid()
             pose = self.pose_estimate()
-            cmd = follower.step(pose, self.time_s, None, scan_world)
+            # the map (refreshed every recheck period) lets the follower check the path
+            # ahead and the space behind it before a stuck-recovery backup (the 180 deg
+            # lidar does not see behind)
+            cmd = follower.step(pose, self.time_s, grid_now, scan_world)
             self.robot.apply_command(cmd.v, cmd.w)
             scans = self.robot.advance(self.dt)
             if scans:
@@ -406,7 +412,7 @@ class ExplorationRun:
                 continue
             if self.time_s >= next_check:
                 next_check = self.time_s + self.recheck_period_s
-                grid = self.slam.grid()
+                grid = grid_now = self.slam.grid()
                 cov = self._sample(grid)
                 if self._done_by_coverage(cov):
                     return
