@@ -119,7 +119,7 @@ class MaSlamExplorer:
         deterministic: bool = True,
         structure: StructureParams | None = None,
         robot_radius_m: float = 0.25,
-        margin_m: float = 0.05,
+        margin_m: float = 0.0,
         approach_m: float = 1.0,
         explorable_area_m2: float | None = None,
         torch_threads: int = 1,
@@ -166,7 +166,11 @@ class MaSlamExplorer:
             torch.manual_seed(seed)
 
     def report_unreachable(self, target: NDArray[np.float64]) -> None:
+        """The approach target could not be reached: it and the boundary point it was
+        chosen for (up to ``approach_m`` away) go into Q."""
         self._state.exclude(np.asarray(target, dtype=np.float64)[:2])
+        if self._last_target is not None:
+            self._state.exclude(self._last_target)
         self._last_target = None
 
     def report_reached(self, target: NDArray[np.float64]) -> None:

@@ -282,6 +282,7 @@ class ExplorationRun:
         self._sample(self.slam.grid())
 
     def _run_fast(self) -> None:
+        stuck = 0  # targets given up in a row because the robot could not move at all
         while self.time_s < self.max_time_s:
             nxt = self._decide_and_plan()
             if nxt is None:
@@ -298,9 +299,17 @@ class ExplorationRun:
             if self._done_by_coverage(self._sample(self.slam.grid())):
                 return
             if not res.completed and res.length_m < 0.05:
-                # Blocked at once (in contact): do not pick this target again.
+                # Blocked at once (touching close to a wall): do not pick this target
+                # again, and make room before the next path.
                 self._give_up(target)
+                off = self.robot.back_off()
+                self._ingest(off.scans, list(off.odom_poses), list(off.poses))
+                stuck += 1
+                if stuck > self.max_plan_failures:
+                    self.record.stop_reason = "stuck: the robot cannot move"
+                    return
                 continue
+            stuck = 0
             self.explorer_reached(target)
 
     def face_look_at(self, w_max: float = 1.0, min_turn_rad: float = 0.35) -> None:

@@ -598,6 +598,37 @@ class FastRobot(_RobotBase):
             rec.take()
         return rec.finish(completed=True)
 
+    def back_off(self, distance_m: float = 0.2, want_clearance_m: float = 0.1) -> PathResult:
+        """Drive (backwards or forwards, without turning) up to ``distance_m`` along the
+        heading axis in the direction that gains clearance, until the clearance exceeds
+        the footprint by ``want_clearance_m``: how a robot that stopped touching-close
+        to a wall makes room before its next path (a scan at the end)."""
+        rec = _Recording(self)
+        here = self.clearance_at(self._gt[0], self._gt[1])
+        c, s = math.cos(self._gt[2]), math.sin(self._gt[2])
+        step = self.world.grid.resolution * 0.5
+        gains = []
+        for sgn in (-1.0, 1.0):
+            gains.append(
+                self.clearance_at(
+                    self._gt[0] + sgn * 2 * step * c, self._gt[1] + sgn * 2 * step * s
+                )
+            )
+        sgn = -1.0 if gains[0] >= gains[1] else 1.0
+        moved = 0.0
+        while (
+            moved < distance_m - 1e-9
+            and here < self.robot_radius_m + want_clearance_m
+            and max(gains) > here
+        ):
+            if not self._move(np.array([sgn * step, 0.0, 0.0])):
+                break
+            self.time_ns += round(step / self.max_speed_mps * 1e9)
+            moved += step
+            here = self.clearance_at(self._gt[0], self._gt[1])
+        rec.take()
+        return rec.finish(completed=moved > 0)
+
     def follow_path(
         self,
         path_xy: ArrayLike,

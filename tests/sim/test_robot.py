@@ -206,3 +206,20 @@ def test_scan_poses_are_sampled_at_scan_time(big_box, cls):
     assert t_scan < robot.time_ns * 1e-9
     assert abs(pose2.wrap_angle(gt[2] - robot.ground_truth_pose()[2])) > 0.01
     np.testing.assert_allclose(pose2.between(odom, gt), 0.0, atol=1e-6)  # noise off
+
+
+def test_fast_back_off_makes_room_after_stopping_at_a_wall(big_box):
+    robot = FastRobot(big_box, **NOISE_OFF)
+    # drive east into the wall: the robot stops touching-close to it
+    x_wall = big_box.grid.origin[0] + big_box.grid.width * big_box.grid.resolution
+    res = robot.follow_path([[x_wall + 5.0, 6.0]])
+    assert not res.completed
+    gt = robot.ground_truth_pose()
+    before = robot.clearance_at(gt[0], gt[1])
+    assert before < robot.robot_radius_m + 0.1
+    off = robot.back_off(distance_m=0.2, want_clearance_m=0.1)
+    gt2 = robot.ground_truth_pose()
+    assert off.completed and len(off.scans) == 1
+    assert gt2[0] < gt[0] and gt2[2] == pytest.approx(gt[2])  # backwards, no turn
+    assert robot.clearance_at(gt2[0], gt2[1]) > before
+    assert 0 < off.length_m <= 0.2 + 1e-9
