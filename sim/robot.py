@@ -58,6 +58,10 @@ if TYPE_CHECKING:
 
 log = logging.getLogger(__name__)
 
+#: a pybullet contact point counts as a collision when the bodies are at most this far
+#: apart (m); getContactPoints also reports points up to 2 cm apart
+CONTACT_TOLERANCE_M = 0.001
+
 __all__ = [
     "FastRobot",
     "PathResult",
@@ -385,7 +389,11 @@ class PhysicsRobot(_RobotBase):
             self.odometry.update_xyt(d[0], d[1], d[2])
             self._gt = gt
             contacts = pb.getContactPoints(bodyA=rid, physicsClientId=cid)
-            self._set_collision(any(c[2] in world_bodies for c in contacts))
+            # Bullet keeps manifold points up to its contact-breaking threshold (2 cm)
+            # *apart*; a collision is a point at which the bodies touch or penetrate
+            self._set_collision(
+                any(c[2] in world_bodies and c[8] <= CONTACT_TOLERANCE_M for c in contacts)
+            )
             if self.time_ns >= self._next_scan_ns:
                 if self.lidar_enabled:
                     scans.append(self.scan())
