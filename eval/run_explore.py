@@ -72,7 +72,11 @@ def run_explore_command(
     # Explorers judge reachability with the bare footprint; the planner adds the margin.
     kwargs: dict[str, Any] = {"robot_radius_m": cfg.planning.robot_radius_m}
     if method == "ma-slam":
-        kwargs.update(weights=cfg.decision.weights, explorable_area_m2=w.explorable_area_m2)
+        kwargs.update(
+            weights=cfg.decision.weights,
+            explorable_area_m2=w.explorable_area_m2,
+            aou=cfg.decision.aou,
+        )
     explorer = make_explorer(method, **kwargs)
     out = prepare_run_dir(out, cfg)
     explorer.reset(seed)
@@ -106,5 +110,13 @@ def run_explore_command(
         if close is not None:
             close()
     metrics = summarise(record, slam, w.start, tuple(cfg.eval.coverage_thresholds))
+    aou = getattr(explorer, "aou", None)
+    if aou is not None:  # the learned explorer: how often the AOU replaced the policy
+        metrics.update(
+            aou_calls=int(aou.calls),
+            aou_fired=int(aou.fired),
+            aou_by_reason=dict(aou.by_reason),
+            direct_fallbacks=int(getattr(explorer, "fallbacks", 0)),
+        )
     write_outputs(out, record, slam, w, metrics)
     return metrics
