@@ -58,7 +58,6 @@ class ShadowDecider:
         self.explorer = explorer
         self.every = int(every_keyframes)
         self.state = StructureState(getattr(explorer, "structure", None))
-        self.every_keyframes = self.every
         self.decisions: list[ShadowDecision] = []
         self._next_kf = self.every
         self._last_stamp = 0
