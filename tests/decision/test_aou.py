@@ -10,17 +10,6 @@ from maslam.decision.errors import DecisionError
 from maslam.slam.grid import OccupancyGrid
 from maslam.structure.state import StructureState
 
-
-@pytest.fixture
-def half_known() -> OccupancyGrid:
-    """10 m x 4 m at 0.1 m, origin (0, 0): x < 5 m known free (walled), x >= 5 m unknown."""
-    d = np.full((40, 100), -1, dtype=np.int8)
-    d[:, :50] = 0
-    d[[0, -1], :50] = 100
-    d[:, 0] = 100
-    return OccupancyGrid(d, 0.1, np.array([0.0, 0.0, 0.0]))
-
-
 L = np.array([[5.0, 1.0], [5.0, 3.0]])
 
 

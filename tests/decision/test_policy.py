@@ -7,6 +7,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from _decision_grids import half_known_grid
 
 from maslam.decision.config import DecisionConfig
 from maslam.decision.env import ExploreEnv
@@ -35,16 +36,6 @@ def trained(tmp_path_factory: pytest.TempPathFactory) -> Path:
     res = train(256, out, seed=0, cfg=SMOKE_CFG, checkpoint_every=128, eval_every=0)
     assert res.timesteps == 256
     return out
-
-
-@pytest.fixture
-def half_known() -> OccupancyGrid:
-    """10 m x 4 m at 0.1 m: x < 5 m known free (walled), x >= 5 m unknown."""
-    d = np.full((40, 100), -1, dtype=np.int8)
-    d[:, :50] = 0
-    d[[0, -1], :50] = 100
-    d[:, 0] = 100
-    return OccupancyGrid(d, 0.1, np.array([0.0, 0.0, 0.0]))
 
 
 POSE = np.array([2.0, 2.0, 0.0])
@@ -216,11 +207,7 @@ def test_bench_decision_times_whole_decisions() -> None:
 def test_direct_L_takes_over_when_the_structured_L_runs_empty(trained: Path) -> None:
     # the frontier runs exactly along an ROI edge (column 48 = 12 ROIs of 4): no boundary
     # ROI, so the structured map's L is empty while frontier cells remain
-    d = np.full((40, 100), -1, dtype=np.int8)
-    d[:, :48] = 0
-    d[[0, -1], :48] = 100
-    d[:, 0] = 100
-    g = OccupancyGrid(d, 0.1, np.array([0.0, 0.0, 0.0]))
+    g = half_known_grid(48)
     from maslam.structure.structured_map import StructuredMap
 
     assert len(StructuredMap.from_grid(g, POSE, StructureParams(), None).boundary_points) == 0
