@@ -391,12 +391,15 @@ class ExplorationRun:
                     blocked_clearance_m=self.robot_radius_m
                     + min(0.05, self._plan_margin)
                     - BLOCKED_NOISE_M,
+                    # the path was planned on this map: checked against it, the part that
+                    # leaves an inflated start would read as blocked and re-plan forever
+                    map_blockage=False,
                 )
                 grid_now = self.slam.grid()
             pose = self.pose_estimate()
-            # the map (refreshed every recheck period) lets the follower check the path
-            # ahead and the space behind it before a stuck-recovery backup (the 180 deg
-            # lidar does not see behind)
+            # the map (refreshed every recheck period) lets the follower check the space
+            # behind it before a stuck-recovery backup (the 180 deg lidar does not see
+            # behind); the path ahead is checked against the latest scan
             cmd = follower.step(pose, self.time_s, grid_now, scan_world)
             self.robot.apply_command(cmd.v, cmd.w)
             scans = self.robot.advance(self.dt)

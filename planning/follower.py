@@ -9,9 +9,12 @@ is capped by ``w_max / curvature`` and by ``cos`` of the heading error (slower i
 and a large heading error turns the robot in place. Speed changes obey ``a_max`` except
 for an emergency stop when the path ahead is blocked.
 
-Blockage: occupied cells of the latest grid, or scan points, closer than
-``blocked_clearance_m`` to the next ``blocked_check_m`` of path -> ``blocked_replan`` (stop;
-the caller replans). Stuck: no progress along the path for ``stuck_timeout_s`` -> a
+Blockage: occupied cells of the latest grid (unless ``map_blockage=False``), or scan
+points, closer than ``blocked_clearance_m`` to the next ``blocked_check_m`` of path ->
+``blocked_replan`` (stop; the caller replans). A path planned on that same grid can only
+be blocked on it where it leaves an inflated start, so a caller that plans on the grid
+it passes may turn the map check off and keep the grid for the backup check.
+Stuck: no progress along the path for ``stuck_timeout_s`` -> a
 recovery (back up, then rotate towards the path), at most ``max_recoveries`` times, then
 ``failed``. Also ``failed`` when the robot is more than ``max_deviation_m`` off the path,
 and ``timeout`` after ``timeout_s`` (default twice the reference's duration + 20 s).
@@ -63,6 +66,7 @@ class Follower:
         goal_tolerance_m: float = 0.15,
         blocked_check_m: float = 1.5,
         blocked_clearance_m: float = 0.2,
+        map_blockage: bool = True,
         max_deviation_m: float = 1.0,
         max_recoveries: int = 3,
         timeout_s: float | None = None,
@@ -92,6 +96,7 @@ class Follower:
         self.stuck_timeout_s = float(stuck_timeout_s)
         self.goal_tolerance_m = float(goal_tolerance_m)
         self.blocked_check_m = float(blocked_check_m)
+        self.map_blockage = bool(map_blockage)
         self.blocked_clearance_m = float(blocked_clearance_m)
         self.max_deviation_m = float(max_deviation_m)
         self.max_recoveries = int(max_recoveries)
@@ -258,7 +263,7 @@ class Follower:
             self.t_progress = t
             self.v_cmd = 0.0
 
-        if self.path_blocked(grid, scan_points_world):
+        if self.path_blocked(grid if self.map_blockage else None, scan_points_world):
             return self._emit(0.0, 0.0, "blocked_replan")
 
         # reference: virtual time advances only while the robot keeps up
