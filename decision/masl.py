@@ -141,7 +141,6 @@ class MaSlamExplorer:
         self.approach_m = approach_m
         self.explorable_area_m2 = explorable_area_m2
         self.direct_fallback = direct_fallback
-        self.fallbacks = 0  # decisions that used the direct-extraction L
         self.aou = ActionOptimizationUnit(enabled=aou, approach_m=approach_m)
         self._own_state = StructureState(self.structure)
         self._state: StructureState = self._own_state
@@ -159,7 +158,7 @@ class MaSlamExplorer:
         self._own_state.reset()
         self._state = self._own_state
         self.aou.reset_counters()
-        self.fallbacks = 0
+        self.fallbacks = 0  # decisions that used the direct-extraction L
         if seed is not None:
             import torch
 

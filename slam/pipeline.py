@@ -287,10 +287,7 @@ class SlamPipeline:
             inc = pose2.between(self._last_odom, odom)
             if np.hypot(inc[0], inc[1]) < self.min_update[0] and abs(inc[2]) < self.min_update[1]:
                 pose = pose2.compose(self._last_pose, inc)
-                ki = len(self._kfs) - 1
-                self._times.append(stamp)
-                self._anchor.append(ki)
-                self._rel.append(pose2.between(self._kf_est[ki], pose))
+                self._record(stamp, pose)
                 self._odom_only_pose = pose
                 self.stats["scans"] += 1
                 self.stats["scans_odometry_only"] += 1
@@ -368,15 +365,19 @@ class SlamPipeline:
         p = self._odom_only_pose if self._odom_only_pose is not None else self._last_pose
         return np.zeros(3) if p is None else p.copy()
 
+    def _record(self, stamp: int, pose: FloatArray) -> None:
+        """Add a scan's pose to the trajectory, relative to the newest keyframe."""
+        ki = len(self._kfs) - 1
+        self._times.append(stamp)
+        self._anchor.append(ki)
+        self._rel.append(pose2.between(self._kf_est[ki], pose))
+
     def _finish(self, stamp: int, pose: FloatArray, odom: FloatArray | None, t0: float) -> None:
         if self._last_pose is not None and self._last_stamp is not None:
             dt = (stamp - self._last_stamp) * 1e-9
             if 0 < dt < self.max_gap_ns * 1e-9:
                 self._velocity = pose2.between(self._last_pose, pose) / dt
-        ki = len(self._kfs) - 1
-        self._times.append(stamp)
-        self._anchor.append(ki)
-        self._rel.append(pose2.between(self._kf_est[ki], pose))
+        self._record(stamp, pose)
         if self._last_pose is not None:
             self._travel += float(np.hypot(*(pose[:2] - self._last_pose[:2])))
         self._last_pose = pose.copy()

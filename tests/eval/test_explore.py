@@ -20,22 +20,14 @@ def small_world(tmp_path_factory):
     return path
 
 
+def explore_cmd(world, out, *extra):
+    """The ``maslam explore`` command line of a fast-mode run."""
+    cmd = [sys.executable, "-m", "maslam.eval.cli", "explore", "--world", str(world)]
+    return [*cmd, "--mode", "fast", "--out", str(out), *extra]
+
+
 def explore(world, out, *extra):
-    cmd = [
-        sys.executable,
-        "-m",
-        "maslam.eval.cli",
-        "explore",
-        "--world",
-        str(world),
-        "--mode",
-        "fast",
-        "--out",
-        str(out),
-        "--max-time",
-        "600",
-        *extra,
-    ]
+    cmd = explore_cmd(world, out, "--max-time", "600", *extra)
     return subprocess.run(cmd, capture_output=True, text=True, timeout=300)
 
 
@@ -144,18 +136,7 @@ def test_ctrl_c_leaves_valid_partial_outputs(tmp_path):
     import time
 
     out = tmp_path / "run"
-    cmd = [
-        sys.executable,
-        "-m",
-        "maslam.eval.cli",
-        "explore",
-        "--world",
-        "env2",
-        "--mode",
-        "fast",
-        "--out",
-        str(out),
-    ]
+    cmd = explore_cmd("env2", out)
     p = subprocess.Popen(cmd, stderr=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
     # Wait until the run loop reports progress, then interrupt it (a whole fast env2 run
     # takes ~15 s or more, so half a second later it is surely still exploring).
