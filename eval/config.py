@@ -41,6 +41,19 @@ class EvalConfig(StrictModel):
         description="margins (m) tried in turn when no path exists with explore_margin_m "
         "(a door narrowed by map noise); 0 plans at the bare footprint",
     )
+    explore_squeeze_m: float = Field(
+        0.05,
+        ge=0,
+        description="a robot shut in by map noise (see explore_trapped_fraction) decides "
+        "and plans with a footprint this much smaller (m); 0 turns it off",
+    )
+    explore_trapped_fraction: float = Field(
+        0.1,
+        ge=0,
+        le=1,
+        description="the robot is trapped when its footprint reaches less than this "
+        "fraction of the map's known free space",
+    )
 
 
 class MaslamConfig(StrictModel):

@@ -64,6 +64,7 @@ class RunRecord:
     odom_poses: list[FloatArray] = field(default_factory=list)
     targets: list[FloatArray] = field(default_factory=list)
     unreachable: int = 0
+    squeezed: int = 0  # decisions made with the squeezed footprint
     decision_ms: list[float] = field(default_factory=list)
     decisions: int = 0
     collisions: int = 0
@@ -109,6 +110,8 @@ class ExplorationRun:
         fallback_margins_m: tuple[float, ...] = (0.05, 0.0),
         goal_snap_m: float = 0.5,
         tight_speed_mps: float = 0.25,
+        squeeze_m: float = 0.05,
+        trapped_fraction: float = 0.1,
     ) -> None:
         if mode not in ("physics", "fast"):
             raise EvalError(f"mode must be physics or fast, got {mode!r}")
@@ -135,6 +138,11 @@ class ExplorationRun:
         self.margins = tuple(dict.fromkeys((inflation_margin_m, *fallback_margins_m)))
         self.goal_snap_m = goal_snap_m
         self.tight_speed_mps = tight_speed_mps  # speed cap on fallback-margin paths
+        if not squeeze_m >= 0 or squeeze_m >= robot_radius_m:
+            raise EvalError(f"squeeze must be in [0, robot radius) m, got {squeeze_m}")
+        self.squeeze_m = squeeze_m
+        self.trapped_fraction = trapped_fraction
+        self._radius_now = robot_radius_m  # footprint of the current decision's plan
         self.max_plan_failures = max_plan_failures
         self.frame_every_s = frame_every_s
         self.stop_coverage = stop_coverage
@@ -209,7 +217,10 @@ class ExplorationRun:
             grid = self.slam.grid()
             pose = self.pose_estimate()
             t0 = time.perf_counter()
+            self._radius_now = self.robot_radius_m
             decision = self.explorer.decide(grid, pose, self.state)
+            if decision is None and self.squeeze_m > 0:
+                decision = self._decide_squeezed(grid, pose)
             if decision is None:
                 self.record.decision_ms.append((time.perf_counter() - t0) * 1e3)
                 return None
@@ -223,7 +234,7 @@ class ExplorationRun:
                     planner=self.planner,
                     time_budget_s=self.plan_budget,
                     seed=self.seed + self.record.decisions,
-                    robot_radius_m=self.robot_radius_m,
+                    robot_radius_m=self._radius_now,
                     margin_m=margin,
                     goal_snap_m=self.goal_snap_m,
                 )
@@ -242,6 +253,47 @@ class ExplorationRun:
             failures += 1
         self.record.stop_reason = "too many planning failures"
         return None
+
+    def _decide_squeezed(self, grid: OccupancyGrid, pose: FloatArray) -> Any:
+        """The explorer's decision with a footprint ``squeeze_m`` smaller, or ``None``.
+
+        Asked when the explorer finds nothing at the real footprint: map noise narrows
+        every door by about a cell, so a robot can find itself shut into the room it
+        drove into. Only a trapped robot squeezes (see :meth:`_trapped`), so that a
+        finished exploration does not end in attempts at doors too narrow to pass. The
+        path to a squeezed decision is followed slowly (as a fallback-margin path). The
+        explorer must expose its footprint as ``robot_radius_m``; others are not
+        squeezed.
+        """
+        if not hasattr(self.explorer, "robot_radius_m") or not self._trapped(grid, pose):
+            return None
+        r0 = self.explorer.robot_radius_m
+        self.explorer.robot_radius_m = max(r0 - self.squeeze_m, 0.01)
+        try:
+            decision = self.explorer.decide(grid, pose, self.state)
+        finally:
+            self.explorer.robot_radius_m = r0
+        if decision is not None:
+            self._radius_now = self.robot_radius_m - self.squeeze_m
+            self.record.squeezed += 1
+            log.debug("squeezed decision (footprint %.2f m): %s", self._radius_now, decision.target)
+        return decision
+
+    def _trapped(self, grid: OccupancyGrid, pose: FloatArray) -> bool:
+        """True when the space the footprint can reach from the robot is less than
+        ``trapped_fraction`` of the map's known free space: shut into a room by map noise
+        (a robot cannot have driven into a place it cannot leave)."""
+        from maslam.planning.costmap import Costmap
+
+        cm = Costmap.from_grid(grid, robot_radius_m=self.robot_radius_m, margin_m=0.0)
+        ij = cm.local_cells(cm.to_local(np.asarray(pose, dtype=np.float64)[None, :2]))[0]
+        h, w = cm.shape
+        if not (0 <= ij[0] < w and 0 <= ij[1] < h):
+            return False
+        lab = int(cm.labels[ij[1], ij[0]])
+        free = float((~cm.occupied & ~cm.unknown).sum())
+        mine = float((cm.labels == lab).sum()) if lab > 0 else 0.0
+        return mine < self.trapped_fraction * free
 
     def _give_up(self, target: FloatArray) -> None:
         """``target`` could not be reached: the explorer and the exclusion set Q learn it."""
@@ -373,7 +425,7 @@ class ExplorationRun:
                     replans = 0  # blocked-replan count is per target
                 target, path = nxt
                 limits = self.limits
-                if self._plan_margin < self.margin_m:
+                if self._plan_margin < self.margin_m or self._radius_now < self.robot_radius_m:
                     # planned through a tight spot: creep, so that corner cutting and
                     # tracking lag stay inside the smaller margin
                     limits = dataclasses.replace(
@@ -388,7 +440,7 @@ class ExplorationRun:
                     # a path planned through a tight spot with a smaller margin must not
                     # be reported blocked by the walls it was planned to pass; lidar noise
                     # (cm) puts wall points slightly inside the planned clearance
-                    blocked_clearance_m=self.robot_radius_m
+                    blocked_clearance_m=self._radius_now
                     + min(0.05, self._plan_margin)
                     - BLOCKED_NOISE_M,
                     # the path was planned on this map: checked against it, the part that
@@ -472,6 +524,7 @@ def summarise(
         "collisions": record.collisions,
         "decisions": record.decisions,
         "unreachable_targets": record.unreachable,
+        "squeezed_decisions": record.squeezed,
         "decision_latency_ms_mean": float(lat.mean()),
         "decision_latency_ms_p95": float(np.percentile(lat, 95)),
         "ate_rmse_m": ate_slam,

@@ -56,7 +56,7 @@ def run_explore_command(
     from maslam.eval.explore import ExplorationRun, summarise, write_outputs
     from maslam.eval.rundir import prepare_run_dir
     from maslam.planning import Limits
-    from maslam.sim.robot import make_robot
+    from maslam.sim.robot import robot_from_config
     from maslam.sim.worlds import load_world
     from maslam.slam.replay import pipeline_from_config
 
@@ -80,7 +80,9 @@ def run_explore_command(
     explorer = make_explorer(method, **kwargs)
     out = prepare_run_dir(out, cfg)
     explorer.reset(seed)
-    robot = make_robot(w, mode, seed=seed)
+    # the sim section describes the robot (lidar, odometry noise, speed limits); the
+    # command line's seed and mode win
+    robot = robot_from_config(cfg.sim.model_copy(update={"seed": seed, "mode": mode}), w)
     slam = pipeline_from_config(cfg.slam)
     p = cfg.planning
     progress = _Progress()
@@ -99,6 +101,8 @@ def run_explore_command(
         inflation_margin_m=max(p.inflation_margin_m, cfg.eval.explore_margin_m),
         fallback_margins_m=cfg.eval.explore_fallback_margins_m,
         goal_snap_m=p.goal_snap_m,
+        squeeze_m=cfg.eval.explore_squeeze_m,
+        trapped_fraction=cfg.eval.explore_trapped_fraction,
         frame_every_s=10.0 if gif else None,
         progress=progress,
     )

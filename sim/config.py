@@ -26,6 +26,9 @@ class SimConfig(StrictModel):
     max_yaw_rate_rps: float = Field(1.5, gt=0, description="robot yaw-rate limit (rad/s)")
     robot_radius_m: float = Field(0.25, gt=0, description="footprint radius (m)")
     physics_hz: float = Field(50.0, gt=0, description="pybullet fixed step rate (Hz)")
+    ray_threads: int = Field(
+        0, ge=0, description="physics mode: pybullet lidar ray-cast threads (0 = all cores)"
+    )
     world: str = Field("env1", description="built-in world name or world / floor-plan file")
     fast_scan_every_m: float = Field(0.25, gt=0, description="fast mode: scan spacing (m)")
     fast_scan_every_rad: float = Field(

@@ -207,7 +207,9 @@ class PhysicsRobot(_RobotBase):
 
     ``physics_hz`` is the fixed physics step (default 50 Hz, a whole number of steps
     per lidar period is best); ``solver_iterations`` trades contact accuracy for speed;
-    ``motor_force_n`` is the wheel motor torque limit (N m). Other keyword arguments
+    ``motor_force_n`` is the wheel motor torque limit (N m); ``ray_threads`` the
+    threads of pybullet's lidar ray cast (0 = all cores: about 1.8x faster on two
+    cores; 1 when several runs share the machine). Other keyword arguments
     are the shared ones: lidar (fov, range, beams, rate, noise sigma), odometry drift,
     speed limits, seed and an optional start pose.
     """
@@ -219,7 +221,7 @@ class PhysicsRobot(_RobotBase):
         physics_hz: float = 50.0,
         solver_iterations: int = 10,
         motor_force_n: float = 10.0,
-        ray_threads: int = 1,
+        ray_threads: int = 0,
         **kwargs: Any,
     ) -> None:
         super().__init__(world, **kwargs)
@@ -490,14 +492,28 @@ class _Recording:
 class FastRobot(_RobotBase):
     """Kinematic robot on the ground-truth grid with the numpy lidar (training mode).
 
-    ``step_s`` is the integration step of :meth:`advance` (exact arcs; default 0.02 s).
+    ``step_s`` is the integration step of :meth:`advance` (exact arcs; default 0.02 s);
+    ``scan_every_m`` / ``scan_every_rad`` the default scan spacing of
+    :meth:`follow_path` and :meth:`turn` (travel, in-place turning).
     """
 
-    def __init__(self, world: World, *, step_s: float = 0.02, **kwargs: Any) -> None:
+    def __init__(
+        self,
+        world: World,
+        *,
+        step_s: float = 0.02,
+        scan_every_m: float = 0.25,
+        scan_every_rad: float = math.radians(30.0),
+        **kwargs: Any,
+    ) -> None:
         super().__init__(world, **kwargs)
         if not step_s > 0:
             raise SimError(f"step_s must be > 0, got {step_s}")
+        if not (scan_every_m > 0 and scan_every_rad > 0):
+            raise SimError("scan spacing must be > 0 (scan_every_m, scan_every_rad)")
         self.step_ns = round(step_s * 1e9)
+        self.scan_every_m = float(scan_every_m)
+        self.scan_every_rad = float(scan_every_rad)
         self._caster = GridRaycaster(world.grid)
         self._clear = world.clearance_m
         self.reset(kwargs.get("seed", 0))
@@ -595,9 +611,11 @@ class FastRobot(_RobotBase):
                 since_rad, scanned = 0.0, True
         return since_rad, scanned
 
-    def turn(self, angle_rad: float, scan_every_rad: float = math.radians(30.0)) -> PathResult:
+    def turn(self, angle_rad: float, scan_every_rad: float | None = None) -> PathResult:
         """Turn in place by ``angle_rad`` (counter-clockwise positive) at the yaw-rate
-        limit, scanning every ``scan_every_rad`` of turning and at the end."""
+        limit, scanning every ``scan_every_rad`` (default: the robot's) of turning and at
+        the end."""
+        scan_every_rad = self.scan_every_rad if scan_every_rad is None else scan_every_rad
         if not scan_every_rad > 0:
             raise SimError("turn needs scan_every_rad > 0")
         rec = _Recording(self)
@@ -640,8 +658,8 @@ class FastRobot(_RobotBase):
     def follow_path(
         self,
         path_xy: ArrayLike,
-        scan_every_m: float = 0.25,
-        scan_every_rad: float = math.radians(30.0),
+        scan_every_m: float | None = None,
+        scan_every_rad: float | None = None,
         *,
         scan_at_start: bool = True,
     ) -> PathResult:
@@ -656,6 +674,8 @@ class FastRobot(_RobotBase):
         ``completed`` is False.
         """
         pts = np.asarray(path_xy, dtype=np.float64).reshape(-1, 2)
+        scan_every_m = self.scan_every_m if scan_every_m is None else scan_every_m
+        scan_every_rad = self.scan_every_rad if scan_every_rad is None else scan_every_rad
         if not (scan_every_m > 0 and scan_every_rad > 0):
             raise SimError("follow_path needs scan_every_m > 0 and scan_every_rad > 0")
         rec = _Recording(self)
@@ -708,9 +728,16 @@ def robot_from_config(cfg: SimConfig, world: World | None = None) -> PhysicsRobo
     if world is None:
         world = load_world(cfg.world, robot_radius_m=cfg.robot_radius_m)
     if cfg.mode == "physics":
-        return PhysicsRobot.from_config(world, cfg, physics_hz=cfg.physics_hz)
+        return PhysicsRobot.from_config(
+            world, cfg, physics_hz=cfg.physics_hz, ray_threads=cfg.ray_threads
+        )
     if cfg.mode == "fast":
-        return FastRobot.from_config(world, cfg)
+        return FastRobot.from_config(
+            world,
+            cfg,
+            scan_every_m=cfg.fast_scan_every_m,
+            scan_every_rad=cfg.fast_scan_every_rad,
+        )
     raise SimError(f"sim.mode must be physics or fast, got {cfg.mode!r}")
 
 

@@ -193,6 +193,21 @@ def test_robot_from_config():
         robot_from_config(SimConfig(mode="warp"))
 
 
+def test_robot_from_config_sets_fast_scan_spacing_and_ray_threads(big_box):
+    from maslam.sim.config import SimConfig
+    from maslam.sim.robot import robot_from_config
+
+    cfg = SimConfig(mode="fast", fast_scan_every_m=0.5, **NOISE_OFF)
+    robot = robot_from_config(cfg, big_box)
+    res = robot.follow_path([[6.0, 6.0], [11.0, 6.0]])
+    np.testing.assert_allclose(np.diff(res.poses[:, 0]), 0.5, atol=1e-9)
+    assert len(res.scans) == 11
+    with pytest.raises(SimError):
+        FastRobot(big_box, scan_every_m=0.0)
+    with robot_from_config(SimConfig(mode="physics", ray_threads=1), big_box) as phys:
+        assert phys._ray_threads == 1
+
+
 @pytest.mark.parametrize("cls", [PhysicsRobot, FastRobot])
 def test_scan_poses_are_sampled_at_scan_time(big_box, cls):
     robot = cls(big_box, **NOISE_OFF)
