@@ -33,7 +33,12 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from maslam.decision.aou import ActionOptimizationUnit, approach_point, reachable_mask
+from maslam.decision.aou import (
+    ActionOptimizationUnit,
+    approach_point,
+    optimize_action,
+    reachable_mask,
+)
 from maslam.decision.errors import DecisionError
 from maslam.decision.explorer import Decision, register_explorer
 from maslam.planning.costmap import Costmap
@@ -227,6 +232,24 @@ class MaSlamExplorer:
         cm = Costmap.from_grid(grid, robot_radius_m=self.robot_radius_m, margin_m=self.margin_m)
         reach = reachable_mask(cm, pose)
         res = self.aou(raw, boundary, grid, state, reachable=reach)
+        if res.target is None and self.direct_fallback and not fallback:
+            # L has points but none is feasible (excluded, or out of the robot's reach):
+            # the full-resolution L may still have one; only when neither has is the
+            # exploration over
+            direct = direct_boundary_points(grid, state.params, state)
+            if len(direct):
+                alt = optimize_action(
+                    raw,
+                    direct,
+                    grid,
+                    state,
+                    reachable=reach,
+                    approach_m=self.aou.approach_m,
+                    enabled=self.aou.enabled,
+                )
+                if alt.target is not None:
+                    res, fallback = alt, True
+                    self.fallbacks += 1
         if res.target is None:
             return None
         goal = approach_point(grid, reach, res.target, self.approach_m)

@@ -28,6 +28,14 @@ def explore(
         float | None, typer.Option(help="m/px for image or .npy floor plans")
     ] = None,
     gif: Annotated[bool, typer.Option("--gif", help="also write an animation")] = False,
+    robot_radius: Annotated[
+        float | None,
+        typer.Option(
+            min=0.05,
+            help="footprint radius (m) of the robot and of its plans "
+            "(sim.robot_radius_m and planning.robot_radius_m)",
+        ),
+    ] = None,
     config: Annotated[Path | None, typer.Option("--config", "-c", help="YAML config")] = None,
 ) -> None:
     """Explore a world with SLAM in the loop; write metrics, maps, trajectories, plots."""
@@ -35,6 +43,13 @@ def explore(
     from maslam.eval.run_explore import run_explore_command
 
     cfg = load_config(config)
+    if robot_radius is not None:
+        cfg = cfg.model_copy(
+            update={
+                "sim": cfg.sim.model_copy(update={"robot_radius_m": robot_radius}),
+                "planning": cfg.planning.model_copy(update={"robot_radius_m": robot_radius}),
+            }
+        )
     out = out or Path("runs") / f"explore-{Path(world).stem}-{method}-{seed}"
     metrics = run_explore_command(
         cfg,

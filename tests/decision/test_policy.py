@@ -217,3 +217,22 @@ def test_direct_L_takes_over_when_the_structured_L_runs_empty(trained: Path) -> 
     dec = on.decide(g, POSE, StructureState())
     assert dec is not None and dec.info["direct_fallback"] and on.fallbacks == 1
     assert dec.look_at is not None and 4.0 < dec.look_at[0] < 5.2  # at the frontier x=4.8
+
+
+def test_direct_L_takes_over_when_no_structured_point_is_feasible(
+    trained: Path, monkeypatch
+) -> None:
+    # a structured L whose only point lies deep in unknown space, > 1 m from any cell the
+    # robot can reach: the AOU finds nothing feasible, which must not end the run while
+    # the full-resolution frontier still has reachable points
+    from maslam.structure.structured_map import StructuredMap
+
+    far = property(lambda self: np.array([[9.5, 2.0]]))
+    monkeypatch.setattr(StructuredMap, "boundary_points", far)
+    g = half_known_grid(50)
+    off = MaSlamExplorer(weights=trained / "model.zip", direct_fallback=False)
+    assert off.decide(g, POSE, StructureState()) is None
+    on = MaSlamExplorer(weights=trained / "model.zip")
+    dec = on.decide(g, POSE, StructureState())
+    assert dec is not None and dec.info["direct_fallback"] and on.fallbacks == 1
+    assert dec.look_at is not None and 4.0 < dec.look_at[0] < 5.2
