@@ -155,3 +155,24 @@ def test_ctrl_c_leaves_valid_partial_outputs(tmp_path):
 
     assert OccupancyGrid.load(out / "map.yaml").free_mask().any()
     assert (out / "trajectory_estimated.tum").read_text().strip()
+
+
+def test_robot_radius_option_sets_robot_and_planner(small_world, tmp_path):
+    import yaml
+
+    r = subprocess.run(
+        explore_cmd(small_world, tmp_path, "--max-time", "20", "--robot-radius", "0.2"),
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert r.returncode == 0, r.stderr[-2000:]
+    cfg = yaml.safe_load((tmp_path / "config.yaml").read_text())
+    assert cfg["sim"]["robot_radius_m"] == 0.2 == cfg["planning"]["robot_radius_m"]
+    bad = subprocess.run(
+        explore_cmd(small_world, tmp_path / "b", "--robot-radius", "0"),
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert bad.returncode != 0 and "robot-radius" in bad.stderr
