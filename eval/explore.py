@@ -534,6 +534,9 @@ def summarise(
         "partial": record.partial,
         "wall_s": record.wall_s,
         "robot_time_per_wall_s": record.time_s / record.wall_s if record.wall_s > 0 else None,
+        # the SLAM back-end's counters (keyframes, loop closures accepted / rejected, ...);
+        # its timings stay out, so that a fast-mode run's metrics are repeatable
+        "slam": {k: int(v) for k, v in slam.stats.items() if not k.endswith("_ms_total")},
     }
 
 

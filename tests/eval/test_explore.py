@@ -50,6 +50,9 @@ def test_metrics_consistent(run_a):
     assert m["decisions"] > 0 and m["decision_latency_ms_mean"] > 0
     # SLAM in the loop beats dead reckoning.
     assert m["ate_rmse_m"] < m["odometry_ate_rmse_m"]
+    # the back-end's counters come along
+    assert 0 < m["slam"]["keyframes"] <= m["slam"]["scans"]
+    assert m["slam"]["loop_closures_accepted"] >= 0
 
 
 def test_files_written_and_readable(run_a):
