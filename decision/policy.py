@@ -71,6 +71,7 @@ def policy_kwargs(cfg: DecisionConfig | None = None) -> dict[str, Any]:
         "shared_lstm": False,
         "enable_critic_lstm": True,
         "net_arch": {"pi": [64], "vf": [64]},
+        **({"squash_output": True} if cfg.squash_actions else {}),
     }
 
 
@@ -87,6 +88,7 @@ def ppo_kwargs(cfg: DecisionConfig | None = None) -> dict[str, Any]:
         "gae_lambda": cfg.gae_lambda,
         "clip_range": cfg.clip_range,
         "ent_coef": cfg.ent_coef,
+        "use_sde": cfg.squash_actions,  # sb3 squashes only with gSDE
         "policy_kwargs": policy_kwargs(cfg),
     }
 

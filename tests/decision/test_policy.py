@@ -236,3 +236,20 @@ def test_direct_L_takes_over_when_no_structured_point_is_feasible(
     dec = on.decide(g, POSE, StructureState())
     assert dec is not None and dec.info["direct_fallback"] and on.fallbacks == 1
     assert dec.look_at is not None and 4.0 < dec.look_at[0] < 5.2
+
+
+def test_squashed_actions_train_and_stay_inside_the_bound(tmp_path: Path) -> None:
+    from maslam.decision.train import train
+
+    cfg = SMOKE_CFG.model_copy(update={"squash_actions": True})
+    res = train(64, tmp_path, seed=0, cfg=cfg, checkpoint_every=0, eval_every=0)
+    assert res.timesteps == 64
+    from sb3_contrib import RecurrentPPO
+
+    model = RecurrentPPO.load(tmp_path / "model.zip", device="cpu")
+    assert model.use_sde and model.policy.squash_output
+    env = ExploreEnv(cfg, seed=3)
+    obs, _ = env.reset(seed=3)
+    acts = [model.predict(obs, deterministic=False)[0] for _ in range(20)]
+    # squashed, not clipped: strictly inside (-1, 1)
+    assert np.all(np.abs(np.asarray(acts)) < 1.0)
