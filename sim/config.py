@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from typing import Literal
 
 from pydantic import Field
 
@@ -28,6 +29,11 @@ class SimConfig(StrictModel):
     physics_hz: float = Field(50.0, gt=0, description="pybullet fixed step rate (Hz)")
     ray_threads: int = Field(
         0, ge=0, description="physics mode: pybullet lidar ray-cast threads (0 = all cores)"
+    )
+    lidar_backend: Literal["auto", "shapes", "pybullet"] = Field(
+        "auto",
+        description="physics mode lidar: shapes (exact numpy casting against the world's "
+        "boxes and circles), pybullet (rayTestBatch), or auto (shapes for vector worlds)",
     )
     world: str = Field("env1", description="built-in world name or world / floor-plan file")
     fast_scan_every_m: float = Field(0.25, gt=0, description="fast mode: scan spacing (m)")

@@ -6,10 +6,12 @@ out, on an integer-nanosecond clock that starts at 0 on :meth:`reset`.
 
 * :class:`PhysicsRobot` - pybullet in DIRECT mode; our URDF (``sim/ugv.urdf``: cylinder
   body of radius 0.25 m, two wheels of radius 0.06 m on a 0.38 m track, two
-  frictionless casters) driven by wheel velocity control; the lidar is a
-  ``rayTestBatch`` from 0.4 m above the ground (above the body, so no ray can hit
-  the robot) against one static body per wall segment and obstacle; collisions are
-  contacts between the robot and any world body.
+  frictionless casters) driven by wheel velocity control; the world is one static
+  body per wall segment and obstacle; collisions are contacts between the robot and
+  any world body. The lidar casts 0.4 m above the ground (above the body, so no ray
+  can hit the robot) against those same shapes: exactly, in numpy
+  (:class:`~maslam.sim.raycast.ShapeRaycaster`, the default for worlds built from
+  segments, boxes and circles), or with pybullet's ``rayTestBatch`` (raster worlds).
 * :class:`FastRobot` - the same world, lidar model and odometry model, but exact
   unicycle kinematics on the ground-truth grid (a pose whose footprint touches a
   non-free cell is a collision and the robot stops) and the numpy ray caster;
@@ -48,7 +50,7 @@ from maslam.sim.odometry import (
     DEFAULT_TRANS_DRIFT,
     OdometryDrift,
 )
-from maslam.sim.raycast import GridRaycaster
+from maslam.sim.raycast import GridRaycaster, ShapeRaycaster
 from maslam.sim.source import SensorSource
 from maslam.sim.worlds import WALL_HEIGHT_M, World
 from maslam.slam.scan import LaserScan
@@ -207,9 +209,14 @@ class PhysicsRobot(_RobotBase):
 
     ``physics_hz`` is the fixed physics step (default 50 Hz, a whole number of steps
     per lidar period is best); ``solver_iterations`` trades contact accuracy for speed;
-    ``motor_force_n`` is the wheel motor torque limit (N m); ``ray_threads`` the
-    threads of pybullet's lidar ray cast (0 = all cores: about 1.8x faster on two
-    cores; 1 when several runs share the machine). Other keyword arguments
+    ``motor_force_n`` is the wheel motor torque limit (N m); ``lidar_backend`` casts
+    the lidar with ``"shapes"`` (exact 2D ray casting against the world's boxes and
+    circles: the same ranges as pybullet to 1 mm on 99.9 % of beams, the rest grazing
+    a corner within 0.5 mm, and 2.3-5x faster), ``"pybullet"`` (``rayTestBatch``) or
+    ``"auto"`` (shapes for worlds with vector geometry, pybullet for raster worlds,
+    whose merged boxes are many); ``ray_threads`` the threads of pybullet's ray cast
+    (0 = all cores: about 1.5x faster on two cores; 1 when several runs share the
+    machine). Other keyword arguments
     are the shared ones: lidar (fov, range, beams, rate, noise sigma), odometry drift,
     speed limits, seed and an optional start pose.
     """
@@ -222,6 +229,7 @@ class PhysicsRobot(_RobotBase):
         solver_iterations: int = 10,
         motor_force_n: float = 10.0,
         ray_threads: int = 0,
+        lidar_backend: str = "auto",
         **kwargs: Any,
     ) -> None:
         super().__init__(world, **kwargs)
@@ -232,6 +240,12 @@ class PhysicsRobot(_RobotBase):
         self._dt = self.physics_dt_ns * 1e-9
         self._motor_force = float(motor_force_n)
         self._ray_threads = int(ray_threads)
+        if lidar_backend not in ("auto", "shapes", "pybullet"):
+            raise SimError(f"lidar_backend must be auto, shapes or pybullet, got {lidar_backend!r}")
+        self._shapes: ShapeRaycaster | None = None
+        if lidar_backend == "shapes" or (lidar_backend == "auto" and world.has_vector_geometry):
+            self._shapes = ShapeRaycaster(world.solid_boxes(), world.circles)
+        self.lidar_backend = "pybullet" if self._shapes is None else "shapes"
         self._cid = pb.connect(pb.DIRECT)
         if self._cid < 0:
             raise SimError("pybullet could not start a DIRECT physics client")
@@ -407,6 +421,8 @@ class PhysicsRobot(_RobotBase):
         """Noise-free lidar ranges (m, ``inf`` = no return) from ``pose`` (default: now)."""
         p = self._gt if pose is None else np.asarray(pose, dtype=np.float64).reshape(3)
         rmax = self.lidar.range_max
+        if self._shapes is not None:
+            return self._shapes.cast(p, self._angles, rmax)
         th = p[2] + self._angles
         z = LIDAR_HEIGHT_M
         frm = np.column_stack([np.full(th.size, p[0]), np.full(th.size, p[1]), np.full(th.size, z)])
@@ -729,7 +745,11 @@ def robot_from_config(cfg: SimConfig, world: World | None = None) -> PhysicsRobo
         world = load_world(cfg.world, robot_radius_m=cfg.robot_radius_m)
     if cfg.mode == "physics":
         return PhysicsRobot.from_config(
-            world, cfg, physics_hz=cfg.physics_hz, ray_threads=cfg.ray_threads
+            world,
+            cfg,
+            physics_hz=cfg.physics_hz,
+            ray_threads=cfg.ray_threads,
+            lidar_backend=cfg.lidar_backend,
         )
     if cfg.mode == "fast":
         return FastRobot.from_config(
