@@ -4,7 +4,9 @@
   in the world (default env1) with the 10 Hz lidar on and default noise, driven by a
   simple reactive wanderer that reads the scans (target >= 50).
 * ``fast_scan_ms``: mean wall time of one 360-beam numpy raycast from random free poses
-  (target <= 1 ms); ``physics_scan_ms`` is pybullet's ``rayTestBatch`` for the same poses.
+  (target <= 1 ms); ``physics_scan_ms`` is the physics robot's lidar for the same poses
+  (``physics_lidar_backend``: the exact shape caster on vector worlds), and
+  ``pybullet_scan_ms`` pybullet's ``rayTestBatch`` beside it.
 * ``fast_drive_5m_ms``: wall time of :meth:`FastRobot.follow_path` over 5 m of
   collision-free path with a scan every 0.25 m, each scan integrated into a
   :class:`~maslam.sim.mapping_fast.FastMapper` (target <= 25 ms).
@@ -150,6 +152,13 @@ def run_bench(
     phys_scan_ms = (time.perf_counter() - t0) / len(sub) * 1e3
     robot.close()
     out["physics_scan_ms"] = round(phys_scan_ms, 3)
+    # the same poses through pybullet's own ray cast, side by side
+    with PhysicsRobot(world, seed=seed, lidar_backend="pybullet") as pb_robot:
+        t0 = time.perf_counter()
+        for p in sub:
+            pb_robot.true_ranges(p)
+        pb_scan_ms = (time.perf_counter() - t0) / len(sub) * 1e3
+    lidar_backend = robot.lidar_backend
 
     # -------------------------------------------------------- fast 5 m drive
     path = free_polyline(world, 5.0, rng)
@@ -177,6 +186,9 @@ def run_bench(
         "cpu_count": os.cpu_count(),
         "physics_realtime_factor": round(rtf, 1),
         "physics_scan_ms": round(phys_scan_ms, 3),
+        "physics_lidar_backend": lidar_backend,
+        "pybullet_scan_ms": round(pb_scan_ms, 3),
+        "pybullet_vs_physics_scan_ratio": round(pb_scan_ms / phys_scan_ms, 1),
         "fast_scan_ms": round(fast_scan_ms, 3),
         "fast_vs_physics_scan_speedup": round(phys_scan_ms / fast_scan_ms, 1),
         "fast_drive_5m_ms": round(drive_ms, 2),

@@ -49,5 +49,6 @@ def test_cli_bench_sim_last_line_is_json():
     out = CliRunner().invoke(app, ["bench", "sim", "--robot-seconds", "2", "--scans", "20"])
     assert out.exit_code == 0, out.output
     last = json.loads(out.output.strip().splitlines()[-1])
-    for key in ("physics_realtime_factor", "fast_scan_ms", "fast_drive_5m_ms"):
+    for key in ("physics_realtime_factor", "fast_scan_ms", "fast_drive_5m_ms", "pybullet_scan_ms"):
         assert last[key] > 0
+    assert last["physics_lidar_backend"] == "shapes"  # env1 is a vector world
