@@ -206,6 +206,12 @@ def test_robot_from_config_sets_fast_scan_spacing_and_ray_threads(big_box):
         FastRobot(big_box, scan_every_m=0.0)
     with robot_from_config(SimConfig(mode="physics", ray_threads=1), big_box) as phys:
         assert phys._ray_threads == 1
+    with robot_from_config(SimConfig(mode="physics", lidar_backend="pybullet"), big_box) as phys:
+        assert phys.lidar_backend == "pybullet"
+    from pydantic import ValidationError
+
+    with pytest.raises(ValidationError):
+        SimConfig(lidar_backend="laser")
 
 
 @pytest.mark.parametrize("cls", [PhysicsRobot, FastRobot])
