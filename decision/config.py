@@ -40,10 +40,10 @@ class DecisionConfig(StrictModel):
     clip_range: float = Field(0.2, gt=0)
     ent_coef: float = Field(0.0, ge=0)
     squash_actions: bool = Field(
-        False,
+        True,
         description="bounded actions: gSDE exploration with a tanh-squashed output, so "
-        "the policy mean cannot drift past the action bound (the shipped weights were "
-        "trained without it, and 91 % of their x actions sit at -1)",
+        "the policy mean cannot drift past the action bound (without it, 91 % of an "
+        "earlier policy's x actions sat clipped at -1)",
     )
     normalize_reward: bool = Field(
         True, description="PPO sees rewards scaled by a running return std (VecNormalize)"

@@ -82,6 +82,8 @@ def test_reload_gives_the_same_deterministic_actions(trained: Path) -> None:
 
     def sample(seed: int) -> np.ndarray:
         torch.manual_seed(seed)
+        if a.use_sde:  # gSDE draws its exploration matrix once, not per action
+            a.policy.reset_noise(1)
         act, _ = a.predict(obs, state=None, episode_start=np.array([True]), deterministic=False)
         return act
 
