@@ -150,6 +150,7 @@ def run_bench(
     for p in sub:
         robot.true_ranges(p)
     phys_scan_ms = (time.perf_counter() - t0) / len(sub) * 1e3
+    lidar_backend = robot.lidar_backend
     robot.close()
     out["physics_scan_ms"] = round(phys_scan_ms, 3)
     # the same poses through pybullet's own ray cast, side by side
@@ -158,7 +159,6 @@ def run_bench(
         for p in sub:
             pb_robot.true_ranges(p)
         pb_scan_ms = (time.perf_counter() - t0) / len(sub) * 1e3
-    lidar_backend = robot.lidar_backend
 
     # -------------------------------------------------------- fast 5 m drive
     path = free_polyline(world, 5.0, rng)

@@ -212,7 +212,7 @@ class PhysicsRobot(_RobotBase):
     ``motor_force_n`` is the wheel motor torque limit (N m); ``lidar_backend`` casts
     the lidar with ``"shapes"`` (exact 2D ray casting against the world's boxes and
     circles: the same ranges as pybullet to 1 mm on 99.9 % of beams, the rest grazing
-    a corner within 0.5 mm, and 2.3-5x faster), ``"pybullet"`` (``rayTestBatch``) or
+    a corner within 0.5 mm, and 3-6x faster), ``"pybullet"`` (``rayTestBatch``) or
     ``"auto"`` (shapes for worlds with vector geometry, pybullet for raster worlds,
     whose merged boxes are many); ``ray_threads`` the threads of pybullet's ray cast
     (0 = all cores: about 1.5x faster on two cores; 1 when several runs share the
