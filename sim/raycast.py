@@ -16,6 +16,7 @@ import weakref
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from maslam.sim import _kernels
 from maslam.slam.errors import InputError
 from maslam.slam.grid import OccupancyGrid
 
@@ -169,8 +170,8 @@ class ShapeRaycaster:
     built from, so for a lidar below the walls' top and above the robot (every wall is
     a full-height prism) the ranges equal pybullet's ``rayTestBatch`` to float
     precision, at a fraction of its cost: per scan, only the shapes within
-    ``max_range`` of the sensor are tested, with one vectorised slab test per ray and
-    box. A sensor inside a shape sees it at range 0.
+    ``max_range`` of the sensor are tested, by a compiled slab test per ray and box
+    (:mod:`maslam.sim._kernels`). A sensor inside a shape sees it at range 0.
     """
 
     def __init__(self, boxes: ArrayLike, circles: ArrayLike | None = None) -> None:
@@ -198,49 +199,24 @@ class ShapeRaycaster:
         p = np.asarray(pose, dtype=np.float64).reshape(-1)
         if p.shape != (3,) or not np.all(np.isfinite(p)):
             raise InputError(f"raycast pose must be finite [x, y, yaw], got {pose!r}")
-        th = p[2] + np.asarray(angles, dtype=np.float64).reshape(-1)
-        dx, dy = np.cos(th), np.sin(th)
-        best = np.full(th.shape, np.inf)
-        # boxes: in each box's frame, the slab test
+        th = np.ascontiguousarray(p[2] + np.asarray(angles, dtype=np.float64).reshape(-1))
         rel = self._centre - p[:2]
         near = np.hypot(rel[:, 0], rel[:, 1]) <= max_range + self._bound
-        if near.any():
-            cb, sb = self._cos[near], self._sin[near]
-            hx, hy = self._half[near, 0], self._half[near, 1]
-            ox = -(rel[near, 0] * cb + rel[near, 1] * sb)  # sensor in the box frame
-            oy = -(-rel[near, 0] * sb + rel[near, 1] * cb)
-            ux = dx[:, None] * cb + dy[:, None] * sb  # (B, K) ray directions, box frame
-            uy = -dx[:, None] * sb + dy[:, None] * cb
-            with np.errstate(divide="ignore", invalid="ignore"):
-                ix, iy = 1.0 / ux, 1.0 / uy
-                t1x, t2x = (-hx - ox) * ix, (hx - ox) * ix
-                t1y, t2y = (-hy - oy) * iy, (hy - oy) * iy
-            # a ray parallel to a slab: inside it for all t, or never
-            par_x = ux == 0.0
-            par_y = uy == 0.0
-            in_x = np.abs(ox) <= hx
-            in_y = np.abs(oy) <= hy
-            lo_x = np.where(par_x, np.where(in_x, -np.inf, np.inf), np.minimum(t1x, t2x))
-            hi_x = np.where(par_x, np.where(in_x, np.inf, -np.inf), np.maximum(t1x, t2x))
-            lo_y = np.where(par_y, np.where(in_y, -np.inf, np.inf), np.minimum(t1y, t2y))
-            hi_y = np.where(par_y, np.where(in_y, np.inf, -np.inf), np.maximum(t1y, t2y))
-            t_in = np.maximum(lo_x, lo_y)
-            t_out = np.minimum(hi_x, hi_y)
-            hit = (t_out >= t_in) & (t_out >= 0.0)
-            t = np.where(hit, np.maximum(t_in, 0.0), np.inf)
-            best = np.minimum(best, t.min(axis=1))
-        if len(self._circles):
-            cc = self._circles
-            rx, ry = cc[:, 0] - p[0], cc[:, 1] - p[1]
-            near_c = np.hypot(rx, ry) <= max_range + cc[:, 2]
-            if near_c.any():
-                rx, ry, r = rx[near_c], ry[near_c], cc[near_c, 2]
-                proj = dx[:, None] * rx + dy[:, None] * ry  # (B, C) along the ray
-                d2 = rx * rx + ry * ry - proj * proj  # squared distance ray line - centre
-                half = np.sqrt(np.maximum(r * r - d2, 0.0))
-                inside = rx * rx + ry * ry <= r * r
-                t = np.where(inside, 0.0, proj - half)
-                ok = (d2 <= r * r) & (inside | (proj - half >= 0.0))
-                best = np.minimum(best, np.where(ok, t, np.inf).min(axis=1))
-        best[best > max_range] = np.inf
-        return best.astype(np.float32)
+        cb, sb = self._cos[near], self._sin[near]
+        ox = -(rel[near, 0] * cb + rel[near, 1] * sb)  # sensor in each box's frame
+        oy = -(-rel[near, 0] * sb + rel[near, 1] * cb)
+        cc = self._circles
+        near_c = np.hypot(cc[:, 0] - p[0], cc[:, 1] - p[1]) <= max_range + cc[:, 2]
+        return _kernels.cast_shapes(
+            float(p[0]),
+            float(p[1]),
+            th,
+            ox,
+            oy,
+            cb,
+            sb,
+            self._half[near, 0].copy(),
+            self._half[near, 1].copy(),
+            np.ascontiguousarray(cc[near_c]),
+            float(max_range),
+        )

@@ -197,7 +197,13 @@ class _RobotBase:
     def _set_collision(self, now: bool) -> None:
         if now and not self.in_collision:
             self.collisions += 1
-            log.debug("collision %d at t=%.2f s", self.collisions, self.time_ns * 1e-9)
+            log.debug(
+                "collision %d at t=%.2f s, true pose %s, command (%.2f m/s, %.2f rad/s)",
+                self.collisions,
+                self.time_ns * 1e-9,
+                np.round(self.ground_truth_pose(), 2).tolist(),
+                *self.command,
+            )
         self.in_collision = now
 
     def _noisy_scan(self, ranges: NDArray[np.float32], stamp_ns: int) -> LaserScan:

@@ -15,7 +15,7 @@ import logging
 import numpy as np
 from numpy.typing import NDArray
 
-from maslam.slam import pose2
+from maslam.slam import _kernels, pose2
 from maslam.slam.grid import OccupancyGrid
 
 log = logging.getLogger(__name__)
@@ -85,36 +85,33 @@ class LogOddsGrid:
         ang = angles + pose[2]
         c, s = np.cos(ang), np.sin(ang)
         ox, oy = pose[0] / res, pose[1] / res
-        # samples along each beam every half cell, stopping a cell short of the end (so a
-        # grazing beam does not clear the wall cell a neighbouring beam ends in)
-        n = np.maximum(np.floor((ranges / res - 1.0) * 2.0).astype(np.int64), 0)
-        beam = np.repeat(np.arange(len(ranges)), n)
-        start = np.cumsum(n) - n
-        step = (np.arange(int(n.sum())) - np.repeat(start, n)) * 0.5
-        fi = np.floor(ox + step * c[beam]).astype(np.int64)
-        fj = np.floor(oy + step * s[beam]).astype(np.int64)
-        ex = ranges[hit] / res
-        hi = np.floor(ox + ex * c[hit]).astype(np.int64)
-        hj = np.floor(oy + ex * s[hit]).astype(np.int64)
-        alli = np.concatenate([fi, hi, [int(np.floor(ox))]])
-        allj = np.concatenate([fj, hj, [int(np.floor(oy))]])
-        imin, imax = int(alli.min()), int(alli.max())
-        jmin, jmax = int(allj.min()), int(allj.max())
+        rc = np.ascontiguousarray(ranges, dtype=np.float64) / res
+        # cells the scan can touch: the sensor's and every beam's end (a superset)
+        ei, ej = np.floor(ox + rc * c), np.floor(oy + rc * s)
+        imin, imax = int(min(ei.min(), np.floor(ox))), int(max(ei.max(), np.floor(ox)))
+        jmin, jmax = int(min(ej.min(), np.floor(oy))), int(max(ej.max(), np.floor(oy)))
         self._ensure(imin, imax, jmin, jmax)
-        # one update per cell and scan: mark cells in the scan's bounding window
-        ww, hh = imax - imin + 1, jmax - jmin + 1
-        free = np.bincount((fj - jmin) * ww + (fi - imin), minlength=ww * hh) > 0
-        hitm = np.bincount((hj - jmin) * ww + (hi - imin), minlength=ww * hh) > 0
-        free &= ~hitm
-        free = free.reshape(hh, ww)
-        hitm = hitm.reshape(hh, ww)
-        r0, c0 = jmin - self.j0, imin - self.i0
-        win = self.L[r0 : r0 + hh, c0 : c0 + ww]
-        seen = self.seen[r0 : r0 + hh, c0 : c0 + ww]
-        win[free] += sign * self.l_free
-        win[hitm] += sign * self.l_occ
-        seen[free] += sign
-        seen[hitm] += sign
+        # one update per cell and scan, samples every half cell stopping a cell short of
+        # the end (so a grazing beam does not clear the wall cell a neighbour ends in)
+        _kernels.integrate_scan(
+            self.L,
+            self.seen,
+            jmin - self.j0,
+            imin - self.i0,
+            jmax - jmin + 1,
+            imax - imin + 1,
+            imin,
+            jmin,
+            ox,
+            oy,
+            c,
+            s,
+            rc,
+            np.ascontiguousarray(hit, dtype=np.bool_),
+            self.l_free,
+            self.l_occ,
+            int(sign),
+        )
 
     def to_grid(self) -> OccupancyGrid:
         """The grid as an :class:`OccupancyGrid` (``-1`` never observed, ``0..100``)."""

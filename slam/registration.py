@@ -22,7 +22,7 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.spatial import cKDTree
 
-from maslam.slam import pose2
+from maslam.slam import _kernels, pose2
 
 log = logging.getLogger(__name__)
 
@@ -59,41 +59,50 @@ def voxel_downsample(points: FloatArray, voxel_m: float) -> FloatArray:
 
 
 class PointMap:
-    """A static 2D target: points, a KD-tree and per-point unit normals (PCA of neighbours).
+    """A static 2D target: points, a bucket grid and per-point unit normals (PCA of neighbours).
 
     Points whose neighbourhood is not line-like get a zero weight for the
-    point-to-line term and are matched point-to-point instead.
+    point-to-line term and are matched point-to-point instead. Nearest-neighbour
+    queries (:meth:`nearest`) and the normals' neighbourhoods use the grid (compiled,
+    exact); :attr:`tree` is a KD-tree over the same points for other callers.
     """
 
+    #: bucket size of the nearest-neighbour grid (m): a few voxels of a wall per cell
+    GRID_CELL_M = 0.25
+
     def __init__(self, points: FloatArray, *, normal_k: int = 8, linear_ratio: float = 0.3) -> None:
-        pts = np.asarray(points, dtype=np.float64).reshape(-1, 2)
+        pts = np.ascontiguousarray(points, dtype=np.float64).reshape(-1, 2)
         self.points = pts
-        self.tree = cKDTree(pts) if len(pts) else None
+        self._tree: cKDTree | None = None
         self.normals = np.zeros_like(pts)
         self.linear = np.zeros(len(pts), dtype=bool)
+        self._grid = _kernels.grid_build(pts, self.GRID_CELL_M) if len(pts) else None
         if len(pts) >= normal_k and normal_k >= 3:
-            _, nn = self.tree.query(pts, k=normal_k)
-            nb = pts[nn]  # (M, k, 2)
-            c = nb - nb.mean(axis=1, keepdims=True)
-            sxx = (c[..., 0] ** 2).sum(1)
-            syy = (c[..., 1] ** 2).sum(1)
-            sxy = (c[..., 0] * c[..., 1]).sum(1)
-            # Smallest-eigenvalue eigenvector of [[sxx, sxy], [sxy, syy]] (closed form).
-            tr = sxx + syy
-            det = sxx * syy - sxy**2
-            disc = np.sqrt(np.maximum(tr**2 / 4 - det, 0.0))
-            lmin = tr / 2 - disc
-            lmax = tr / 2 + disc
-            nx = sxy
-            ny = lmin - sxx
-            # When sxy ~ 0 the axes are aligned: pick the axis of the smaller spread.
-            deg = np.hypot(nx, ny) < 1e-12
-            nx = np.where(deg, np.where(sxx < syy, 1.0, 0.0), nx)
-            ny = np.where(deg, np.where(sxx < syy, 0.0, 1.0), ny)
-            nrm = np.hypot(nx, ny)
-            self.normals = np.column_stack([nx / nrm, ny / nrm])
-            # line-like: small spread across the line relative to along it
-            self.linear = lmin < linear_ratio * np.maximum(lmax, 1e-12)
+            x0, y0, nx, ny, start, order = self._grid
+            nn = _kernels.grid_knn(pts, x0, y0, self.GRID_CELL_M, nx, ny, start, order, normal_k)
+            self.normals, self.linear = _kernels.line_normals(pts, nn, float(linear_ratio))
+
+    @property
+    def tree(self) -> cKDTree | None:
+        """A KD-tree over the points (built on first use; the matcher uses the grid)."""
+        if self._tree is None and len(self.points):
+            self._tree = cKDTree(self.points)
+        return self._tree
+
+    def nearest(self, query: FloatArray, gate_m: float) -> tuple[FloatArray, NDArray[np.int64]]:
+        """Nearest map point of each query point closer than ``gate_m`` (m).
+
+        ``(dist, idx)`` as ``cKDTree.query(k=1, distance_upper_bound=gate_m)`` gives
+        them (``inf`` and ``len(self)`` where none), from a bucket grid: exact, and a
+        few times faster than the tree for scan-sized queries.
+        """
+        q = np.ascontiguousarray(query, dtype=np.float64).reshape(-1, 2)
+        if self._grid is None:
+            return np.full(len(q), np.inf), np.full(len(q), 0, dtype=np.int64)
+        x0, y0, nx, ny, start, order = self._grid
+        return _kernels.grid_nearest(
+            q, self.points, x0, y0, self.GRID_CELL_M, nx, ny, start, order, float(gate_m)
+        )
 
     def __len__(self) -> int:
         return len(self.points)
@@ -129,10 +138,10 @@ def icp_2d(
     stay at the odometry guess. The returned ``information`` is the scan term's
     information, also in the source body frame (``[x, y, yaw]`` right tangent).
     """
-    src = np.asarray(source, dtype=np.float64).reshape(-1, 2)
+    src = np.ascontiguousarray(source, dtype=np.float64).reshape(-1, 2)
     pose = np.asarray(initial, dtype=np.float64).copy()
     init = pose.copy()
-    if target.tree is None or len(src) < 5:
+    if len(target) == 0 or len(src) < 5:
         return RegistrationResult(pose, np.eye(3) * 1e-6, np.inf, 0.0, 0, 0, False)
     m0 = _frame_rotation(init[2])
     lam_prior = np.zeros((3, 3)) if prior_information is None else m0 @ prior_information @ m0.T
@@ -142,41 +151,20 @@ def icp_2d(
     h = np.eye(3) * 1e-9
     sigma2 = 0.01**2
     huber_k = max(0.5 * min_correspondence_m, 0.05)
+    eye = np.eye(3) * 1e-9
     for it in range(1, max_iterations + 1):  # noqa: B007
-        c, s = np.cos(pose[2]), np.sin(pose[2])
-        p = src @ np.array([[c, s], [-s, c]]) + pose[:2]
-        d, idx = target.tree.query(p, k=1, distance_upper_bound=gate)
-        ok = np.isfinite(d)
-        if ok.sum() < 5:
+        p = _kernels.transform(src, pose)
+        d, idx = target.nearest(p, gate)
+        h_it, g, n_ok, s2 = _kernels.icp_step(
+            p, d, idx, pose, target.points, target.normals, target.linear, huber_k
+        )
+        if n_ok < 5:
             break
-        pi, qi = p[ok], target.points[idx[ok]]
-        ni = target.normals[idx[ok]]
-        lin = target.linear[idx[ok]]
-        diff = pi - qi
-        rel = pi - pose[:2]  # increments rotate about the current sensor position
-        r_line = (diff * ni).sum(1)
-        jl = np.column_stack([ni[:, 0], ni[:, 1], -ni[:, 0] * rel[:, 1] + ni[:, 1] * rel[:, 0]])
-        pl = ~lin
-        npl = int(pl.sum())
-        if npl:
-            jx = np.column_stack([np.ones(npl), np.zeros(npl), -rel[pl, 1]])
-            jy = np.column_stack([np.zeros(npl), np.ones(npl), rel[pl, 0]])
-            r = np.concatenate([r_line[lin], diff[pl, 0], diff[pl, 1]])
-            jac = np.vstack([jl[lin], jx, jy])
-        else:
-            r, jac = r_line, jl
-        ar = np.abs(r)
-        w = np.where(ar <= huber_k, 1.0, huber_k / np.maximum(ar, 1e-12))
-        jw = jac * w[:, None]
-        h = jw.T @ jac
-        g = jw.T @ r
-        sigma2 = max(float((w * r * r).sum() / max(w.sum(), 1.0)), 1e-6)
+        h, sigma2 = h_it, s2
         dp = pose - init
         dp[2] = pose2.wrap_angle(dp[2])
-        a = h / sigma2 + lam_prior + np.eye(3) * 1e-9
-        b = g / sigma2 + lam_prior @ dp
         try:
-            delta = -np.linalg.solve(a, b)
+            delta = -np.linalg.solve(h / sigma2 + lam_prior + eye, g / sigma2 + lam_prior @ dp)
         except np.linalg.LinAlgError:
             break
         pose = np.array(
@@ -189,9 +177,8 @@ def icp_2d(
             gate = max(min_correspondence_m, gate * 0.5)
         else:
             gate = max(min_correspondence_m, gate * gate_decay)
-    c, s = np.cos(pose[2]), np.sin(pose[2])
-    p = src @ np.array([[c, s], [-s, c]]) + pose[:2]
-    d, idx = target.tree.query(p, k=1, distance_upper_bound=inlier_dist_m)
+    p = _kernels.transform(src, pose)
+    d, idx = target.nearest(p, inlier_dist_m)
     ok = np.isfinite(d)
     n_in = int(ok.sum())
     if n_in:

@@ -1,0 +1,336 @@
+"""Compiled inner loops of the 2D scan matcher (numba, cached on disk).
+
+The ICP in :mod:`maslam.slam.registration` spends its time in per-iteration numpy
+overhead on a few hundred points, not in arithmetic: these kernels do one
+iteration's normal equations, and the target map's normals, in one pass each.
+They see plain float64 / int64 / bool arrays; frames and units are the caller's
+(see :func:`maslam.slam.registration.icp_2d`).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+
+@njit(cache=True, nogil=True)
+def transform(src: np.ndarray, pose: np.ndarray) -> np.ndarray:
+    """Points ``(M, 2)`` of a frame at ``pose = [x, y, yaw]`` -> parent-frame points."""
+    c, s = np.cos(pose[2]), np.sin(pose[2])
+    out = np.empty_like(src)
+    for i in range(src.shape[0]):
+        x, y = src[i, 0], src[i, 1]
+        out[i, 0] = c * x - s * y + pose[0]
+        out[i, 1] = s * x + c * y + pose[1]
+    return out
+
+
+@njit(cache=True, nogil=True)
+def icp_step(
+    p: np.ndarray,
+    dist: np.ndarray,
+    idx: np.ndarray,
+    pose: np.ndarray,
+    tpts: np.ndarray,
+    tnorm: np.ndarray,
+    tlin: np.ndarray,
+    huber_k: float,
+):
+    """Huber-weighted Gauss-Newton normal equations of one ICP iteration.
+
+    ``p``: source points in the target frame (m); ``dist`` / ``idx``: their nearest
+    target point (``inf`` beyond the gate); a target point flagged ``tlin`` gives a
+    point-to-line residual along its normal, any other a point-to-point residual
+    pair. Increments rotate about the sensor position ``pose[:2]``.
+    Returns ``(H (3, 3), g (3,), n_matched, sigma2)``, ``sigma2`` the weighted mean
+    squared residual (m^2, floored at 1e-6).
+    """
+    h = np.zeros((3, 3))
+    g = np.zeros(3)
+    wsum = 0.0
+    wr2 = 0.0
+    n = 0
+    j = np.zeros(3)
+    for i in range(p.shape[0]):
+        if not np.isfinite(dist[i]):
+            continue
+        n += 1
+        k = idx[i]
+        dx = p[i, 0] - tpts[k, 0]
+        dy = p[i, 1] - tpts[k, 1]
+        rx = p[i, 0] - pose[0]
+        ry = p[i, 1] - pose[1]
+        rows = 1 if tlin[k] else 2
+        for row in range(rows):
+            if tlin[k]:
+                nx, ny = tnorm[k, 0], tnorm[k, 1]
+                r = dx * nx + dy * ny
+                j[0], j[1], j[2] = nx, ny, -nx * ry + ny * rx
+            elif row == 0:
+                r = dx
+                j[0], j[1], j[2] = 1.0, 0.0, -ry
+            else:
+                r = dy
+                j[0], j[1], j[2] = 0.0, 1.0, rx
+            ar = abs(r)
+            w = 1.0 if ar <= huber_k else huber_k / max(ar, 1e-12)
+            for a in range(3):
+                g[a] += w * j[a] * r
+                for b in range(3):
+                    h[a, b] += w * j[a] * j[b]
+            wsum += w
+            wr2 += w * r * r
+    sigma2 = max(wr2 / max(wsum, 1.0), 1e-6)
+    return h, g, n, sigma2
+
+
+@njit(cache=True, nogil=True)
+def line_normals(pts: np.ndarray, nn: np.ndarray, linear_ratio: float):
+    """Unit normals (PCA of each point's ``nn`` neighbours) and a line-likeness flag.
+
+    The normal is the smallest-spread eigenvector of the neighbours' 2x2 scatter; a
+    point is line-like when that spread is below ``linear_ratio`` times the other.
+    """
+    m, kk = nn.shape
+    normals = np.zeros((m, 2))
+    linear = np.zeros(m, dtype=np.bool_)
+    for i in range(m):
+        mx = 0.0
+        my = 0.0
+        for a in range(kk):
+            mx += pts[nn[i, a], 0]
+            my += pts[nn[i, a], 1]
+        mx /= kk
+        my /= kk
+        sxx = 0.0
+        syy = 0.0
+        sxy = 0.0
+        for a in range(kk):
+            cx = pts[nn[i, a], 0] - mx
+            cy = pts[nn[i, a], 1] - my
+            sxx += cx * cx
+            syy += cy * cy
+            sxy += cx * cy
+        tr = sxx + syy
+        det = sxx * syy - sxy * sxy
+        disc = np.sqrt(max(tr * tr / 4.0 - det, 0.0))
+        lmin = tr / 2.0 - disc
+        lmax = tr / 2.0 + disc
+        nx = sxy
+        ny = lmin - sxx
+        if np.hypot(nx, ny) < 1e-12:  # axis-aligned: the axis of the smaller spread
+            nx, ny = (1.0, 0.0) if sxx < syy else (0.0, 1.0)
+        nrm = np.hypot(nx, ny)
+        normals[i, 0] = nx / nrm
+        normals[i, 1] = ny / nrm
+        linear[i] = lmin < linear_ratio * max(lmax, 1e-12)
+    return normals, linear
+
+
+@njit(cache=True, nogil=True)
+def integrate_scan(
+    log_odds: np.ndarray,
+    seen: np.ndarray,
+    r0: int,
+    c0: int,
+    hh: int,
+    ww: int,
+    imin: int,
+    jmin: int,
+    ox: float,
+    oy: float,
+    cos_a: np.ndarray,
+    sin_a: np.ndarray,
+    ranges_cells: np.ndarray,
+    hit: np.ndarray,
+    l_free: float,
+    l_occ: float,
+    sign: int,
+) -> None:
+    """Ray-cast one scan into a log-odds window, one update per cell.
+
+    ``ox, oy``: the sensor position in cells (world frame / resolution); world cell
+    ``(i, j)`` is window cell ``(i - imin, j - jmin)``, and the window is
+    ``log_odds[r0:r0+hh, c0:c0+ww]`` (``seen`` counts observations alike). Each beam
+    is sampled every half cell up to a cell short of its end (``ranges_cells``, in
+    cells); a beam with ``hit`` marks its end cell occupied. A cell hit by any beam of
+    the scan is not also marked free. ``sign=-1`` takes the scan out again.
+    """
+    mark = np.zeros((hh, ww), dtype=np.int8)
+    for b in range(ranges_cells.shape[0]):
+        rc = ranges_cells[b]
+        n = int(np.floor((rc - 1.0) * 2.0))
+        for k in range(n):
+            step = k * 0.5
+            i = int(np.floor(ox + step * cos_a[b])) - imin
+            j = int(np.floor(oy + step * sin_a[b])) - jmin
+            if 0 <= i < ww and 0 <= j < hh and mark[j, i] == 0:
+                mark[j, i] = 1
+        if hit[b]:
+            i = int(np.floor(ox + rc * cos_a[b])) - imin
+            j = int(np.floor(oy + rc * sin_a[b])) - jmin
+            if 0 <= i < ww and 0 <= j < hh:
+                mark[j, i] = 2
+    for j in range(hh):
+        for i in range(ww):
+            m = mark[j, i]
+            if m == 1:
+                log_odds[r0 + j, c0 + i] += sign * l_free
+                seen[r0 + j, c0 + i] += sign
+            elif m == 2:
+                log_odds[r0 + j, c0 + i] += sign * l_occ
+                seen[r0 + j, c0 + i] += sign
+
+
+@njit(cache=True, nogil=True)
+def grid_build(pts: np.ndarray, cell: float):
+    """A bucket grid over 2D points: ``(x0, y0, nx, ny, start, order)``.
+
+    Cell ``(i, j)`` (``i`` along x) spans ``[x0 + i*cell, x0 + (i+1)*cell)``; the
+    points in cell ``c = i + j*nx`` are ``order[start[c]:start[c+1]]``.
+    """
+    n = pts.shape[0]
+    x0 = pts[:, 0].min()
+    y0 = pts[:, 1].min()
+    nx = int((pts[:, 0].max() - x0) / cell) + 1
+    ny = int((pts[:, 1].max() - y0) / cell) + 1
+    cid = np.empty(n, dtype=np.int64)
+    counts = np.zeros(nx * ny + 1, dtype=np.int64)
+    for k in range(n):
+        i = min(int((pts[k, 0] - x0) / cell), nx - 1)
+        j = min(int((pts[k, 1] - y0) / cell), ny - 1)
+        cid[k] = i + j * nx
+        counts[cid[k] + 1] += 1
+    start = np.cumsum(counts)
+    fill = start[:-1].copy()
+    order = np.empty(n, dtype=np.int64)
+    for k in range(n):
+        order[fill[cid[k]]] = k
+        fill[cid[k]] += 1
+    return x0, y0, nx, ny, start, order
+
+
+@njit(cache=True, nogil=True)
+def grid_nearest(
+    q: np.ndarray,
+    pts: np.ndarray,
+    x0: float,
+    y0: float,
+    cell: float,
+    nx: int,
+    ny: int,
+    start: np.ndarray,
+    order: np.ndarray,
+    gate: float,
+):
+    """Exact nearest neighbour of each query point within ``gate`` (m).
+
+    Returns ``(dist, idx)`` like ``cKDTree.query(k=1, distance_upper_bound=gate)``:
+    ``inf`` and ``len(pts)`` where no point lies closer than ``gate``. Cells are
+    visited in rings around the query's cell and skipped when their box is already
+    farther than the best match.
+    """
+    m = q.shape[0]
+    n = pts.shape[0]
+    dist = np.full(m, np.inf)
+    idx = np.full(m, n, dtype=np.int64)
+    rings = int(np.ceil(gate / cell)) + 1
+    for a in range(m):
+        qx, qy = q[a, 0], q[a, 1]
+        fi = (qx - x0) / cell
+        fj = (qy - y0) / cell
+        ci = int(np.floor(fi))
+        cj = int(np.floor(fj))
+        best = gate * gate
+        bi = -1
+        for r in range(rings + 1):
+            if r >= 1 and ((r - 1) * cell) ** 2 >= best:
+                break
+            for j in range(cj - r, cj + r + 1):
+                if j < 0 or j >= ny:
+                    continue
+                edge_row = j == cj - r or j == cj + r
+                step = 1 if edge_row else 2 * r
+                i = ci - r
+                while i <= ci + r:
+                    if 0 <= i < nx:
+                        # squared distance from the query to the cell's box
+                        bx = max(x0 + i * cell - qx, 0.0, qx - (x0 + (i + 1) * cell))
+                        by = max(y0 + j * cell - qy, 0.0, qy - (y0 + (j + 1) * cell))
+                        if bx * bx + by * by < best:
+                            c = i + j * nx
+                            for t in range(start[c], start[c + 1]):
+                                k = order[t]
+                                dx = pts[k, 0] - qx
+                                dy = pts[k, 1] - qy
+                                d2 = dx * dx + dy * dy
+                                if d2 < best:
+                                    best = d2
+                                    bi = k
+                    if step == 0:
+                        break
+                    i += step
+        if bi >= 0:
+            dist[a] = np.sqrt(best)
+            idx[a] = bi
+    return dist, idx
+
+
+@njit(cache=True, nogil=True)
+def grid_knn(
+    pts: np.ndarray,
+    x0: float,
+    y0: float,
+    cell: float,
+    nx: int,
+    ny: int,
+    start: np.ndarray,
+    order: np.ndarray,
+    k: int,
+) -> np.ndarray:
+    """Indices ``(M, k)`` of each point's ``k`` nearest points (itself included), nearest first.
+
+    Exact (ties aside) like ``cKDTree.query(pts, k)``; needs ``len(pts) >= k``.
+    """
+    m = pts.shape[0]
+    out = np.empty((m, k), dtype=np.int64)
+    bd = np.empty(k)
+    bi = np.empty(k, dtype=np.int64)
+    for a in range(m):
+        qx, qy = pts[a, 0], pts[a, 1]
+        ci = min(int((qx - x0) / cell), nx - 1)
+        cj = min(int((qy - y0) / cell), ny - 1)
+        bd[:] = np.inf
+        bi[:] = -1
+        r = 0
+        while True:
+            if r >= 1 and ((r - 1) * cell) ** 2 >= bd[k - 1]:
+                break
+            if ci - r < 0 and cj - r < 0 and ci + r >= nx and cj + r >= ny:
+                break
+            for j in range(max(cj - r, 0), min(cj + r, ny - 1) + 1):
+                edge_row = j == cj - r or j == cj + r
+                for i in range(max(ci - r, 0), min(ci + r, nx - 1) + 1):
+                    if not edge_row and i != ci - r and i != ci + r:
+                        continue
+                    bx = max(x0 + i * cell - qx, 0.0, qx - (x0 + (i + 1) * cell))
+                    by = max(y0 + j * cell - qy, 0.0, qy - (y0 + (j + 1) * cell))
+                    if bx * bx + by * by >= bd[k - 1]:
+                        continue
+                    c = i + j * nx
+                    for t in range(start[c], start[c + 1]):
+                        p = order[t]
+                        dx = pts[p, 0] - qx
+                        dy = pts[p, 1] - qy
+                        d2 = dx * dx + dy * dy
+                        if d2 < bd[k - 1]:
+                            s = k - 1
+                            while s > 0 and bd[s - 1] > d2:
+                                bd[s] = bd[s - 1]
+                                bi[s] = bi[s - 1]
+                                s -= 1
+                            bd[s] = d2
+                            bi[s] = p
+            r += 1
+        out[a, :] = bi
+    return out
