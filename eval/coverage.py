@@ -41,15 +41,24 @@ class CoverageScorer:
         self._xy_slam = pose2.transform_points(pose2.inverse(map_to_world), world_xy)
         self.n_cells = len(ii)
         self.area_m2 = self.n_cells * truth.cell_area_m2
+        self._lookup_key: tuple | None = None
+        self._lookup: tuple[NDArray[np.int64], NDArray[np.int64]] | None = None
+
+    def _cells(self, g: OccupancyGrid):
+        """Grid rows and columns of the explorable cells inside the grid, cached for as
+        long as the SLAM grid keeps its geometry (it grows rarely)."""
+        key = (g.resolution, g.data.shape, tuple(np.asarray(g.origin, dtype=float).tolist()))
+        if key != self._lookup_key:
+            ij = g.world_to_cell(self._xy_slam)
+            inside = g.in_bounds(ij)
+            self._lookup = (ij[inside, 1], ij[inside, 0])
+            self._lookup_key = key
+        return self._lookup
 
     def coverage(self, slam_grid: OccupancyGrid) -> float:
         """Fraction in [0, 1] of explorable cells that ``slam_grid`` marks as known."""
-        ij = slam_grid.world_to_cell(self._xy_slam)
-        inside = slam_grid.in_bounds(ij)
-        known = np.zeros(self.n_cells, dtype=bool)
-        sel = ij[inside]
-        known[inside] = slam_grid.data[sel[:, 1], sel[:, 0]] >= 0
-        return float(np.count_nonzero(known)) / self.n_cells
+        rows, cols = self._cells(slam_grid)
+        return float(np.count_nonzero(slam_grid.data[rows, cols] >= 0)) / self.n_cells
 
 
 @dataclass

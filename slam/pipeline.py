@@ -198,6 +198,7 @@ class SlamPipeline:
         self.graph = PoseGraph(robust_kernel=robust_kernel, robust_k=robust_k)
         self.mapper = KeyframeMapper(map_resolution_m, max_range_m=max_range_m)
         self._kfs: list[_Keyframe] = []
+        self._kf_travel: list[float] = []  # _Keyframe.dist_travelled, for vector maths
         self._kf_est: FloatArray = np.zeros((0, 3))  # cached estimates, keyframe order
         self._local: PointMap | None = None
         self._local_dirty = True
@@ -391,6 +392,7 @@ class SlamPipeline:
     ) -> int:
         key = len(self._kfs)
         self._kfs.append(_Keyframe(key, int(scan.stamp_ns), pts, self._travel))
+        self._kf_travel.append(float(self._travel))
         self.graph.add_pose(key, pose)
         self._kf_est = np.vstack([self._kf_est, pose[None, :]])
         r = scan.ranges
@@ -410,7 +412,7 @@ class SlamPipeline:
         n_old = key - self.local_n
         if n_old <= 0:
             return
-        travel = np.array([k.dist_travelled for k in self._kfs[:n_old]])
+        travel = np.asarray(self._kf_travel[:n_old])
         far_back = (self._travel - travel) >= self.loop_min_travel
         est = self._kf_est[:n_old]
         d = np.hypot(est[:, 0] - pose[0], est[:, 1] - pose[1])

@@ -13,6 +13,7 @@ measures).
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -37,9 +38,18 @@ def as_poses(p: ArrayLike) -> FloatArray:
     return arr
 
 
+def _wrap(a: float) -> float:
+    return (a + math.pi) % (2.0 * math.pi) - math.pi
+
+
 def compose(a: ArrayLike, b: ArrayLike) -> FloatArray:
     """``a * b``: the pose ``b`` (given in frame ``a``) expressed in ``a``'s parent frame."""
     a, b = as_poses(a), as_poses(b)
+    if a.ndim == 1 and b.ndim == 1:  # one pose each: scalar maths, no array temporaries
+        ax, ay, at = a.tolist()
+        bx, by, bt = b.tolist()
+        c, s = math.cos(at), math.sin(at)
+        return np.array([ax + c * bx - s * by, ay + s * bx + c * by, _wrap(at + bt)])
     c, s = np.cos(a[..., 2]), np.sin(a[..., 2])
     x = a[..., 0] + c * b[..., 0] - s * b[..., 1]
     y = a[..., 1] + s * b[..., 0] + c * b[..., 1]
@@ -49,6 +59,10 @@ def compose(a: ArrayLike, b: ArrayLike) -> FloatArray:
 def inverse(a: ArrayLike) -> FloatArray:
     """The inverse transform: ``compose(a, inverse(a))`` is the identity."""
     a = as_poses(a)
+    if a.ndim == 1:
+        ax, ay, at = a.tolist()
+        c, s = math.cos(at), math.sin(at)
+        return np.array([-c * ax - s * ay, s * ax - c * ay, _wrap(-at)])
     c, s = np.cos(a[..., 2]), np.sin(a[..., 2])
     x = -c * a[..., 0] - s * a[..., 1]
     y = s * a[..., 0] - c * a[..., 1]
