@@ -31,6 +31,12 @@ class SlamConfig(StrictModel):
         0.6, gt=0, le=1, description="loop closure: share of scan points within 0.1 m"
     )
     loop_max_rmse_m: float = Field(0.05, gt=0, description="loop closure: max ICP RMSE (m)")
+    loop_every_keyframes: int = Field(
+        2, ge=1, description="search loop closures at every k-th keyframe only"
+    )
+    loop_cooldown_keyframes: int = Field(
+        2, ge=0, description="no new loop search until this many keyframes after a closure"
+    )
     min_update_distance_m: float = Field(
         0.2,
         ge=0,

@@ -66,6 +66,8 @@ def pipeline_from_config(cfg: Any | None = None, **overrides: Any) -> SlamPipeli
         "loop_submap_half": c.loop_submap_half,
         "loop_min_inlier_ratio": c.loop_min_inlier_ratio,
         "loop_max_rmse_m": c.loop_max_rmse_m,
+        "loop_every_keyframes": c.loop_every_keyframes,
+        "loop_cooldown_keyframes": c.loop_cooldown_keyframes,
         "min_update_distance_m": c.min_update_distance_m,
         "min_update_angle_rad": c.min_update_angle_rad,
     }
