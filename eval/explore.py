@@ -65,6 +65,9 @@ class RunRecord:
     targets: list[FloatArray] = field(default_factory=list)
     unreachable: int = 0
     squeezed: int = 0  # decisions made with the squeezed footprint
+    # how each followed path ended: arrived, target_explored (no unknown left near it),
+    # blocked_replan, failed, timeout (physics); arrived or stopped_short (fast mode)
+    outcomes: dict[str, int] = field(default_factory=dict)
     decision_ms: list[float] = field(default_factory=list)
     decisions: int = 0
     collisions: int = 0
@@ -75,6 +78,10 @@ class RunRecord:
     wall_s: float = 0.0
     stop_reason: str = ""
     frames: list[NDArray[np.uint8]] = field(default_factory=list)
+
+
+def _count(record: RunRecord, outcome: str) -> None:
+    record.outcomes[outcome] = record.outcomes.get(outcome, 0) + 1
 
 
 class ExplorationRun:
@@ -350,6 +357,7 @@ class ExplorationRun:
             self._ingest(res.scans, list(res.odom_poses), list(res.poses))
             if self._done_by_coverage(self._sample(self.slam.grid())):
                 return
+            _count(self.record, "arrived" if res.completed else "stopped_short")
             if not res.completed and res.length_m < 0.05:
                 # Blocked at once (touching close to a wall): do not pick this target
                 # again, and make room before the next path.
@@ -459,6 +467,8 @@ class ExplorationRun:
                 self._ingest_advance(scans)
                 # The latest scan in the SLAM frame, for the follower's blockage check.
                 scan_world = pose2.transform_points(self._est_scan, scans[-1].points())
+            if cmd.status in ("arrived", "failed", "timeout", "blocked_replan"):
+                _count(self.record, cmd.status)
             if cmd.status in ("arrived", "failed", "timeout"):
                 if cmd.status == "arrived":
                     self.explorer_reached(target)
@@ -481,6 +491,7 @@ class ExplorationRun:
                 if self._done_by_coverage(cov):
                     return
                 if target is not None and not self._target_still_useful(grid, target):
+                    _count(self.record, "target_explored")
                     self.robot.apply_command(0.0, 0.0)
                     self.explorer_reached(target)
                     follower = None
@@ -525,6 +536,7 @@ def summarise(
         "decisions": record.decisions,
         "unreachable_targets": record.unreachable,
         "squeezed_decisions": record.squeezed,
+        "path_outcomes": dict(sorted(record.outcomes.items())),
         "decision_latency_ms_mean": float(lat.mean()),
         "decision_latency_ms_p95": float(np.percentile(lat, 95)),
         "ate_rmse_m": ate_slam,
