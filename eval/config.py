@@ -54,6 +54,12 @@ class EvalConfig(StrictModel):
         description="the robot is trapped when its footprint reaches less than this "
         "fraction of the map's known free space",
     )
+    explore_squeeze_frontier_m: float = Field(
+        2.0,
+        ge=0,
+        description="the robot is also trapped when the explorer finds nothing reachable "
+        "but a frontier at least this long (m) is left; 0 turns this test off",
+    )
 
 
 class MaslamConfig(StrictModel):

@@ -119,6 +119,7 @@ class ExplorationRun:
         tight_speed_mps: float = 0.25,
         squeeze_m: float = 0.05,
         trapped_fraction: float = 0.1,
+        squeeze_frontier_m: float = 2.0,
     ) -> None:
         if mode not in ("physics", "fast"):
             raise EvalError(f"mode must be physics or fast, got {mode!r}")
@@ -149,6 +150,7 @@ class ExplorationRun:
             raise EvalError(f"squeeze must be in [0, robot radius) m, got {squeeze_m}")
         self.squeeze_m = squeeze_m
         self.trapped_fraction = trapped_fraction
+        self.squeeze_frontier_m = float(squeeze_frontier_m)
         self._radius_now = robot_radius_m  # footprint of the current decision's plan
         self.max_plan_failures = max_plan_failures
         self.frame_every_s = frame_every_s
@@ -289,7 +291,8 @@ class ExplorationRun:
     def _trapped(self, grid: OccupancyGrid, pose: FloatArray) -> bool:
         """True when the space the footprint can reach from the robot is less than
         ``trapped_fraction`` of the map's known free space: shut into a room by map noise
-        (a robot cannot have driven into a place it cannot leave)."""
+        (a robot cannot have driven into a place it cannot leave); or when a frontier
+        of at least ``squeeze_frontier_m`` is left (:meth:`_frontier_out_of_reach`)."""
         from maslam.planning.costmap import Costmap
 
         cm = Costmap.from_grid(grid, robot_radius_m=self.robot_radius_m, margin_m=0.0)
@@ -300,7 +303,30 @@ class ExplorationRun:
         lab = int(cm.labels[ij[1], ij[0]])
         free = float((~cm.occupied & ~cm.unknown).sum())
         mine = float((cm.labels == lab).sum()) if lab > 0 else 0.0
-        return mine < self.trapped_fraction * free
+        if mine < self.trapped_fraction * free:
+            return True
+        return self._frontier_out_of_reach(grid)
+
+    def _frontier_out_of_reach(self, grid: OccupancyGrid) -> bool:
+        """True when a frontier of at least ``squeeze_frontier_m`` (m of cells) is left.
+
+        The explorer has just found nothing it can reach at the real footprint, so a
+        frontier that long lies behind a passage the map has narrowed: in a large
+        building the first room's doors can close while that room is still most of
+        the known free space (the fraction test above does not fire then).
+        """
+        if self.squeeze_frontier_m <= 0:
+            return False
+        from scipy import ndimage
+
+        from maslam.structure.boundary import frontier_mask
+
+        fm = frontier_mask(grid)
+        labels, n = ndimage.label(fm, structure=np.ones((3, 3), dtype=bool))
+        if n == 0:
+            return False
+        sizes = ndimage.sum_labels(fm, labels, index=np.arange(1, n + 1)) * grid.resolution
+        return bool(sizes.max() >= self.squeeze_frontier_m)
 
     def _give_up(self, target: FloatArray) -> None:
         """``target`` could not be reached: the explorer and the exclusion set Q learn it."""

@@ -103,6 +103,7 @@ def run_explore_command(
         goal_snap_m=p.goal_snap_m,
         squeeze_m=cfg.eval.explore_squeeze_m,
         trapped_fraction=cfg.eval.explore_trapped_fraction,
+        squeeze_frontier_m=cfg.eval.explore_squeeze_frontier_m,
         frame_every_s=10.0 if gif else None,
         progress=progress,
     )

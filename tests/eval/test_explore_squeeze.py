@@ -74,12 +74,27 @@ def test_a_robot_shut_into_a_small_room_squeezes_through_the_door():
     assert off._decide_and_plan() is None
 
 
-def test_a_finished_exploration_does_not_squeeze_into_narrow_rooms():
-    # the robot's room is most of the known space: not trapped, a natural stop
+def test_a_large_room_with_a_long_frontier_behind_its_narrowed_door_squeezes():
+    # the robot's room is most of the known space (the fraction test does not fire),
+    # but a 3.8 m frontier is left behind the door: the Willow Garage start room
     grid = _two_rooms(10.0, 2.0, door_m=0.5)
     pose = [5.0, 2.1, 0.0]
     run = _run(grid, pose)
-    assert not run._trapped(grid, np.asarray(pose))
+    assert run._trapped(grid, np.asarray(pose))
+    target, _path = run._decide_and_plan()
+    assert target[0] > 10.2 and run.record.squeezed == 1
+    # with that test off (or a longer threshold) it is a natural stop
+    for kw in ({"squeeze_frontier_m": 0.0}, {"squeeze_frontier_m": 5.0}):
+        off = _run(grid, pose, **kw)
+        assert not off._trapped(grid, np.asarray(pose))
+        assert off._decide_and_plan() is None and off.record.squeezed == 0
+
+
+def test_a_finished_exploration_does_not_squeeze_into_narrow_rooms():
+    # a door too narrow even for the squeezed footprint: no squeezed decision, a stop
+    grid = _two_rooms(10.0, 2.0, door_m=0.3)
+    pose = [5.0, 2.1, 0.0]
+    run = _run(grid, pose)
     assert run._decide_and_plan() is None
     assert run.record.squeezed == 0
 
