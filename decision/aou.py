@@ -8,7 +8,8 @@ of ``L`` (Euclidean distance to the raw target, world metres). A boundary point 
 feasible when it is not in Q and, with a reachability mask, a reachable cell lies within
 ``approach_m`` of it (boundary points sit on the known/unknown interface, so the point
 itself is often an unknown cell). A known-free, non-excluded, reachable raw target is
-kept. ``L`` empty means exploration is finished: the result has no target (``None``).
+kept (unless ``snap_free``). ``L`` empty means exploration is finished: the result has
+no target (``None``).
 
 Pure numpy: no torch, no planner. :class:`ActionOptimizationUnit` wraps
 :func:`optimize_action` with the counters the ablation needs and the off switch.
@@ -34,7 +35,17 @@ if TYPE_CHECKING:
 log = logging.getLogger(__name__)
 
 #: Why the AOU kept or replaced a target.
-REASONS = ("kept", "off", "unknown", "occupied", "excluded", "unreachable", "outside", "empty")
+REASONS = (
+    "kept",
+    "off",
+    "unknown",
+    "occupied",
+    "excluded",
+    "unreachable",
+    "outside",
+    "free",
+    "empty",
+)
 
 
 @dataclass(frozen=True)
@@ -99,6 +110,7 @@ def optimize_action(
     reachable: NDArray[np.bool_] | None = None,
     approach_m: float = 1.0,
     enabled: bool = True,
+    snap_free: bool = False,
 ) -> AouResult:
     """Snap the raw world target ``raw_xy`` (2,) (m, grid world frame) onto ``L``.
 
@@ -107,7 +119,9 @@ def optimize_action(
     grid's shape (cells the robot can reach, e.g. its costmap component). ``approach_m``:
     how close (m) a reachable cell must be to a boundary point for it to be feasible.
     ``enabled=False`` is the ablation: the raw target is returned as is (reason ``off``),
-    but an empty L still ends the exploration.
+    but an empty L still ends the exploration. ``snap_free=True`` snaps a drivable raw
+    target too (reason ``free``): for actions relative to the robot, where a free target
+    near the robot explores nothing (:mod:`maslam.decision.actions`).
     """
     raw = np.asarray(raw_xy, dtype=np.float64).reshape(-1)
     if raw.shape != (2,) or not np.all(np.isfinite(raw)):
@@ -136,6 +150,8 @@ def optimize_action(
             reason = "excluded"
         elif reachable is not None and not bool(reachable[j, i]):
             reason = "unreachable"
+        elif snap_free:
+            reason = "free"
         else:
             return AouResult(raw.copy(), raw, False, "kept")
     ok = ~excluded(pts)
@@ -158,6 +174,7 @@ class ActionOptimizationUnit:
 
     enabled: bool = True
     approach_m: float = 1.0
+    snap_free: bool = False
     calls: int = 0
     fired: int = 0
     by_reason: dict[str, int] = field(default_factory=dict)
@@ -179,6 +196,7 @@ class ActionOptimizationUnit:
             reachable=reachable,
             approach_m=self.approach_m,
             enabled=self.enabled,
+            snap_free=self.snap_free,
         )
         self.calls += 1
         self.fired += int(res.snapped)

@@ -8,6 +8,8 @@ resolution, whatever the grid's own) and the distance in metres (see docs/decisi
 
 from __future__ import annotations
 
+from typing import Literal
+
 from pydantic import Field
 
 from maslam.slam.config import StrictModel
@@ -47,6 +49,15 @@ class DecisionConfig(StrictModel):
     )
     normalize_reward: bool = Field(
         True, description="PPO sees rewards scaled by a running return std (VecNormalize)"
+    )
+    action_frame: Literal["map", "robot"] = Field(
+        "map",
+        description="what an action is: a position in the structured map's window (map, the "
+        "paper's) or an offset of up to action_radius_m from the robot (robot; every target "
+        "is then snapped onto L); a policy is used in the frame it was trained in",
+    )
+    action_radius_m: float = Field(
+        10.0, gt=0, description="robot frame: the offset an action of 1 stands for (m)"
     )
     cnn_features: int = Field(128, ge=8, description="width of the map encoder's output")
     torch_threads: int = Field(

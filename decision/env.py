@@ -8,9 +8,11 @@ Observation (the paper's ``S_t = (O_t, a_{t-1}, A_{t-1})``), a Dict:
 * ``"completeness"``: ``A_{t-1}``, covered explorable area / explorable area, in [0, 1].
 
 Action: ``Box(-1, 1, (2,))``, mapped to world ``[x, y]`` through the structured map's
-observation frame (``frame.obs_to_world``), refined by the AOU (:mod:`maslam.decision.aou`),
-planned with the grid planner on the current map, driven by :class:`FastRobot` and mapped
-by :class:`FastMapper` with ground-truth poses (cheap; evaluation uses the real SLAM).
+observation frame (``frame.obs_to_world``; or, with ``action_frame="robot"``, as an
+offset from the robot, :mod:`maslam.decision.actions`), refined by the AOU
+(:mod:`maslam.decision.aou`), planned with the grid planner on the current map, driven
+by :class:`FastRobot` and mapped by :class:`FastMapper` with ground-truth poses (cheap;
+evaluation uses the real SLAM).
 
 Reward ``r_t = mu * DeltaC_t - ||L_t - L_{t-1}||_2`` (``mu = coverage_scale``, 0.02):
 ``DeltaC_t`` is the explorable area newly covered by the step -- cells of the world's
@@ -41,6 +43,7 @@ import numpy as np
 from gymnasium import spaces
 from numpy.typing import NDArray
 
+from maslam.decision.actions import action_to_world
 from maslam.decision.aou import (
     ActionOptimizationUnit,
     AouResult,
@@ -123,7 +126,9 @@ class ExploreEnv(gym.Env):
             }
         )
         self.action_space = spaces.Box(-1.0, 1.0, (2,), dtype=np.float32)
-        self.aou = ActionOptimizationUnit(enabled=cfg.aou, approach_m=cfg.approach_m)
+        self.aou = ActionOptimizationUnit(
+            enabled=cfg.aou, approach_m=cfg.approach_m, snap_free=cfg.action_frame == "robot"
+        )
         self.world: World | None = None
         self.step_ms: list[float] = []
 
@@ -190,8 +195,14 @@ class ExploreEnv(gym.Env):
             raise DecisionError("ExploreEnv.step() before reset()")
         t0 = time.perf_counter()
         a = np.clip(np.asarray(action, dtype=np.float64).reshape(2), -1.0, 1.0)
-        raw = self.sm.frame.obs_to_world(a)
         pose = self.robot.ground_truth_pose()
+        raw = action_to_world(
+            a,
+            self.sm.frame,
+            pose,
+            action_frame=self.cfg.action_frame,
+            radius_m=self.cfg.action_radius_m,
+        )
         cm = Costmap.from_grid(
             self.grid, robot_radius_m=self.cfg.robot_radius_m, margin_m=self.cfg.margin_m
         )

@@ -33,6 +33,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from maslam.decision.actions import action_to_world
 from maslam.decision.aou import (
     ActionOptimizationUnit,
     approach_point,
@@ -55,6 +56,22 @@ DEFAULT_WEIGHTS = WEIGHTS_DIR / "ma-slam.zip"
 #: a reached target whose trip uncovered less than this (m^2 of known area) goes into Q,
 #: as in the training environment (``maslam.decision.env.MIN_GAIN_M2``)
 MIN_GAIN_M2 = 0.5
+
+
+def _trained_action_frame(weights: Path) -> tuple[str, float]:
+    """``(action_frame, action_radius_m)`` recorded beside ``weights`` (``X.json`` for
+    ``X.zip``, or the training run's ``model.json`` for a file in ``checkpoints/``);
+    ``("map", 10.0)`` when there is none or it predates the option."""
+    import json
+
+    for side in (weights.with_suffix(".json"), weights.parent.parent / "model.json"):
+        if side.is_file():
+            try:
+                cfg = json.loads(side.read_text()).get("decision_config", {})
+            except (OSError, ValueError):
+                continue
+            return str(cfg.get("action_frame", "map")), float(cfg.get("action_radius_m", 10.0))
+    return "map", 10.0
 
 
 def load_policy(path: str | Path, expected_map_shape: tuple[int, int, int]) -> Any:
@@ -129,6 +146,8 @@ class MaSlamExplorer:
         explorable_area_m2: float | None = None,
         torch_threads: int = 1,
         direct_fallback: bool = True,
+        action_frame: str | None = None,
+        action_radius_m: float | None = None,
         **_: Any,
     ) -> None:
         self.structure = structure if structure is not None else StructureParams()
@@ -146,7 +165,15 @@ class MaSlamExplorer:
         self.approach_m = approach_m
         self.explorable_area_m2 = explorable_area_m2
         self.direct_fallback = direct_fallback
-        self.aou = ActionOptimizationUnit(enabled=aou, approach_m=approach_m)
+        # the frame the policy was trained in (its sidecar JSON), unless given
+        trained = _trained_action_frame(self.weights) if model is None else ("map", 10.0)
+        self.action_frame = action_frame if action_frame is not None else trained[0]
+        self.action_radius_m = (
+            float(action_radius_m) if action_radius_m is not None else float(trained[1])
+        )
+        self.aou = ActionOptimizationUnit(
+            enabled=aou, approach_m=approach_m, snap_free=self.action_frame == "robot"
+        )
         self._own_state = StructureState(self.structure)
         self._state: StructureState = self._own_state
         self.reset()
@@ -228,7 +255,9 @@ class MaSlamExplorer:
         self.episode_start = False
         a = np.clip(np.asarray(action, dtype=np.float64).reshape(2), -1.0, 1.0)
         self.prev_action = a.astype(np.float32)
-        raw = sm.frame.obs_to_world(a)
+        raw = action_to_world(
+            a, sm.frame, pose, action_frame=self.action_frame, radius_m=self.action_radius_m
+        )
         cm = Costmap.from_grid(grid, robot_radius_m=self.robot_radius_m, margin_m=self.margin_m)
         reach = reachable_mask(cm, pose)
         res = self.aou(raw, boundary, grid, state, reachable=reach)
@@ -246,6 +275,7 @@ class MaSlamExplorer:
                     reachable=reach,
                     approach_m=self.aou.approach_m,
                     enabled=self.aou.enabled,
+                    snap_free=self.aou.snap_free,
                 )
                 if alt.target is not None:
                     res, fallback = alt, True

@@ -84,3 +84,13 @@ def test_bad_input(half_known: OccupancyGrid) -> None:
         optimize_action([np.nan, 1.0], L, half_known)
     with pytest.raises(DecisionError, match="reachable mask shape"):
         optimize_action([1.0, 1.0], L, half_known, reachable=np.ones((3, 3), dtype=bool))
+
+
+def test_snap_free_snaps_a_drivable_target_too(half_known: OccupancyGrid) -> None:
+    reach = half_known.free_mask()
+    res = optimize_action([2.0, 2.9], L, half_known, reachable=reach, snap_free=True)
+    assert res.snapped and res.reason == "free"
+    np.testing.assert_allclose(res.target, [5.0, 3.0])
+    unit = ActionOptimizationUnit(snap_free=True)
+    assert unit([2.0, 1.2], L, half_known, reachable=reach).reason == "free"
+    assert unit.by_reason == {"free": 1}

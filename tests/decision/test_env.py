@@ -136,3 +136,15 @@ def test_aou_off_sends_the_raw_target_and_penalises_failure(long_hall: World) ->
     assert r == pytest.approx(-info["distance_m"] - 1.0)
     assert bool(env.state.is_excluded(info["target"])[0])
     assert env.aou.fired == 0 and env.aou.calls == 1
+
+
+def test_robot_frame_zero_action_goes_to_the_nearest_boundary_point(long_hall: World) -> None:
+    env = ExploreEnv(worlds=[long_hall], action_frame="robot", action_radius_m=10.0)
+    env.reset(seed=3)
+    start = env.robot.ground_truth_pose()[:2].copy()
+    boundary = env.sm.boundary_points.copy()
+    _, _, _, _, info = env.step(np.zeros(2, dtype=np.float32))
+    np.testing.assert_allclose(info["raw_target"], start)  # the zero action: the robot
+    assert info["aou_fired"] and info["aou_reason"] in ("free", "unknown")
+    d = np.hypot(*(boundary - start).T)
+    np.testing.assert_allclose(info["target"], boundary[int(np.argmin(d))])

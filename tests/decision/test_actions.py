@@ -1,0 +1,51 @@
+"""Where an action points: the map window or an offset from the robot."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from maslam.decision.actions import action_to_world
+from maslam.decision.errors import DecisionError
+from maslam.decision.masl import _trained_action_frame
+from maslam.structure.frame import ObservationFrame
+
+
+def _frame() -> ObservationFrame:
+    # a 10 m x 5 m window with its low corner at (-2, 1)
+    return ObservationFrame(np.array([-2.0, 1.0, 0.0]), 0.5, 10, 20, 1, (0, 0))
+
+
+def test_map_frame_spans_the_window_and_robot_frame_is_an_offset() -> None:
+    f, pose = _frame(), np.array([3.0, 4.0, 1.2])
+    np.testing.assert_allclose(action_to_world([-1, -1], f, pose), [-2.0, 1.0])
+    np.testing.assert_allclose(action_to_world([1, 1], f, pose), [8.0, 6.0])
+    robot = {"action_frame": "robot", "radius_m": 6.0}
+    np.testing.assert_allclose(action_to_world([0, 0], f, pose, **robot), [3.0, 4.0])
+    # world axes, not the robot's heading: the map the policy sees is not rotated
+    np.testing.assert_allclose(action_to_world([0.5, -1], f, pose, **robot), [6.0, -2.0])
+
+
+def test_bad_actions_and_frames() -> None:
+    with pytest.raises(DecisionError, match="valid: map, robot"):
+        action_to_world([0, 0], _frame(), np.zeros(3), action_frame="ego")
+    with pytest.raises(DecisionError, match="finite"):
+        action_to_world([np.nan, 0], _frame(), np.zeros(3))
+    with pytest.raises(DecisionError, match="radius"):
+        action_to_world([0, 0], _frame(), np.zeros(3), action_frame="robot", radius_m=0)
+
+
+def test_the_explorer_uses_the_frame_its_weights_were_trained_in(tmp_path: Path) -> None:
+    w = tmp_path / "model.zip"
+    assert _trained_action_frame(w) == ("map", 10.0)  # no sidecar: the paper's frame
+    cfg = {"decision_config": {"action_frame": "robot", "action_radius_m": 7.5}}
+    (tmp_path / "model.json").write_text(json.dumps(cfg))
+    assert _trained_action_frame(w) == ("robot", 7.5)
+    ck = tmp_path / "checkpoints"
+    ck.mkdir()
+    assert _trained_action_frame(ck / "model_5000_steps.zip") == ("robot", 7.5)
+    (tmp_path / "model.json").write_text(json.dumps({"decision_config": {}}))
+    assert _trained_action_frame(w) == ("map", 10.0)  # weights from before the option
