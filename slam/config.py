@@ -31,6 +31,12 @@ class SlamConfig(StrictModel):
         0.6, gt=0, le=1, description="loop closure: share of scan points within 0.1 m"
     )
     loop_max_rmse_m: float = Field(0.05, gt=0, description="loop closure: max ICP RMSE (m)")
+    front_cap_sigmas: tuple[float, float, float] | None = Field(
+        (0.003, 0.003, 0.0015),
+        description="scan-to-map ICP: the scan term's information against the odometry "
+        "prior is capped so its strongest direction has these std devs (m, m, rad), its "
+        "shape kept; along a corridor the odometry then holds the estimate. null: uncapped",
+    )
     loop_every_keyframes: int = Field(
         2, ge=1, description="search loop closures at every k-th keyframe only"
     )

@@ -117,7 +117,9 @@ class SlamPipeline:
         linear/angular update). 0 matches every scan;
       front_gate_m / front_gate_decay / front_tolerance: the scan-to-local-map ICP's
         first correspondence gate (m), its shrink factor per iteration, and its
-        convergence tolerance (m and rad per step).
+        convergence tolerance (m and rad per step); front_cap_sigmas: caps the scan
+        term's pull against the odometry prior in that ICP (see ``icp_2d``'s
+        ``cap_sigmas``; None: uncapped).
     """
 
     def __init__(
@@ -164,8 +166,10 @@ class SlamPipeline:
         front_gate_m: float = 1.0,
         front_gate_decay: float = 0.6,
         front_tolerance: float = 1e-4,
+        front_cap_sigmas: tuple[float, float, float] | None = (0.003, 0.003, 0.0015),
     ) -> None:
         self.front_gate = (float(front_gate_m), float(front_gate_decay), float(front_tolerance))
+        self.front_cap = None if front_cap_sigmas is None else tuple(map(float, front_cap_sigmas))
         self.min_update = (float(min_update_distance_m), float(min_update_angle_rad))
         self.match_range_m = match_range_m
         self.kf_dist = keyframe_distance_m
@@ -333,6 +337,7 @@ class SlamPipeline:
                 max_correspondence_m=self.front_gate[0],
                 gate_decay=self.front_gate[1],
                 tolerance=self.front_gate[2],
+                cap_sigmas=self.front_cap,
             )
             jump = np.hypot(*(res.pose[:2] - self._last_pose[:2]))
             limit = self.max_speed * max(dt_ns * 1e-9, 0.1) + 0.2

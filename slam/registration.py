@@ -108,6 +108,26 @@ class PointMap:
         return len(self.points)
 
 
+def cap_information(
+    info: FloatArray, floor_sigmas: tuple[float, float, float], min_ratio: float = 1e-4
+) -> FloatArray:
+    """``info`` (3x3, ``[x, y, yaw]``) rescaled so its best-constrained direction has the
+    standard deviations ``floor_sigmas`` (m, m, rad), its shape kept.
+
+    Weakly constrained directions (along a corridor) stay weak relative to the strong
+    ones (down to ``min_ratio``), where an additive floor would make every direction
+    equally strong.
+    """
+    d = np.diag(1.0 / np.asarray(floor_sigmas, dtype=np.float64))
+    dinv = np.linalg.inv(d)
+    m = dinv @ (0.5 * (info + info.T)) @ dinv
+    w, v = np.linalg.eigh(m)
+    if not np.all(np.isfinite(w)) or w[-1] <= 0:
+        return d @ d * min_ratio
+    w = np.clip(w / w[-1], min_ratio, 1.0)
+    return d @ (v * w) @ v.T @ d
+
+
 def _frame_rotation(yaw: float) -> FloatArray:
     """``M`` with ``delta_aligned = M @ delta_body`` for ``[x, y, yaw]`` increments."""
     c, s = np.cos(yaw), np.sin(yaw)
@@ -126,6 +146,7 @@ def icp_2d(
     prior_information: FloatArray | None = None,
     tolerance: float = 1e-5,
     gate_decay: float = 0.8,
+    cap_sigmas: tuple[float, float, float] | None = None,
 ) -> RegistrationResult:
     """Point-to-line ICP of ``source`` (points ``(M, 2)`` in the source frame) onto ``target``.
 
@@ -135,8 +156,13 @@ def icp_2d(
     ``prior_information`` (3x3, in the source body frame, like a ``BetweenFactor``'s
     noise) pulls the estimate towards ``initial`` (a Gauss-Newton prior): pass the
     odometry information so that directions the scan leaves unconstrained (corridors)
-    stay at the odometry guess. The returned ``information`` is the scan term's
-    information, also in the source body frame (``[x, y, yaw]`` right tangent).
+    stay at the odometry guess. ``cap_sigmas`` (m, m, rad) caps the scan term's pull
+    against that prior: its information keeps its shape but is scaled so that its
+    strongest direction has these standard deviations (a raw ICP Hessian is
+    overconfident by orders of magnitude, so along a corridor a few stray points would
+    outweigh the odometry and the estimate would slide back along it). The returned
+    ``information`` is the scan term's information, also in the source body frame
+    (``[x, y, yaw]`` right tangent), uncapped.
     """
     src = np.ascontiguousarray(source, dtype=np.float64).reshape(-1, 2)
     pose = np.asarray(initial, dtype=np.float64).copy()
@@ -164,7 +190,13 @@ def icp_2d(
         dp = pose - init
         dp[2] = pose2.wrap_angle(dp[2])
         try:
-            delta = -np.linalg.solve(h / sigma2 + lam_prior + eye, g / sigma2 + lam_prior @ dp)
+            if cap_sigmas is None or not lam_prior.any():
+                delta = -np.linalg.solve(h / sigma2 + lam_prior + eye, g / sigma2 + lam_prior @ dp)
+            else:
+                # the scan term's own Newton step, weighted by its capped information
+                own = -np.linalg.solve(h + eye, g)
+                cap = cap_information(h / sigma2, cap_sigmas)
+                delta = np.linalg.solve(cap + lam_prior + eye, cap @ own - lam_prior @ dp)
         except np.linalg.LinAlgError:
             break
         pose = np.array(

@@ -67,6 +67,7 @@ def pipeline_from_config(cfg: Any | None = None, **overrides: Any) -> SlamPipeli
         "loop_min_inlier_ratio": c.loop_min_inlier_ratio,
         "loop_max_rmse_m": c.loop_max_rmse_m,
         "loop_every_keyframes": c.loop_every_keyframes,
+        "front_cap_sigmas": c.front_cap_sigmas,
         "loop_cooldown_keyframes": c.loop_cooldown_keyframes,
         "min_update_distance_m": c.min_update_distance_m,
         "min_update_angle_rad": c.min_update_angle_rad,
