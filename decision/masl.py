@@ -59,17 +59,27 @@ MIN_GAIN_M2 = 0.5
 
 
 def _trained_action_frame(weights: Path) -> tuple[str, float]:
-    """``(action_frame, action_radius_m)`` recorded beside ``weights`` (``X.json`` for
-    ``X.zip``, or the training run's ``model.json`` for a file in ``checkpoints/``);
-    ``("map", 10.0)`` when there is none or it predates the option."""
+    """``(action_frame, action_radius_m)`` the policy in ``weights`` was trained with.
+
+    Read from ``X.json`` beside ``X.zip`` (``decision_config``), else from the training
+    run's ``model.json`` or resolved ``config.yaml`` (``decision:``) for a file in its
+    ``checkpoints/``; ``("map", 10.0)`` when there is none or it predates the option.
+    """
     import json
 
-    for side in (weights.with_suffix(".json"), weights.parent.parent / "model.json"):
-        if side.is_file():
-            try:
-                cfg = json.loads(side.read_text()).get("decision_config", {})
-            except (OSError, ValueError):
-                continue
+    import yaml
+
+    run = weights.parent.parent if weights.parent.name == "checkpoints" else weights.parent
+    for side in (weights.with_suffix(".json"), run / "model.json", run / "config.yaml"):
+        if not side.is_file():
+            continue
+        try:
+            text = side.read_text()
+            doc = json.loads(text) if side.suffix == ".json" else yaml.safe_load(text)
+        except (OSError, ValueError, yaml.YAMLError):
+            continue
+        cfg = (doc or {}).get("decision_config" if side.suffix == ".json" else "decision")
+        if isinstance(cfg, dict):
             return str(cfg.get("action_frame", "map")), float(cfg.get("action_radius_m", 10.0))
     return "map", 10.0
 

@@ -49,3 +49,8 @@ def test_the_explorer_uses_the_frame_its_weights_were_trained_in(tmp_path: Path)
     assert _trained_action_frame(ck / "model_5000_steps.zip") == ("robot", 7.5)
     (tmp_path / "model.json").write_text(json.dumps({"decision_config": {}}))
     assert _trained_action_frame(w) == ("map", 10.0)  # weights from before the option
+    # a checkpoint of a run still training: its resolved config.yaml tells
+    run = tmp_path / "run"
+    (run / "checkpoints").mkdir(parents=True)
+    (run / "config.yaml").write_text("decision:\n  action_frame: robot\n  action_radius_m: 6.0\n")
+    assert _trained_action_frame(run / "checkpoints" / "m.zip") == ("robot", 6.0)
