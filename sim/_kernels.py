@@ -12,6 +12,19 @@ import numpy as np
 from numba import njit
 
 
+@njit(cache=True, nogil=True, error_model="numpy", inline="always")
+def _slab(u: float, o: float, h: float) -> tuple[float, float]:
+    """Ray parameters ``(t_enter, t_leave)`` of the slab ``|x| <= h`` for a ray from
+    ``o`` with direction component ``u`` (parallel: inside for all t, or never)."""
+    if u == 0.0:
+        inside = abs(o) <= h
+        return (-np.inf, np.inf) if inside else (np.inf, -np.inf)
+    iu = 1.0 / u
+    t1 = (-h - o) * iu
+    t2 = (h - o) * iu
+    return min(t1, t2), max(t1, t2)
+
+
 @njit(cache=True, nogil=True, error_model="numpy")
 def cast_shapes(
     px: float,
@@ -43,26 +56,8 @@ def cast_shapes(
         for k in range(ox.shape[0]):
             ux = dx * cb[k] + dy * sb[k]
             uy = -dx * sb[k] + dy * cb[k]
-            if ux == 0.0:
-                inside = abs(ox[k]) <= hx[k]
-                lo_x = -inf if inside else inf
-                hi_x = inf if inside else -inf
-            else:
-                ix = 1.0 / ux
-                t1 = (-hx[k] - ox[k]) * ix
-                t2 = (hx[k] - ox[k]) * ix
-                lo_x = min(t1, t2)
-                hi_x = max(t1, t2)
-            if uy == 0.0:
-                inside = abs(oy[k]) <= hy[k]
-                lo_y = -inf if inside else inf
-                hi_y = inf if inside else -inf
-            else:
-                iy = 1.0 / uy
-                t1 = (-hy[k] - oy[k]) * iy
-                t2 = (hy[k] - oy[k]) * iy
-                lo_y = min(t1, t2)
-                hi_y = max(t1, t2)
+            lo_x, hi_x = _slab(ux, ox[k], hx[k])
+            lo_y, hi_y = _slab(uy, oy[k], hy[k])
             t_in = max(lo_x, lo_y)
             t_out = min(hi_x, hi_y)
             if t_out >= t_in and t_out >= 0.0:

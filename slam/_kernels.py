@@ -182,6 +182,14 @@ def integrate_scan(
                 seen[r0 + j, c0 + i] += sign
 
 
+@njit(cache=True, nogil=True, inline="always")
+def _box_d2(qx: float, qy: float, x0: float, y0: float, cell: float, i: int, j: int) -> float:
+    """Squared distance (m^2) from a point to grid cell ``(i, j)``'s square."""
+    bx = max(x0 + i * cell - qx, 0.0, qx - (x0 + (i + 1) * cell))
+    by = max(y0 + j * cell - qy, 0.0, qy - (y0 + (j + 1) * cell))
+    return bx * bx + by * by
+
+
 @njit(cache=True, nogil=True)
 def grid_build(pts: np.ndarray, cell: float):
     """A bucket grid over 2D points: ``(x0, y0, nx, ny, start, order)``.
@@ -254,10 +262,7 @@ def grid_nearest(
                 i = ci - r
                 while i <= ci + r:
                     if 0 <= i < nx:
-                        # squared distance from the query to the cell's box
-                        bx = max(x0 + i * cell - qx, 0.0, qx - (x0 + (i + 1) * cell))
-                        by = max(y0 + j * cell - qy, 0.0, qy - (y0 + (j + 1) * cell))
-                        if bx * bx + by * by < best:
+                        if _box_d2(qx, qy, x0, y0, cell, i, j) < best:
                             c = i + j * nx
                             for t in range(start[c], start[c + 1]):
                                 k = order[t]
@@ -313,9 +318,7 @@ def grid_knn(
                 for i in range(max(ci - r, 0), min(ci + r, nx - 1) + 1):
                     if not edge_row and i != ci - r and i != ci + r:
                         continue
-                    bx = max(x0 + i * cell - qx, 0.0, qx - (x0 + (i + 1) * cell))
-                    by = max(y0 + j * cell - qy, 0.0, qy - (y0 + (j + 1) * cell))
-                    if bx * bx + by * by >= bd[k - 1]:
+                    if _box_d2(qx, qy, x0, y0, cell, i, j) >= bd[k - 1]:
                         continue
                     c = i + j * nx
                     for t in range(start[c], start[c + 1]):

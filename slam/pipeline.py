@@ -26,7 +26,13 @@ from maslam.slam import pose2
 from maslam.slam.backend import PoseGraph
 from maslam.slam.grid import OccupancyGrid
 from maslam.slam.mapping import KeyframeMapper
-from maslam.slam.registration import PointMap, RegistrationResult, icp_2d, voxel_downsample
+from maslam.slam.registration import (
+    PointMap,
+    RegistrationResult,
+    cap_information,
+    icp_2d,
+    voxel_downsample,
+)
 from maslam.slam.scan import LaserScan
 
 log = logging.getLogger(__name__)
@@ -54,16 +60,10 @@ def _shaped_information(
     A raw ICP Hessian is overconfident by orders of magnitude (it ignores correlated
     and systematic errors); keeping its *shape* but capping its strength at the floor
     leaves weakly constrained directions (along a corridor) weak, where an additive
-    covariance floor would make every direction equally strong.
+    covariance floor would make every direction equally strong
+    (:func:`~maslam.slam.registration.cap_information`).
     """
-    d = np.diag(1.0 / np.asarray(floor_sigmas, dtype=np.float64))
-    dinv = np.linalg.inv(d)
-    m = dinv @ (0.5 * (info + info.T)) @ dinv
-    w, v = np.linalg.eigh(m)
-    if not np.all(np.isfinite(w)) or w[-1] <= 0:
-        return d @ d * min_ratio
-    w = np.clip(w / w[-1], min_ratio, 1.0)
-    return d @ (v * w) @ v.T @ d
+    return cap_information(info, floor_sigmas, min_ratio)
 
 
 def _add_cov_floor(info: FloatArray, floor_sigmas: tuple[float, float, float]) -> FloatArray:
