@@ -1,7 +1,7 @@
 """2D scan registration: the facade over the scan matchers.
 
-The front-end's workhorse is our own vectorised 2D point-to-line ICP against a local
-map (numpy + scipy ``cKDTree``): for 180..720-beam planar scans it is faster and more
+The front-end's workhorse is our own 2D point-to-line ICP against a local map (compiled
+inner loops in :mod:`maslam.slam._kernels`): for 180..720-beam planar scans it is faster and more
 accurate than a generic 3D matcher, and it accepts a prior (the wheel-odometry
 increment) that keeps the estimate in place along directions the geometry does not
 constrain (long corridors). :func:`refine_open3d` wraps open3d point-to-point ICP
@@ -20,7 +20,6 @@ from dataclasses import dataclass, field
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy.spatial import cKDTree
 
 from maslam.slam import _kernels, pose2
 
@@ -64,7 +63,7 @@ class PointMap:
     Points whose neighbourhood is not line-like get a zero weight for the
     point-to-line term and are matched point-to-point instead. Nearest-neighbour
     queries (:meth:`nearest`) and the normals' neighbourhoods use the grid (compiled,
-    exact); :attr:`tree` is a KD-tree over the same points for other callers.
+    exact).
     """
 
     #: bucket size of the nearest-neighbour grid (m): a few voxels of a wall per cell
@@ -73,7 +72,6 @@ class PointMap:
     def __init__(self, points: FloatArray, *, normal_k: int = 8, linear_ratio: float = 0.3) -> None:
         pts = np.ascontiguousarray(points, dtype=np.float64).reshape(-1, 2)
         self.points = pts
-        self._tree: cKDTree | None = None
         self.normals = np.zeros_like(pts)
         self.linear = np.zeros(len(pts), dtype=bool)
         self._grid = _kernels.grid_build(pts, self.GRID_CELL_M) if len(pts) else None
@@ -81,13 +79,6 @@ class PointMap:
             x0, y0, nx, ny, start, order = self._grid
             nn = _kernels.grid_knn(pts, x0, y0, self.GRID_CELL_M, nx, ny, start, order, normal_k)
             self.normals, self.linear = _kernels.line_normals(pts, nn, float(linear_ratio))
-
-    @property
-    def tree(self) -> cKDTree | None:
-        """A KD-tree over the points (built on first use; the matcher uses the grid)."""
-        if self._tree is None and len(self.points):
-            self._tree = cKDTree(self.points)
-        return self._tree
 
     def nearest(self, query: FloatArray, gate_m: float) -> tuple[FloatArray, NDArray[np.int64]]:
         """Nearest map point of each query point closer than ``gate_m`` (m).
