@@ -109,14 +109,13 @@ def cap_information(
     ones (down to ``min_ratio``), where an additive floor would make every direction
     equally strong.
     """
-    d = np.diag(1.0 / np.asarray(floor_sigmas, dtype=np.float64))
-    dinv = np.linalg.inv(d)
-    m = dinv @ (0.5 * (info + info.T)) @ dinv
+    sig = np.asarray(floor_sigmas, dtype=np.float64)
+    m = (0.5 * (info + info.T)) * np.outer(sig, sig)  # in units of the floor
     w, v = np.linalg.eigh(m)
     if not np.all(np.isfinite(w)) or w[-1] <= 0:
-        return d @ d * min_ratio
+        return np.diag(min_ratio / sig**2)
     w = np.clip(w / w[-1], min_ratio, 1.0)
-    return d @ (v * w) @ v.T @ d
+    return ((v * w) @ v.T) / np.outer(sig, sig)
 
 
 def _frame_rotation(yaw: float) -> FloatArray:
