@@ -23,9 +23,8 @@ from maslam.decision.explorer import Decision, register_explorer
 from maslam.planning.costmap import Costmap
 from maslam.planning.grid_search import path_cost_field as grid_path_cost_field
 from maslam.slam.grid import OccupancyGrid
-from maslam.structure.boundary import frontier_mask
+from maslam.structure.boundary import frontier_clusters
 
-_EIGHT = np.ones((3, 3), dtype=bool)
 _FOUR = ndimage.generate_binary_structure(2, 1)
 
 
@@ -87,12 +86,11 @@ class FrontierExplorer:
     def decide(
         self, grid: OccupancyGrid, pose: NDArray[np.float64], context: Any = None
     ) -> Decision | None:
-        fm = frontier_mask(grid)
-        labels, n = ndimage.label(fm, structure=_EIGHT)
+        labels, sizes = frontier_clusters(grid)
+        n = len(sizes)
         if n == 0:
             return None
         res = grid.resolution
-        sizes = ndimage.sum_labels(fm, labels, index=np.arange(1, n + 1)) * res
         keep = np.zeros(n + 1, dtype=bool)
         keep[1:] = sizes >= self.min_frontier_m
         labels = np.where(keep[labels], labels, 0)

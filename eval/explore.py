@@ -317,16 +317,10 @@ class ExplorationRun:
         """
         if self.squeeze_frontier_m <= 0:
             return False
-        from scipy import ndimage
+        from maslam.structure.boundary import frontier_clusters
 
-        from maslam.structure.boundary import frontier_mask
-
-        fm = frontier_mask(grid)
-        labels, n = ndimage.label(fm, structure=np.ones((3, 3), dtype=bool))
-        if n == 0:
-            return False
-        sizes = ndimage.sum_labels(fm, labels, index=np.arange(1, n + 1)) * grid.resolution
-        return bool(sizes.max() >= self.squeeze_frontier_m)
+        _, sizes = frontier_clusters(grid)
+        return bool(len(sizes) and sizes.max() >= self.squeeze_frontier_m)
 
     def _give_up(self, target: FloatArray) -> None:
         """``target`` could not be reached: the explorer and the exclusion set Q learn it."""

@@ -52,20 +52,6 @@ def _info_from_sigmas(sx: float, sy: float, syaw: float) -> FloatArray:
     return np.diag([1.0 / sx**2, 1.0 / sy**2, 1.0 / syaw**2])
 
 
-def _shaped_information(
-    info: FloatArray, floor_sigmas: tuple[float, float, float], min_ratio: float = 1e-4
-) -> FloatArray:
-    """ICP information rescaled so its best-constrained direction has the floor's std dev.
-
-    A raw ICP Hessian is overconfident by orders of magnitude (it ignores correlated
-    and systematic errors); keeping its *shape* but capping its strength at the floor
-    leaves weakly constrained directions (along a corridor) weak, where an additive
-    covariance floor would make every direction equally strong
-    (:func:`~maslam.slam.registration.cap_information`).
-    """
-    return cap_information(info, floor_sigmas, min_ratio)
-
-
 def _add_cov_floor(info: FloatArray, floor_sigmas: tuple[float, float, float]) -> FloatArray:
     """``inv(inv(info) + diag(floor^2))``: a scan match is never trusted beyond the floor."""
     try:
@@ -191,7 +177,7 @@ class SlamPipeline:
         self.loop_max_rmse = loop_max_rmse_m
         self.loop_min_ratio = loop_min_constraint_ratio
         self.loop_unique_above = loop_unique_above_m
-        self._floor = _shaped_information if shaped_information else _add_cov_floor
+        self._floor = cap_information if shaped_information else _add_cov_floor
         self.loop_unique_offsets = tuple(loop_unique_offsets_m)
         self.loop_unique_skip_ratio = loop_unique_skip_ratio
         self.loop_recheck_above = loop_recheck_above_m

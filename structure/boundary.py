@@ -19,6 +19,7 @@ from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
+from scipy import ndimage
 from scipy.spatial import cKDTree
 
 from maslam.slam.grid import OccupancyGrid
@@ -105,6 +106,18 @@ def frontier_mask(grid: OccupancyGrid, connectivity: int = 8) -> NDArray[np.bool
     if connectivity == 8:
         near |= u[0:h, 0:w] | u[0:h, 2 : w + 2] | u[2 : h + 2, 0:w] | u[2 : h + 2, 2 : w + 2]
     return free & near
+
+
+def frontier_clusters(grid: OccupancyGrid) -> tuple[NDArray[np.int32], NDArray[np.float64]]:
+    """8-connected clusters of the frontier cells: ``(labels, sizes_m)``.
+
+    ``labels`` has the grid's shape (0: not a frontier cell, k: cluster k);
+    ``sizes_m[k - 1]`` is cluster k's size, its cell count times the resolution (m).
+    """
+    fm = frontier_mask(grid)
+    labels, n = ndimage.label(fm, structure=np.ones((3, 3), dtype=bool))
+    sizes = ndimage.sum_labels(fm, labels, index=np.arange(1, n + 1)) * grid.resolution
+    return labels, np.asarray(sizes, dtype=np.float64).reshape(n)
 
 
 def frontier_points(grid: OccupancyGrid, connectivity: int = 8) -> NDArray[np.float64]:

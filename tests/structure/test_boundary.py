@@ -162,3 +162,23 @@ def test_a_frontier_on_an_roi_edge_has_no_boundary_roi():
     g = OccupancyGrid(d, 0.1)
     sm = StructuredMap.from_grid(g, [1.0, 2.0, 0.0])
     assert len(sm.candidates) == 0 and len(frontier_points(g)) == 38
+
+
+def test_frontier_clusters_label_and_size_each_run_of_frontier_cells() -> None:
+    from maslam.structure.boundary import frontier_clusters
+
+    d = np.full((8, 10), 0, dtype=np.int8)
+    d[[0, -1], :] = 100
+    d[:, [0, -1]] = 100
+    d[1:4, 8] = -1  # unknown strip on the east side: frontier cells in column 7
+    d[6, 1:4] = -1  # unknown strip in the south-west: frontier cells in rows 5 and 6
+    g = OccupancyGrid(d, 0.5, np.zeros(3))
+    labels, sizes = frontier_clusters(g)
+    assert labels.shape == d.shape and len(sizes) == 2
+    east, south_west = labels[2, 7], labels[5, 2]
+    assert {east, south_west} == {1, 2}  # two separate clusters
+    np.testing.assert_array_equal(labels > 0, frontier_mask(g))
+    for k in (1, 2):
+        assert sizes[k - 1] == pytest.approx(float((labels == k).sum()) * 0.5)
+    empty = OccupancyGrid(np.zeros((4, 4), dtype=np.int8) + 100, 0.5, np.zeros(3))
+    assert len(frontier_clusters(empty)[1]) == 0
