@@ -16,6 +16,8 @@ cell it passes through (exact grid traversal, not sampling) is traversable.
 from __future__ import annotations
 
 import math
+import zlib
+from collections import OrderedDict
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -28,6 +30,33 @@ from maslam.slam.grid import OccupancyGrid
 
 _FOUR = np.array([[0, 1, 0], [1, 1, 1], [0, 1, 0]], dtype=bool)
 
+# Clearance fields of the last few occupied masks, keyed by their content: one decision
+# inflates the same map several times (explorer, planner, fallback margins), and the
+# distance transform is the costly part. Exact: a hit needs the identical mask.
+_CLEARANCE_CACHE: OrderedDict[tuple, tuple[bytes, NDArray[np.float64]]] = OrderedDict()
+_CLEARANCE_CACHE_SIZE = 4
+
+
+def _clearance(occupied: NDArray[np.bool_], resolution: float) -> NDArray[np.float64]:
+    """Distance (m) from each cell centre to the nearest occupied cell's edge (read-only)."""
+    packed = np.packbits(occupied).tobytes()
+    key = (occupied.shape, resolution, zlib.crc32(packed))
+    hit = _CLEARANCE_CACHE.get(key)
+    if hit is not None and hit[0] == packed:
+        _CLEARANCE_CACHE.move_to_end(key)
+        return hit[1]
+    if occupied.any():
+        # to the occupied cell's edge, not its centre: the obstacle may fill the cell
+        edt = ndimage.distance_transform_edt(~occupied) * resolution
+        clearance = np.where(occupied, 0.0, edt - 0.5 * resolution)
+    else:
+        clearance = np.full(occupied.shape, np.inf)
+    clearance.flags.writeable = False
+    _CLEARANCE_CACHE[key] = (packed, clearance)
+    while len(_CLEARANCE_CACHE) > _CLEARANCE_CACHE_SIZE:
+        _CLEARANCE_CACHE.popitem(last=False)
+    return clearance
+
 
 @dataclass(eq=False)
 class Costmap:
@@ -36,7 +65,7 @@ class Costmap:
     Build it with :meth:`from_grid`. Arrays are indexed ``[j (row, y), i (col, x)]`` like
     the grid. ``clearance_m`` is the distance (m) from each cell centre to the nearest
     occupied cell's edge (centre distance minus half a cell; ``inf`` when nothing is
-    occupied).
+    occupied); it is read-only, shared by the costmaps of the same occupied mask.
     """
 
     grid: OccupancyGrid
@@ -66,12 +95,7 @@ class Costmap:
             raise PlanningError(f"margin_m must be >= 0 m, got {margin_m}")
         occupied = grid.occupied_mask()
         unknown = grid.unknown_mask()
-        if occupied.any():
-            # to the occupied cell's edge, not its centre: the obstacle may fill the cell
-            edt = ndimage.distance_transform_edt(~occupied) * grid.resolution
-            clearance = np.where(occupied, 0.0, edt - 0.5 * grid.resolution)
-        else:
-            clearance = np.full(occupied.shape, np.inf)
+        clearance = _clearance(occupied, grid.resolution)
         inflation = robot_radius_m + margin_m
         trav = (clearance >= inflation - 1e-9) & ~occupied
         if not unknown_traversable:
@@ -84,7 +108,7 @@ class Costmap:
             unknown_traversable=bool(unknown_traversable),
             occupied=occupied,
             unknown=unknown,
-            clearance_m=np.asarray(clearance, dtype=np.float64),
+            clearance_m=clearance,
             traversable=trav,
             labels=labels.astype(np.int32),
         )

@@ -337,3 +337,159 @@ def grid_knn(
             r += 1
         out[a, :] = bi
     return out
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _wrap(a: float) -> float:
+    """Angle (rad) wrapped to ``[-pi, pi)``, as :func:`maslam.slam.pose2.wrap_angle`."""
+    return (a + np.pi) % (2.0 * np.pi) - np.pi
+
+
+@njit(cache=True, nogil=True)
+def _solve3(a: np.ndarray, b: np.ndarray):
+    """``(x, ok)`` with ``a @ x = b`` for a 3x3 ``a`` (Gaussian elimination, partial pivoting)."""
+    m = a.copy()
+    x = b.copy()
+    for c in range(3):
+        p = c
+        for r in range(c + 1, 3):
+            if abs(m[r, c]) > abs(m[p, c]):
+                p = r
+        if m[p, c] == 0.0 or not np.isfinite(m[p, c]):
+            return x, False
+        if p != c:
+            for k in range(3):
+                m[c, k], m[p, k] = m[p, k], m[c, k]
+            x[c], x[p] = x[p], x[c]
+        for r in range(c + 1, 3):
+            f = m[r, c] / m[c, c]
+            for k in range(c, 3):
+                m[r, k] -= f * m[c, k]
+            x[r] -= f * x[c]
+    for c in range(2, -1, -1):
+        s = x[c]
+        for k in range(c + 1, 3):
+            s -= m[c, k] * x[k]
+        x[c] = s / m[c, c]
+    ok = np.isfinite(x[0]) and np.isfinite(x[1]) and np.isfinite(x[2])
+    return x, ok
+
+
+@njit(cache=True, nogil=True)
+def cap_info(info: np.ndarray, sig: np.ndarray, min_ratio: float) -> np.ndarray:
+    """Compiled :func:`maslam.slam.registration.cap_information` (same maths)."""
+    m = np.empty((3, 3))
+    for a in range(3):
+        for b in range(3):
+            m[a, b] = 0.5 * (info[a, b] + info[b, a]) * sig[a] * sig[b]
+    out = np.zeros((3, 3))
+    finite = np.isfinite(m).all()
+    if finite:
+        w, v = np.linalg.eigh(m)
+    if not finite or w[2] <= 0:
+        for a in range(3):
+            out[a, a] = min_ratio / sig[a] ** 2
+        return out
+    for k in range(3):
+        wk = min(max(w[k] / w[2], min_ratio), 1.0)
+        for a in range(3):
+            for b in range(3):
+                out[a, b] += v[a, k] * wk * v[b, k]
+    for a in range(3):
+        for b in range(3):
+            out[a, b] /= sig[a] * sig[b]
+    return out
+
+
+@njit(cache=True, nogil=True)
+def icp_loop(
+    src: np.ndarray,
+    tpts: np.ndarray,
+    tnorm: np.ndarray,
+    tlin: np.ndarray,
+    x0: float,
+    y0: float,
+    cell: float,
+    nx: int,
+    ny: int,
+    start: np.ndarray,
+    order: np.ndarray,
+    init: np.ndarray,
+    lam_prior: np.ndarray,
+    use_cap: bool,
+    cap_sig: np.ndarray,
+    max_iterations: int,
+    max_gate: float,
+    min_gate: float,
+    gate_decay: float,
+    tolerance: float,
+    huber_k: float,
+):
+    """The iterations of :func:`maslam.slam.registration.icp_2d` in one compiled call.
+
+    Each iteration: nearest target point of every source point within the gate,
+    Huber normal equations (:func:`icp_step`), a Gauss-Newton step with the prior
+    ``lam_prior`` (aligned frame) pulling towards ``init`` (with ``use_cap``, the scan
+    term's information is capped by :func:`cap_info` first); the gate shrinks by
+    ``gate_decay`` per iteration and halves after a converged step.
+    Returns ``(pose, H, sigma2, iterations, converged)``.
+    """
+    pose = init.copy()
+    h = np.eye(3) * 1e-9
+    sigma2 = 0.01**2
+    gate = max_gate
+    converged = False
+    it = 0
+    any_prior = False
+    for a in range(3):
+        for b in range(3):
+            if lam_prior[a, b] != 0.0:
+                any_prior = True
+    capped = use_cap and any_prior
+    lhs = np.empty((3, 3))
+    rhs = np.empty(3)
+    dp = np.empty(3)
+    for it in range(1, max_iterations + 1):  # noqa: B007 (returned)
+        p = transform(src, pose)
+        d, idx = grid_nearest(p, tpts, x0, y0, cell, nx, ny, start, order, gate)
+        h_it, g, n_ok, s2 = icp_step(p, d, idx, pose, tpts, tnorm, tlin, huber_k)
+        if n_ok < 5:
+            break
+        h, sigma2 = h_it, s2
+        dp[0] = pose[0] - init[0]
+        dp[1] = pose[1] - init[1]
+        dp[2] = _wrap(pose[2] - init[2])
+        if not capped:
+            for a in range(3):
+                rhs[a] = g[a] / sigma2
+                for b in range(3):
+                    lhs[a, b] = h[a, b] / sigma2 + lam_prior[a, b] + (1e-9 if a == b else 0.0)
+                    rhs[a] += lam_prior[a, b] * dp[b]
+            sol, ok = _solve3(lhs, rhs)
+            delta = -sol
+        else:
+            for a in range(3):
+                for b in range(3):
+                    lhs[a, b] = h[a, b] + (1e-9 if a == b else 0.0)
+            own, ok = _solve3(lhs, g)
+            if not ok:
+                break
+            own = -own
+            cap = cap_info(h / sigma2, cap_sig, 1e-4)
+            for a in range(3):
+                rhs[a] = 0.0
+                for b in range(3):
+                    lhs[a, b] = cap[a, b] + lam_prior[a, b] + (1e-9 if a == b else 0.0)
+                    rhs[a] += cap[a, b] * own[b] - lam_prior[a, b] * dp[b]
+            delta, ok = _solve3(lhs, rhs)
+        if not ok:
+            break
+        pose = np.array([pose[0] + delta[0], pose[1] + delta[1], _wrap(pose[2] + delta[2])])
+        if np.hypot(delta[0], delta[1]) < tolerance and abs(delta[2]) < tolerance:
+            if gate <= min_gate + 1e-9:
+                converged = True
+                break
+            gate = max(min_gate, gate * 0.5)
+        else:
+            gate = max(min_gate, gate * gate_decay)
+    return pose, h, sigma2, it, converged

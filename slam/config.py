@@ -30,7 +30,9 @@ class SlamConfig(StrictModel):
     loop_min_inlier_ratio: float = Field(
         0.6, gt=0, le=1, description="loop closure: share of scan points within 0.1 m"
     )
-    loop_max_rmse_m: float = Field(0.05, gt=0, description="loop closure: max ICP RMSE (m)")
+    loop_max_rmse_m: float = Field(
+        0.03, gt=0, description="loop closure: max ICP RMSE (m), about 1.5x the lidar noise"
+    )
     front_cap_sigmas: tuple[float, float, float] | None = Field(
         (0.003, 0.003, 0.0015),
         description="scan-to-map ICP: the scan term's information against the odometry "

@@ -134,7 +134,7 @@ class SlamPipeline:
         loop_every_keyframes: int = 2,
         loop_submap_half: int = 15,
         loop_min_inlier_ratio: float = 0.6,
-        loop_max_rmse_m: float = 0.05,
+        loop_max_rmse_m: float = 0.03,
         loop_min_constraint_ratio: float = 0.1,
         loop_unique_above_m: float = 0.0,
         shaped_information: bool = True,

@@ -161,44 +161,33 @@ def icp_2d(
         return RegistrationResult(pose, np.eye(3) * 1e-6, np.inf, 0.0, 0, 0, False)
     m0 = _frame_rotation(init[2])
     lam_prior = np.zeros((3, 3)) if prior_information is None else m0 @ prior_information @ m0.T
-    gate = max_correspondence_m
-    converged = False
-    it = 0
-    h = np.eye(3) * 1e-9
-    sigma2 = 0.01**2
     huber_k = max(0.5 * min_correspondence_m, 0.05)
-    eye = np.eye(3) * 1e-9
-    for it in range(1, max_iterations + 1):  # noqa: B007
-        p = _kernels.transform(src, pose)
-        d, idx = target.nearest(p, gate)
-        h_it, g, n_ok, s2 = _kernels.icp_step(
-            p, d, idx, pose, target.points, target.normals, target.linear, huber_k
-        )
-        if n_ok < 5:
-            break
-        h, sigma2 = h_it, s2
-        dp = pose - init
-        dp[2] = pose2.wrap_angle(dp[2])
-        try:
-            if cap_sigmas is None or not lam_prior.any():
-                delta = -np.linalg.solve(h / sigma2 + lam_prior + eye, g / sigma2 + lam_prior @ dp)
-            else:
-                # the scan term's own Newton step, weighted by its capped information
-                own = -np.linalg.solve(h + eye, g)
-                cap = cap_information(h / sigma2, cap_sigmas)
-                delta = np.linalg.solve(cap + lam_prior + eye, cap @ own - lam_prior @ dp)
-        except np.linalg.LinAlgError:
-            break
-        pose = np.array(
-            [pose[0] + delta[0], pose[1] + delta[1], pose2.wrap_angle(pose[2] + delta[2])]
-        )
-        if np.hypot(delta[0], delta[1]) < tolerance and abs(delta[2]) < tolerance:
-            if gate <= min_correspondence_m + 1e-9:
-                converged = True
-                break
-            gate = max(min_correspondence_m, gate * 0.5)
-        else:
-            gate = max(min_correspondence_m, gate * gate_decay)
+    x0, y0, nx, ny, start, order = target._grid
+    use_cap = cap_sigmas is not None
+    cap = np.asarray(cap_sigmas if use_cap else (1.0, 1.0, 1.0), dtype=np.float64)
+    pose, h, sigma2, it, converged = _kernels.icp_loop(
+        src,
+        target.points,
+        target.normals,
+        target.linear,
+        x0,
+        y0,
+        PointMap.GRID_CELL_M,
+        nx,
+        ny,
+        start,
+        order,
+        init,
+        np.ascontiguousarray(lam_prior, dtype=np.float64),
+        use_cap,
+        cap,
+        int(max_iterations),
+        float(max_correspondence_m),
+        float(min_correspondence_m),
+        float(gate_decay),
+        float(tolerance),
+        float(huber_k),
+    )
     p = _kernels.transform(src, pose)
     d, idx = target.nearest(p, inlier_dist_m)
     ok = np.isfinite(d)

@@ -81,3 +81,101 @@ def test_integrate_matches_the_reference_rule_and_undoes() -> None:
         assert got[cell][0] == pytest.approx(lo) and got[cell][1] == n
     g.integrate(pose, ranges, angles, hit, sign=-1)
     assert not g.seen.any() and np.allclose(g.L, 0.0)
+
+
+def _reference_icp(src, target, init, lam_prior, cap_sigmas, *, gate, min_gate, decay, tol):
+    """The ICP iterations written with numpy (the loop ``icp_2d`` ran before the kernel)."""
+    from maslam.slam import pose2
+    from maslam.slam.registration import cap_information
+
+    pose = init.copy()
+    h, sigma2, it, converged = np.eye(3) * 1e-9, 0.01**2, 0, False
+    huber_k = max(0.5 * min_gate, 0.05)
+    eye = np.eye(3) * 1e-9
+    for it in range(1, 31):  # noqa: B007
+        p = _kernels.transform(src, pose)
+        d, idx = target.nearest(p, gate)
+        h_it, g, n_ok, s2 = _kernels.icp_step(
+            p, d, idx, pose, target.points, target.normals, target.linear, huber_k
+        )
+        if n_ok < 5:
+            break
+        h, sigma2 = h_it, s2
+        dp = pose - init
+        dp[2] = pose2.wrap_angle(dp[2])
+        if cap_sigmas is None or not lam_prior.any():
+            delta = -np.linalg.solve(h / sigma2 + lam_prior + eye, g / sigma2 + lam_prior @ dp)
+        else:
+            own = -np.linalg.solve(h + eye, g)
+            cap = cap_information(h / sigma2, cap_sigmas)
+            delta = np.linalg.solve(cap + lam_prior + eye, cap @ own - lam_prior @ dp)
+        pose = np.array(
+            [pose[0] + delta[0], pose[1] + delta[1], pose2.wrap_angle(pose[2] + delta[2])]
+        )
+        if np.hypot(delta[0], delta[1]) < tol and abs(delta[2]) < tol:
+            if gate <= min_gate + 1e-9:
+                converged = True
+                break
+            gate = max(min_gate, gate * 0.5)
+        else:
+            gate = max(min_gate, gate * decay)
+    return pose, h, sigma2, it, converged
+
+
+@pytest.mark.parametrize(
+    ("prior", "cap"),
+    [
+        (None, None),
+        ("odom", None),
+        ("odom", (0.003, 0.003, 0.0015)),
+        (None, (0.003, 0.003, 0.0015)),
+    ],
+)
+def test_icp_loop_matches_the_numpy_iterations(prior, cap) -> None:
+    rng = np.random.default_rng(7)
+    world = _walls(rng)
+    target = PointMap(world)
+    truth = np.array([2.0, 1.5, 0.3])
+    c, s = np.cos(truth[2]), np.sin(truth[2])
+    src = (world[::2] - truth[:2]) @ np.array([[c, -s], [s, c]]) + rng.normal(0, 0.01, (300, 2))
+    init = truth + np.array([0.12, -0.08, 0.04])
+    lam = np.zeros((3, 3)) if prior is None else np.diag([1 / 0.05**2, 1 / 0.05**2, 1 / 0.02**2])
+    x0, y0, nx, ny, start, order = target._grid
+    got = _kernels.icp_loop(
+        src, target.points, target.normals, target.linear, x0, y0, PointMap.GRID_CELL_M,
+        nx, ny, start, order, init, lam, cap is not None,
+        np.asarray(cap or (1.0, 1.0, 1.0), dtype=np.float64), 30, 1.0, 0.15, 0.6, 1e-4, 0.075,
+    )  # fmt: skip
+    ref = _reference_icp(src, target, init, lam, cap, gate=1.0, min_gate=0.15, decay=0.6, tol=1e-4)
+    np.testing.assert_allclose(got[0], ref[0], rtol=0, atol=1e-12)  # pose
+    np.testing.assert_allclose(got[1], ref[1], rtol=1e-10)  # normal matrix
+    assert got[2:] == pytest.approx(ref[2:])  # sigma2, iterations, converged
+    assert got[3] > 1  # it iterated
+    if prior is None:  # with nothing pulling back, it finds the truth
+        assert np.abs(got[0] - truth).max() < 0.02
+
+
+def test_solve3_matches_numpy_and_flags_singular() -> None:
+    rng = np.random.default_rng(2)
+    for _ in range(20):
+        a = rng.normal(size=(3, 3))
+        b = rng.normal(size=3)
+        x, ok = _kernels._solve3(a, b)
+        assert ok
+        np.testing.assert_allclose(x, np.linalg.solve(a, b), rtol=1e-9, atol=1e-12)
+    _, ok = _kernels._solve3(np.zeros((3, 3)), np.ones(3))
+    assert not ok
+
+
+def test_cap_info_matches_cap_information() -> None:
+    from maslam.slam.registration import cap_information
+
+    rng = np.random.default_rng(5)
+    sig = (0.003, 0.003, 0.0015)
+    for scale in (1e2, 1e6, 1e9):
+        a = rng.normal(size=(3, 3))
+        info = (a @ a.T + np.diag([1.0, 1e-3, 0.5])) * scale
+        got = _kernels.cap_info(info, np.asarray(sig), 1e-4)
+        np.testing.assert_allclose(got, cap_information(info, sig), rtol=1e-9, atol=1e-9)
+    bad = _kernels.cap_info(np.full((3, 3), np.nan), np.asarray(sig), 1e-4)
+    np.testing.assert_allclose(bad, np.diag(1e-4 / np.square(sig)))
