@@ -78,3 +78,51 @@ def cast_shapes(
                     best = t
         out[b] = np.float32(inf) if best > max_range else np.float32(best)
     return out
+
+
+@njit(cache=True, nogil=True)
+def cast_grid(occ: np.ndarray, ux: float, uy: float, th: np.ndarray, t_max: float) -> np.ndarray:
+    """Exact grid traversal (Amanatides-Woo) of beams from ``(ux, uy)`` (cell units).
+
+    ``occ`` ``(H, W)`` bool, ``th`` beam angles in the grid frame (rad), ``t_max`` the
+    range limit in cells. Returns the distance (cells) at which each beam enters its
+    first occupied cell, ``inf`` if none within ``t_max``. Cells outside ``occ`` are
+    free. The sensor's own cell is not tested (the caller handles a sensor inside an
+    occupied cell).
+    """
+    h, w = occ.shape
+    n = th.shape[0]
+    out = np.full(n, np.inf)
+    i0 = int(np.floor(ux))
+    j0 = int(np.floor(uy))
+    for b in range(n):
+        dx = np.cos(th[b])
+        dy = np.sin(th[b])
+        i, j = i0, j0
+        if abs(dx) > 1e-12:
+            si = 1 if dx > 0 else -1
+            tdx = abs(1.0 / dx)
+            tx = ((i0 + 1 - ux) / dx) if dx > 0 else ((i0 - ux) / dx)
+        else:
+            si, tdx, tx = 0, np.inf, np.inf
+        if abs(dy) > 1e-12:
+            sj = 1 if dy > 0 else -1
+            tdy = abs(1.0 / dy)
+            ty = ((j0 + 1 - uy) / dy) if dy > 0 else ((j0 - uy) / dy)
+        else:
+            sj, tdy, ty = 0, np.inf, np.inf
+        while True:
+            if tx < ty:
+                t = tx
+                tx += tdx
+                i += si
+            else:
+                t = ty
+                ty += tdy
+                j += sj
+            if t > t_max:
+                break
+            if 0 <= i < w and 0 <= j < h and occ[j, i]:
+                out[b] = t
+                break
+    return out

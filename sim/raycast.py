@@ -1,11 +1,11 @@
-"""Vectorised numpy ray casting on an occupancy grid (the fast mode's lidar).
+"""Ray casting on an occupancy grid (the fast mode's lidar).
 
-Each beam is marched in fixed steps of half a cell; the first occupied cell it lands in
-is then intersected exactly (slab test against that cell's square) and, when the cell
-just before that entry point is occupied too, the beam steps back cell by cell (at most
-3), so walls whose faces lie on cell edges give exact ranges. A beam can still miss an
-isolated occupied cell whose corner it clips by less than half a cell. Beams are
-marched in range chunks and only the beams without a hit go on to the next chunk.
+Each beam walks the grid cell by cell (exact traversal, Amanatides and Woo 1987, one
+compiled call per scan: :func:`maslam.sim._kernels.cast_grid`) and stops where it
+enters the first occupied cell: the range is exact for the grid's square cells, corner
+clips included. (Before session 5 the beams were marched in half-cell numpy steps;
+that missed cells whose corner a beam clipped, about 0.5 % of beams in env2-4, and
+was 5-10x slower.)
 """
 
 from __future__ import annotations
@@ -19,9 +19,6 @@ from numpy.typing import ArrayLike, NDArray
 from maslam.sim import _kernels
 from maslam.slam.errors import InputError
 from maslam.slam.grid import OccupancyGrid
-
-_STEP_CELLS = 0.5
-_CHUNK_CELLS = 24.0
 
 
 class GridRaycaster:
@@ -63,74 +60,13 @@ class GridRaycaster:
         ux = (self._c * dx + self._s * dy) / self._res + self._pad
         uy = (-self._s * dx + self._c * dy) / self._res + self._pad
         th = a + (p[2] - g.origin[2])
-        cx, cy = np.cos(th), np.sin(th)
         n = a.size
-        out = np.full(n, np.inf, dtype=np.float64)
         t_max = max_range / self._res
         i0, j0 = math.floor(ux), math.floor(uy)
         if 0 <= i0 < self._w and 0 <= j0 < self._h and self._occ[j0, i0]:
             return np.zeros(n, dtype=np.float32)
-        inside = (
-            self._pad <= ux < self._pad + self._inner[0]
-            and self._pad <= uy < self._pad + self._inner[1]
-        )
-        clip = not (inside and t_max + 2 <= self._pad)
-        active = np.arange(n)
-        ts_all = np.arange(1, math.ceil(t_max / _STEP_CELLS) + 2) * _STEP_CELLS
-        per_chunk = int(_CHUNK_CELLS / _STEP_CELLS)
-        w, h = self._w, self._h
-        for c0 in range(0, ts_all.size, per_chunk):
-            if active.size == 0:
-                break
-            ts = ts_all[c0 : c0 + per_chunk]
-            ax, ay = cx[active], cy[active]
-            xs = ux + ts[:, None] * ax[None, :]
-            ys = uy + ts[:, None] * ay[None, :]
-            ii = xs.astype(np.int64)  # samples left of 0 truncate into the padding
-            jj = ys.astype(np.int64)
-            if clip:
-                np.clip(ii, 0, w - 1, out=ii)
-                np.clip(jj, 0, h - 1, out=jj)
-            hit = self._flat[jj * w + ii]
-            any_hit = hit.any(axis=0)
-            if not any_hit.any():
-                continue
-            cols = np.flatnonzero(any_hit)
-            k = hit[:, cols].argmax(axis=0)
-            hi_cell = ii[k, cols].astype(np.float64)
-            hj_cell = jj[k, cols].astype(np.float64)
-            bx, by = ax[cols], ay[cols]
-            with np.errstate(divide="ignore", invalid="ignore"):
-                tx = np.where(bx > 0, hi_cell, hi_cell + 1.0)
-                ty = np.where(by > 0, hj_cell, hj_cell + 1.0)
-                ex = np.where(np.abs(bx) > 1e-12, (tx - ux) / bx, -np.inf)
-                ey = np.where(np.abs(by) > 1e-12, (ty - uy) / by, -np.inf)
-            t_hit = np.clip(np.maximum(ex, ey), ts[k] - _STEP_CELLS, ts[k])
-            # The ray may have entered another occupied cell just before this one
-            # (between two samples): step back cell by cell while the cell before the
-            # entry point is occupied.
-            for _ in range(3):
-                tb = t_hit - 1e-7
-                bi = np.floor(ux + tb * bx).astype(np.int64)
-                bj = np.floor(uy + tb * by).astype(np.int64)
-                if clip:
-                    np.clip(bi, 0, w - 1, out=bi)
-                    np.clip(bj, 0, h - 1, out=bj)
-                back = self._flat[bj * w + bi] & (tb > 0)
-                if not back.any():
-                    break
-                fi, fj = bi[back].astype(np.float64), bj[back].astype(np.float64)
-                fx, fy = bx[back], by[back]
-                with np.errstate(divide="ignore", invalid="ignore"):
-                    ex = np.where(
-                        np.abs(fx) > 1e-12, (np.where(fx > 0, fi, fi + 1.0) - ux) / fx, -np.inf
-                    )
-                    ey = np.where(
-                        np.abs(fy) > 1e-12, (np.where(fy > 0, fj, fj + 1.0) - uy) / fy, -np.inf
-                    )
-                t_hit[back] = np.maximum(np.maximum(ex, ey), 0.0)
-            out[active[cols]] = t_hit * self._res
-            active = active[~any_hit]
+        out = _kernels.cast_grid(self._occ, ux, uy, th, t_max)
+        out = out * self._res
         out[out > max_range] = np.inf
         return out.astype(np.float32)
 
