@@ -111,7 +111,7 @@ class FrontierExplorer:
         if self._blacklist or (context is not None and hasattr(context, "is_excluded")):
             jj, ii = np.nonzero(cand)
             xy = grid.cell_to_world(np.column_stack([ii, jj]))
-            bad = self._blacklisted(xy)
+            bad = self._blacklist_mask(grid)[jj, ii]
             if context is not None and hasattr(context, "is_excluded"):
                 bad |= np.asarray(context.is_excluded(xy), dtype=bool)
             cand[jj[bad], ii[bad]] = False
@@ -149,8 +149,29 @@ class FrontierExplorer:
         )
 
     def _blacklisted(self, xy: NDArray[np.float64]) -> NDArray[np.bool_]:
+        """Whether each world point ``(M, 2)`` lies within the blacklist radius of a
+        blacklisted target."""
         if not self._blacklist:
             return np.zeros(len(xy), dtype=bool)
         b = np.asarray(self._blacklist)
         d2 = ((xy[:, None, :] - b[None, :, :]) ** 2).sum(axis=2)
         return (d2 <= self.blacklist_radius_m**2).any(axis=1)
+
+    def _blacklist_mask(self, grid: OccupancyGrid) -> NDArray[np.bool_]:
+        """:meth:`_blacklisted` of every cell centre of ``grid`` (same test, same
+        arithmetic), computed only in the windows around the blacklisted targets."""
+        mask = np.zeros(grid.shape, dtype=bool)
+        if not self._blacklist:
+            return mask
+        b = np.asarray(self._blacklist)
+        k = int(np.ceil(self.blacklist_radius_m / grid.resolution)) + 1
+        di, dj = np.meshgrid(np.arange(-k, k + 1), np.arange(-k, k + 1))
+        offs = np.column_stack([di.ravel(), dj.ravel()])
+        cells = (grid.world_to_cell(b)[:, None, :] + offs[None, :, :]).reshape(-1, 2)
+        owner = np.repeat(np.arange(len(b)), len(offs))
+        inside = grid.in_bounds(cells)
+        cells, owner = cells[inside], owner[inside]
+        d2 = ((grid.cell_to_world(cells) - b[owner]) ** 2).sum(axis=1)
+        near = d2 <= self.blacklist_radius_m**2
+        mask[cells[near, 1], cells[near, 0]] = True
+        return mask

@@ -25,6 +25,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy import ndimage
 
+from maslam.planning import _kernels
 from maslam.planning.errors import PlanningError
 from maslam.slam.grid import OccupancyGrid
 
@@ -213,81 +214,20 @@ class Costmap:
     def segment_valid_local(self, a: ArrayLike, b: ArrayLike) -> bool:
         """Whether every cell on the grid-frame segment ``a -> b`` (m) is traversable.
 
-        Fast answers first (Python scalars): a blocked end or midpoint cell rejects; a
-        midpoint farther from every blocked cell than half the segment plus a cell
-        diagonal accepts. Otherwise the exact traversal decides.
+        Exact cell traversal (compiled, :func:`maslam.planning._kernels.walk_clear`):
+        the same cells as :meth:`segment_cells_local`; a segment through a grid corner
+        also needs the two cells beside that corner.
         """
-        ax, ay = float(a[0]), float(a[1])
-        bx, by = float(b[0]), float(b[1])
         res = self.resolution
-        h, w = self.traversable.shape
-        free = self._free_dist()
-        for px, py in ((ax, ay), (bx, by), (0.5 * (ax + bx), 0.5 * (ay + by))):
-            i, j = math.floor(px / res), math.floor(py / res)
-            if i < 0 or j < 0 or i >= w or j >= h or free[j][i] <= 0.0:
-                return False
-        half = 0.5 * math.hypot(bx - ax, by - ay)
-        if free[j][i] > half + 1.5 * res:
-            return True
-        if half < 2.0:
-            return self._walk(ax / res, ay / res, bx / res, by / res)
-        cells = self.segment_cells_local((ax, ay), (bx, by))
-        return bool(self._lookup(self.traversable, cells).all())
-
-    def _walk(self, u0: float, v0: float, u1: float, v1: float) -> bool:
-        """Pure-Python exact cell walk (Amanatides-Woo) in cell units; the same cells as
-        :meth:`segment_cells_local` (a corner passed exactly checks its side cells)."""
-        free = self._free_dist()
-        h, w = self.traversable.shape
-        i, j = math.floor(u0), math.floor(v0)
-        i_end, j_end = math.floor(u1), math.floor(v1)
-        du, dv = u1 - u0, v1 - v0
-        si = 1 if du > 0 else -1
-        sj = 1 if dv > 0 else -1
-        inf = math.inf
-        t_du = abs(1.0 / du) if du != 0 else inf
-        t_dv = abs(1.0 / dv) if dv != 0 else inf
-        t_u = ((i + 1 - u0) if du > 0 else (u0 - i)) * t_du if du != 0 else inf
-        t_v = ((j + 1 - v0) if dv > 0 else (v0 - j)) * t_dv if dv != 0 else inf
-        n = abs(i_end - i) + abs(j_end - j) + 2
-        for _ in range(n):
-            if i < 0 or j < 0 or i >= w or j >= h or free[j][i] <= 0.0:
-                return False
-            if i == i_end and j == j_end:
-                return True
-            if t_u < t_v - 1e-9:
-                if t_u > 1.0:
-                    return True
-                i += si
-                t_u += t_du
-            elif t_v < t_u - 1e-9:
-                if t_v > 1.0:
-                    return True
-                j += sj
-                t_v += t_dv
-            else:
-                if t_u > 1.0:
-                    return True
-                # through a corner exactly: the two cells touched there must be clear too
-                for ci, cj in ((i + si, j), (i, j + sj)):
-                    if ci < 0 or cj < 0 or ci >= w or cj >= h or free[cj][ci] <= 0.0:
-                        return False
-                i += si
-                j += sj
-                t_u += t_du
-                t_v += t_dv
-        return True
-
-    def _free_dist(self) -> list[list[float]]:
-        """Distance (m) from each cell centre to the nearest non-traversable cell centre
-        or the map edge, as nested lists for fast scalar access (0 on blocked cells)."""
-        fd = self.cache.get("free_dist")
-        if fd is None:
-            padded = np.pad(self.traversable, 1, constant_values=False)
-            d = ndimage.distance_transform_edt(padded)[1:-1, 1:-1] * self.resolution
-            fd = d.tolist()
-            self.cache["free_dist"] = fd
-        return fd
+        return bool(
+            _kernels.walk_clear(
+                self.traversable,
+                float(a[0]) / res,
+                float(a[1]) / res,
+                float(b[0]) / res,
+                float(b[1]) / res,
+            )
+        )
 
     def segment_valid(self, a: ArrayLike, b: ArrayLike) -> bool:
         """Whether every cell on the world segment ``a -> b`` (m) is traversable."""

@@ -1,4 +1,4 @@
-"""Deterministic shortest paths on the traversable cells (scipy Dijkstra).
+"""Deterministic shortest paths on the traversable cells (compiled grid Dijkstra).
 
 The graph joins each traversable cell to its 8 neighbours (edge length: the distance between
 the cell centres); a diagonal step needs both orthogonal neighbours traversable, so a path
@@ -12,43 +12,9 @@ import math
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy.sparse import coo_matrix, csr_matrix
-from scipy.sparse.csgraph import dijkstra
 
+from maslam.planning import _kernels
 from maslam.planning.costmap import Costmap
-
-
-def _graph(cm: Costmap) -> tuple[csr_matrix, NDArray[np.int64]]:
-    """The (cached) undirected cell graph and the node id of each cell (-1: none)."""
-    if "graph" in cm.cache:
-        return cm.cache["graph"]
-    t = cm.traversable
-    node = np.full(t.shape, -1, dtype=np.int64)
-    node[t] = np.arange(int(t.sum()))
-    res = cm.resolution
-    rows: list[NDArray[np.int64]] = []
-    cols: list[NDArray[np.int64]] = []
-    costs: list[NDArray[np.float64]] = []
-
-    def add(mask: NDArray[np.bool_], a: NDArray[np.int64], b: NDArray[np.int64], c: float):
-        rows.append(a[mask])
-        cols.append(b[mask])
-        costs.append(np.full(int(mask.sum()), c))
-
-    # right (i+1), up (j+1), up-right, up-left
-    add(t[:, :-1] & t[:, 1:], node[:, :-1], node[:, 1:], res)
-    add(t[:-1, :] & t[1:, :], node[:-1, :], node[1:, :], res)
-    d = res * math.sqrt(2.0)
-    ur = t[:-1, :-1] & t[1:, 1:] & t[:-1, 1:] & t[1:, :-1]
-    add(ur, node[:-1, :-1], node[1:, 1:], d)
-    add(ur, node[:-1, 1:], node[1:, :-1], d)
-    n = int(t.sum())
-    r = np.concatenate(rows) if rows else np.zeros(0, np.int64)
-    c = np.concatenate(cols) if cols else np.zeros(0, np.int64)
-    v = np.concatenate(costs) if costs else np.zeros(0)
-    g = coo_matrix((v, (r, c)), shape=(n, n)).tocsr()
-    cm.cache["graph"] = (g, node)
-    return g, node
 
 
 def grid_shortest_path(
@@ -58,29 +24,30 @@ def grid_shortest_path(
 
     Both cells must be traversable; ``None`` when no path joins them.
     """
-    g, node = _graph(cm)
-    s = int(node[start_ij[1], start_ij[0]])
-    e = int(node[goal_ij[1], goal_ij[0]])
-    if s < 0 or e < 0:
+    t = cm.traversable
+    si, sj = int(start_ij[0]), int(start_ij[1])
+    gi, gj = int(goal_ij[0]), int(goal_ij[1])
+    h, w = t.shape
+    if not (0 <= si < w and 0 <= sj < h and 0 <= gi < w and 0 <= gj < h):
         return None
-    if s == e:
-        return np.asarray([start_ij], dtype=np.int64)
+    if not (t[sj, si] and t[gj, gi]):
+        return None
+    if (si, sj) == (gi, gj):
+        return np.asarray([[si, sj]], dtype=np.int64)
     # A bounded search first (most queries are local), the full one if it falls short.
-    eu = cm.resolution * float(np.hypot(*(np.asarray(goal_ij) - np.asarray(start_ij))))
-    dist, pred = dijkstra(
-        g, directed=False, indices=s, return_predecessors=True, limit=2.0 * eu + 5.0
-    )
-    if not np.isfinite(dist[e]):
-        dist, pred = dijkstra(g, directed=False, indices=s, return_predecessors=True)
-    if not np.isfinite(dist[e]):
+    eu = cm.resolution * math.hypot(gi - si, gj - sj)
+    dist, pred = _kernels.grid_dijkstra(t, si, sj, cm.resolution, gi, gj, 2.0 * eu + 5.0)
+    if not np.isfinite(dist[gj, gi]):
+        dist, pred = _kernels.grid_dijkstra(t, si, sj, cm.resolution, gi, gj, np.inf)
+    if not np.isfinite(dist[gj, gi]):
         return None
-    chain = [e]
-    while chain[-1] != s:
-        chain.append(int(pred[chain[-1]]))
+    flat = pred.ravel()
+    chain = [gj * w + gi]
+    start = sj * w + si
+    while chain[-1] != start:
+        chain.append(int(flat[chain[-1]]))
     chain.reverse()
-    ids = np.asarray(chain, dtype=np.int64)
-    flat = np.flatnonzero(cm.traversable.ravel())[ids]
-    jj, ii = np.divmod(flat, cm.traversable.shape[1])
+    jj, ii = np.divmod(np.asarray(chain, dtype=np.int64), w)
     return np.column_stack([ii, jj]).astype(np.int64)
 
 
@@ -88,12 +55,10 @@ def path_cost_field(cm: Costmap, start_ij: NDArray[np.int64]) -> NDArray[np.floa
     """Shortest 8-connected path cost (m) from cell ``start_ij`` ``[i, j]`` to every cell
     (``inf`` where none, and everywhere when the start cell is not traversable): one
     Dijkstra sweep, e.g. for an explorer that scores many candidate targets at once."""
-    g, node = _graph(cm)
-    out = np.full(cm.traversable.shape, np.inf)
-    s = int(node[start_ij[1], start_ij[0]])
-    if s >= 0:
-        out[cm.traversable] = dijkstra(g, directed=False, indices=s)
-    return out
+    dist, _ = _kernels.grid_dijkstra(
+        cm.traversable, int(start_ij[0]), int(start_ij[1]), cm.resolution, -1, -1, np.inf
+    )
+    return dist
 
 
 def polyline_length(path: NDArray[np.float64]) -> float:

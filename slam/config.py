@@ -45,6 +45,12 @@ class SlamConfig(StrictModel):
     loop_cooldown_keyframes: int = Field(
         2, ge=0, description="no new loop search until this many keyframes after a closure"
     )
+    estimate_full_every: int = Field(
+        10,
+        ge=1,
+        description="read every pose back from iSAM2 every k-th chain-only keyframe (and "
+        "after each loop closure); the newest ones only in between. 1: every time",
+    )
     min_update_distance_m: float = Field(
         0.2,
         ge=0,

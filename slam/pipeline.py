@@ -105,7 +105,11 @@ class SlamPipeline:
         first correspondence gate (m), its shrink factor per iteration, and its
         convergence tolerance (m and rad per step); front_cap_sigmas: caps the scan
         term's pull against the odometry prior in that ICP (see ``icp_2d``'s
-        ``cap_sigmas``; None: uncapped).
+        ``cap_sigmas``; None: uncapped);
+      estimate_full_every: after a keyframe that only extends the chain, only the
+        newest ``local_map_keyframes + 2`` estimates are read back from iSAM2 (older
+        poses barely move then), all of them every this many such keyframes and after
+        every loop closure (1: all of them every time).
     """
 
     def __init__(
@@ -153,6 +157,7 @@ class SlamPipeline:
         front_gate_decay: float = 0.6,
         front_tolerance: float = 1e-4,
         front_cap_sigmas: tuple[float, float, float] | None = (0.003, 0.003, 0.0015),
+        estimate_full_every: int = 10,
     ) -> None:
         self.front_gate = (float(front_gate_m), float(front_gate_decay), float(front_tolerance))
         self.front_cap = None if front_cap_sigmas is None else tuple(map(float, front_cap_sigmas))
@@ -185,7 +190,12 @@ class SlamPipeline:
         self.loop_recheck_gate = loop_recheck_gate_m
         self.max_speed = max_speed_mps
         self.max_gap_ns = int(max_gap_s * 1e9)
-        self.graph = PoseGraph(robust_kernel=robust_kernel, robust_k=robust_k)
+        self.graph = PoseGraph(
+            robust_kernel=robust_kernel,
+            robust_k=robust_k,
+            tail_keys=local_map_keyframes + 2,
+            full_every=estimate_full_every,
+        )
         self.mapper = KeyframeMapper(map_resolution_m, max_range_m=max_range_m)
         self._kfs: list[_Keyframe] = []
         self._kf_travel: list[float] = []  # _Keyframe.dist_travelled, for vector maths

@@ -69,6 +69,7 @@ def pipeline_from_config(cfg: Any | None = None, **overrides: Any) -> SlamPipeli
         "loop_every_keyframes": c.loop_every_keyframes,
         "front_cap_sigmas": c.front_cap_sigmas,
         "loop_cooldown_keyframes": c.loop_cooldown_keyframes,
+        "estimate_full_every": c.estimate_full_every,
         "min_update_distance_m": c.min_update_distance_m,
         "min_update_angle_rad": c.min_update_angle_rad,
     }

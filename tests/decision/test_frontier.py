@@ -60,3 +60,19 @@ def test_frontier_behind_a_wall_is_not_approached_through_it():
     g.data[2:22, 100:102] = 0  # a free sliver outside the wall, next to unknown
     e = make_explorer("frontier", approach_m=0.6)
     assert e.decide(g, np.array([1.0, 1.2, 0.0]), None) is None
+
+
+@pytest.mark.parametrize("origin", [(0.0, 0.0, 0.0), (-3.2, 1.7, 0.6)])
+def test_blacklist_mask_matches_the_pointwise_test(origin):
+    grid = OccupancyGrid(np.zeros((70, 90), dtype=np.int8), 0.05, origin=np.array(origin))
+    ex = make_explorer("frontier")
+    rng = np.random.default_rng(0)
+    jj, ii = np.nonzero(np.ones(grid.shape, dtype=bool))
+    xy = grid.cell_to_world(np.column_stack([ii, jj]))
+    for p in xy[rng.integers(0, len(xy), 6)]:
+        ex.report_unreachable(p + rng.normal(0, 0.02, 2))
+    ex.report_unreachable(xy[0] - 0.2)  # near the map edge, partly outside
+    ref = ex._blacklisted(xy)
+    got = ex._blacklist_mask(grid)[jj, ii]
+    assert ref.any() and not ref.all()
+    assert np.array_equal(got, ref)
