@@ -17,15 +17,13 @@ from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy import ndimage
 
+from maslam.decision import _kernels
 from maslam.decision.explorer import Decision, register_explorer
 from maslam.planning.costmap import Costmap
 from maslam.planning.grid_search import path_cost_field as grid_path_cost_field
 from maslam.slam.grid import OccupancyGrid
 from maslam.structure.boundary import frontier_clusters
-
-_FOUR = ndimage.generate_binary_structure(2, 1)
 
 
 def path_cost_field(cm: Costmap, start_xy: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -100,13 +98,9 @@ class FrontierExplorer:
         cost = path_cost_field(cm, np.asarray(pose, dtype=np.float64))
         # Label every cell within approach_m of a cluster, *through non-occupied cells*
         # (4-connected growth), so a frontier behind a wall is never approached from the
-        # wall's other side; the nearest cluster wins.
+        # wall's other side; the cluster nearest through that growth wins.
         steps = max(1, round(self.approach_m / res))
-        reach = ndimage.binary_dilation(
-            labels > 0, structure=_FOUR, iterations=steps, mask=~grid.occupied_mask()
-        )
-        _, (nj, ni) = ndimage.distance_transform_edt(labels == 0, return_indices=True)
-        near = np.where(reach, labels[nj, ni], 0)
+        near = _kernels.grow_labels(labels.astype(np.int32), ~grid.occupied_mask(), steps)
         cand = (near > 0) & np.isfinite(cost)
         if self._blacklist or (context is not None and hasattr(context, "is_excluded")):
             jj, ii = np.nonzero(cand)

@@ -77,8 +77,18 @@ class Costmap:
     unknown: NDArray[np.bool_]
     clearance_m: NDArray[np.float64]
     traversable: NDArray[np.bool_]
-    labels: NDArray[np.int32]
     cache: dict[str, Any] = field(default_factory=dict, repr=False)
+
+    @property
+    def labels(self) -> NDArray[np.int32]:
+        """4-connected components of the traversable cells (0: not traversable), computed
+        on first use."""
+        lab = self.cache.get("labels")
+        if lab is None:
+            lab, _ = ndimage.label(self.traversable, structure=_FOUR)
+            lab = lab.astype(np.int32)
+            self.cache["labels"] = lab
+        return lab
 
     @classmethod
     def from_grid(
@@ -101,7 +111,6 @@ class Costmap:
         trav = (clearance >= inflation - 1e-9) & ~occupied
         if not unknown_traversable:
             trav &= ~unknown
-        labels, _ = ndimage.label(trav, structure=_FOUR)
         return cls(
             grid=grid,
             robot_radius_m=float(robot_radius_m),
@@ -111,7 +120,6 @@ class Costmap:
             unknown=unknown,
             clearance_m=clearance,
             traversable=trav,
-            labels=labels.astype(np.int32),
         )
 
     # --------------------------------------------------------------- properties

@@ -116,7 +116,7 @@ def frontier_clusters(grid: OccupancyGrid) -> tuple[NDArray[np.int32], NDArray[n
     """
     fm = frontier_mask(grid)
     labels, n = ndimage.label(fm, structure=np.ones((3, 3), dtype=bool))
-    sizes = ndimage.sum_labels(fm, labels, index=np.arange(1, n + 1)) * grid.resolution
+    sizes = np.bincount(labels.ravel(), minlength=n + 1)[1:] * grid.resolution
     return labels, np.asarray(sizes, dtype=np.float64).reshape(n)
 
 

@@ -76,3 +76,30 @@ def test_blacklist_mask_matches_the_pointwise_test(origin):
     got = ex._blacklist_mask(grid)[jj, ii]
     assert ref.any() and not ref.all()
     assert np.array_equal(got, ref)
+
+
+def test_grow_labels_reaches_like_the_masked_dilation_and_nearest_wins():
+    from scipy import ndimage
+
+    from maslam.decision._kernels import grow_labels
+
+    rng = np.random.default_rng(1)
+    passable = rng.random((40, 50)) > 0.25
+    labels = np.zeros((40, 50), dtype=np.int32)
+    for k, (j, i) in enumerate(rng.integers(0, 40, (6, 2)), start=1):
+        labels[j, i] = k
+        passable[j, i] = True
+    four = ndimage.generate_binary_structure(2, 1)
+    got = grow_labels(labels, passable, 5)
+    reach = ndimage.binary_dilation(labels > 0, structure=four, iterations=5, mask=passable)
+    assert np.array_equal(got > 0, reach)
+    # every reached cell carries a label whose source is among the nearest (4-conn steps)
+    dist = np.full((6, *labels.shape), np.inf)
+    for k in range(1, 7):
+        grown = labels == k
+        for step in range(6):
+            dist[k - 1][grown & np.isinf(dist[k - 1])] = step
+            grown = ndimage.binary_dilation(grown, structure=four, mask=passable)
+    jj, ii = np.nonzero(reach)
+    best = dist[:, jj, ii].min(axis=0)
+    assert np.all(dist[got[jj, ii] - 1, jj, ii] == best)
