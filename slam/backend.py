@@ -60,6 +60,10 @@ class PoseGraph:
     ``full_every > 1`` reads back only the newest ``tail_keys`` estimates after an
     update that just extends the chain (every estimate every ``full_every`` updates
     and after any loop closure or prior); the default 1 reads all of them every time.
+    With ``lazy_loops`` a loop closure does not force that full read either: the older
+    estimates are then *stale* (``stale``) until the next full read, which
+    ``estimates()`` does on demand (``estimates(stale_ok=True)`` returns them as they
+    are, for callers that only need them roughly, like a loop-candidate search).
     """
 
     def __init__(
@@ -71,6 +75,7 @@ class PoseGraph:
         robust_k: float = 1.0,
         tail_keys: int = 10,
         full_every: int = 1,
+        lazy_loops: bool = False,
     ) -> None:
         params = gtsam.ISAM2Params()
         params.setRelinearizeThreshold(relinearize_threshold)
@@ -88,6 +93,9 @@ class PoseGraph:
         self._sequential = True  # keys are 0, 1, 2, ... (GTSAM's Values order)
         self._needs_full = True  # a factor other than a chain extension is buffered
         self._pending_chain = False  # the one chain-extension factor is buffered
+        self._pending_loop = False  # a robust (loop-closure) factor is buffered
+        self.lazy_loops = bool(lazy_loops)
+        self.stale = False  # older estimates predate the last update
         self.tail_keys = max(1, int(tail_keys))
         self.full_every = max(1, int(full_every))
         self._since_full = 0
@@ -137,6 +145,8 @@ class PoseGraph:
         n_old = len(self._est)
         if not robust and key1 == n_old - 1 and key2 == n_old and not self._pending_chain:
             self._pending_chain = True
+        elif robust and self.lazy_loops and key1 < n_old and key2 <= n_old:
+            self._pending_loop = True
         else:
             self._needs_full = True
         self._new_factors.add(f)
@@ -160,7 +170,7 @@ class PoseGraph:
             raise SlamError(f"pose-graph optimisation failed: {e}") from e
         n_old = len(self._est)
         partial = (
-            self._pending_chain
+            (self._pending_chain or self._pending_loop)
             and not self._needs_full
             and extra_iterations == 0
             and self._sequential
@@ -174,30 +184,44 @@ class PoseGraph:
             self._est = np.vstack([self._est[:lo], np.asarray(tail).reshape(-1, 3)])
             self._since_full += 1
             self.partial_estimates += 1
+            self.stale = self.stale or self._pending_loop
         else:
-            self._estimate = self._isam.calculateEstimate()
-            if self._sequential:  # GTSAM's Values are ordered by key: 0, 1, 2, ...
-                arr = np.asarray(gtsam.utilities.extractPose2(self._estimate)).reshape(-1, 3)
-            else:
-                arr = np.array([_arr(self._estimate.atPose2(k)) for k in self._keys])
-            self._est = np.array(arr, dtype=np.float64).reshape(-1, 3)
-            self._since_full = 0
-            self.full_estimates += 1
+            self._read_all()
         self._new_factors = gtsam.NonlinearFactorGraph()
         self._new_values = gtsam.Values()
         self._needs_full = False
         self._pending_chain = False
+        self._pending_loop = False
+
+    def _read_all(self) -> None:
+        self._estimate = self._isam.calculateEstimate()
+        if self._sequential:  # GTSAM's Values are ordered by key: 0, 1, 2, ...
+            arr = np.asarray(gtsam.utilities.extractPose2(self._estimate)).reshape(-1, 3)
+        else:
+            arr = np.array([_arr(self._estimate.atPose2(k)) for k in self._keys])
+        self._est = np.array(arr, dtype=np.float64).reshape(-1, 3)
+        self._since_full = 0
+        self.full_estimates += 1
+        self.stale = False
 
     def estimate(self, key: int) -> FloatArray:
         i = self._index.get(key)
+        if self.stale and i is not None and i < len(self._est) - self.tail_keys:
+            self._read_all()
         if i is not None and i < len(self._est):
             return self._est[i].copy()
         return self._initial[key].copy()
 
-    def estimates(self) -> FloatArray:
-        """All poses ``(N, 3)`` in insertion order (buffered ones at their initial value)."""
+    def estimates(self, *, stale_ok: bool = False) -> FloatArray:
+        """All poses ``(N, 3)`` in insertion order (buffered ones at their initial value).
+
+        Stale older estimates (see the class docstring) are read back first unless
+        ``stale_ok``.
+        """
         if not self._keys:
             return np.zeros((0, 3))
+        if self.stale and not stale_ok:
+            self._read_all()
         if len(self._est) == len(self._keys):
             return self._est.copy()
         rest = [self._initial[k] for k in self._keys[len(self._est) :]]

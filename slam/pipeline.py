@@ -106,10 +106,12 @@ class SlamPipeline:
         convergence tolerance (m and rad per step); front_cap_sigmas: caps the scan
         term's pull against the odometry prior in that ICP (see ``icp_2d``'s
         ``cap_sigmas``; None: uncapped);
-      estimate_full_every: after a keyframe that only extends the chain, only the
-        newest ``local_map_keyframes + 2`` estimates are read back from iSAM2 (older
-        poses barely move then), all of them every this many such keyframes and after
-        every loop closure (1: all of them every time).
+      estimate_full_every: after a keyframe, only the newest ``local_map_keyframes +
+        2`` estimates are read back from iSAM2, all of them every this many keyframes
+        and whenever an output (map, trajectory, keyframe poses, graph) is asked for
+        (1: all of them every time). Between full reads the older poses are those of
+        the last full read, also after a loop closure has moved them a little: the
+        local map uses the fresh newest ones, the loop search tolerates the rest.
     """
 
     def __init__(
@@ -195,6 +197,7 @@ class SlamPipeline:
             robust_k=robust_k,
             tail_keys=local_map_keyframes + 2,
             full_every=estimate_full_every,
+            lazy_loops=estimate_full_every > 1,
         )
         self.mapper = KeyframeMapper(map_resolution_m, max_range_m=max_range_m)
         self._kfs: list[_Keyframe] = []
@@ -253,7 +256,16 @@ class SlamPipeline:
         return voxel_downsample(pts, self.voxel_m), valid
 
     def _refresh_estimates(self) -> None:
-        self._kf_est = self.graph.estimates()
+        # Older keyframes may be stale after a loop closure (read back every
+        # estimate_full_every keyframes): fine for the local map (the newest ones are
+        # fresh) and the loop-candidate search; the outputs call _sync first.
+        self._kf_est = self.graph.estimates(stale_ok=True)
+
+    def _sync(self) -> None:
+        """Fresh estimates of every keyframe (and the map moved with them)."""
+        if self.graph.stale:
+            self._kf_est = self.graph.estimates()
+            self.mapper.update_poses(self._kf_est)
 
     def _local_map(self) -> PointMap:
         if self._local is None or self._local_dirty:
@@ -533,10 +545,12 @@ class SlamPipeline:
     # ------------------------------------------------------------------ outputs
     def grid(self) -> OccupancyGrid:
         """The current occupancy map (world frame = frame of the first pose)."""
+        self._sync()
         return self.mapper.grid()
 
     def keyframe_poses(self) -> FloatArray:
         """Current estimates of all keyframe poses ``(K, 3)``."""
+        self._sync()
         return self._kf_est.copy()
 
     def keyframe_times(self) -> NDArray[np.int64]:
@@ -546,10 +560,12 @@ class SlamPipeline:
         """``(times_ns (N,), poses (N, 3))`` of every processed scan, graph-corrected."""
         if not self._times:
             return np.zeros(0, dtype=np.int64), np.zeros((0, 3))
+        self._sync()
         anchor = np.asarray(self._anchor)
         poses = pose2.compose(self._kf_est[anchor], np.asarray(self._rel))
         return np.asarray(self._times, dtype=np.int64), poses
 
     def write_graph(self, path):
         """Write the pose graph (keyframes) as g2o."""
+        self._sync()
         return self.graph.write_g2o(path)

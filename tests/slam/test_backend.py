@@ -97,3 +97,31 @@ def test_partial_estimates_match_full_ones_in_the_tail_and_after_a_loop():
         g.optimize()
     assert np.allclose(full.estimates(), part.estimates(), atol=1e-9)
     assert np.allclose(part.estimate(7), part.estimates()[7])
+
+
+def test_lazy_loop_reads_are_stale_until_asked_for():
+    def build(lazy: bool) -> PoseGraph:
+        g = PoseGraph(tail_keys=3, full_every=100, lazy_loops=lazy)
+        info = np.diag([1e4, 1e4, 1e4])
+        g.add_pose(0, np.zeros(3))
+        g.add_prior(0, np.zeros(3), info * 100)
+        g.optimize()
+        for k in range(1, 12):  # a drifting chain: 1 m steps measured 1.02 m
+            g.add_pose(k, np.array([1.02 * k, 0.0, 0.0]))
+            g.add_between(k - 1, k, np.array([1.02, 0.0, 0.0]), info)
+            g.optimize()
+        g.add_pose(12, np.array([1.02 * 12, 0.0, 0.0]))
+        g.add_between(11, 12, np.array([1.02, 0.0, 0.0]), info)
+        g.add_between(0, 12, np.array([12.0, 0.0, 0.0]), info, robust=True)  # the loop
+        g.optimize()
+        return g
+
+    eager, lazy = build(False), build(True)
+    assert not eager.stale and lazy.stale
+    stale = lazy.estimates(stale_ok=True)
+    fresh = lazy.estimates()
+    assert not lazy.stale
+    np.testing.assert_allclose(fresh, eager.estimates(), atol=1e-9)
+    # the newest (tail) poses were fresh already, the older ones moved with the loop
+    np.testing.assert_allclose(stale[-3:], fresh[-3:], atol=1e-9)
+    assert np.abs(stale[5, 0] - fresh[5, 0]) > 1e-3
