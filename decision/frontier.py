@@ -8,7 +8,10 @@ every path cost). A cluster's cost is
 ``potential_scale * path_cost_m - gain_scale * cluster_size_m`` (explore_lite's form,
 size measured in metres of frontier); the cheapest cluster wins. Targets the planner
 could not reach and targets already reached are never picked again (within
-``blacklist_radius_m``). The natural stop: no eligible frontier left.
+``blacklist_radius_m``). Free cells whose only unknown neighbours lie in small enclosed
+pockets (under ``min_unknown_m2``: the unseen inside of a wall or of furniture) are not
+frontiers: nothing new can be seen from them. The natural stop: no eligible frontier
+left.
 """
 
 from __future__ import annotations
@@ -61,6 +64,7 @@ class FrontierExplorer:
         gain_scale: float = 1.0,
         blacklist_radius_m: float = 0.5,
         min_target_distance_m: float = 0.3,
+        min_unknown_m2: float = 0.25,
     ) -> None:
         self.robot_radius_m = robot_radius_m
         self.margin_m = margin_m
@@ -70,6 +74,7 @@ class FrontierExplorer:
         self.gain_scale = gain_scale
         self.blacklist_radius_m = blacklist_radius_m
         self.min_target_distance_m = min_target_distance_m
+        self.min_unknown_m2 = min_unknown_m2
         self._blacklist: list[NDArray[np.float64]] = []
 
     def reset(self, seed: int | None = None) -> None:
@@ -84,7 +89,7 @@ class FrontierExplorer:
     def decide(
         self, grid: OccupancyGrid, pose: NDArray[np.float64], context: Any = None
     ) -> Decision | None:
-        labels, sizes = frontier_clusters(grid)
+        labels, sizes = frontier_clusters(grid, min_unknown_m2=self.min_unknown_m2)
         n = len(sizes)
         if n == 0:
             return None

@@ -92,14 +92,41 @@ def process_boundary_points(
     return BoundarySets(lp, counts, excluded, lb, lc, points, float(bw))
 
 
-def frontier_mask(grid: OccupancyGrid, connectivity: int = 8) -> NDArray[np.bool_]:
-    """Full-resolution frontier cells: free cells with an unknown 4- or 8-neighbour.
+def enclosed_unknown(grid: OccupancyGrid, max_area_m2: float) -> NDArray[np.bool_]:
+    """Unknown cells in small enclosed pockets: 8-connected unknown components of less
+    than ``max_area_m2`` that do not touch the grid's edge.
 
-    Unknown = neither free nor occupied (as in the ROI counts); outside the grid counts
-    as unknown, so free cells on the grid's edge are frontier cells.
+    Such pockets are typically the inside of a wall or of furniture, whose faces the
+    lidar hits but whose inside it never sees: a free cell next to one is not a place
+    from which anything new can be seen. (A real unexplored room is a large component.)
     """
     free = grid.free_mask()
     unknown = ~free & ~grid.occupied_mask()
+    if max_area_m2 <= 0 or not unknown.any():
+        return np.zeros_like(unknown)
+    labels, n = ndimage.label(unknown, structure=np.ones((3, 3), dtype=bool))
+    area = np.bincount(labels.ravel(), minlength=n + 1) * grid.cell_area_m2
+    small = area < max_area_m2
+    small[0] = False
+    edge = np.unique(np.concatenate([labels[0], labels[-1], labels[:, 0], labels[:, -1]]))
+    small[edge] = False
+    return small[labels]
+
+
+def frontier_mask(
+    grid: OccupancyGrid, connectivity: int = 8, *, min_unknown_m2: float = 0.0
+) -> NDArray[np.bool_]:
+    """Full-resolution frontier cells: free cells with an unknown 4- or 8-neighbour.
+
+    Unknown = neither free nor occupied (as in the ROI counts); outside the grid counts
+    as unknown, so free cells on the grid's edge are frontier cells. With
+    ``min_unknown_m2`` > 0, unknown cells of enclosed pockets smaller than that
+    (:func:`enclosed_unknown`) do not make frontiers.
+    """
+    free = grid.free_mask()
+    unknown = ~free & ~grid.occupied_mask()
+    if min_unknown_m2 > 0:
+        unknown &= ~enclosed_unknown(grid, min_unknown_m2)
     u = np.pad(unknown, 1, constant_values=True)
     h, w = free.shape
     near = u[0:h, 1 : w + 1] | u[2 : h + 2, 1 : w + 1] | u[1 : h + 1, 0:w] | u[1 : h + 1, 2 : w + 2]
@@ -108,13 +135,16 @@ def frontier_mask(grid: OccupancyGrid, connectivity: int = 8) -> NDArray[np.bool
     return free & near
 
 
-def frontier_clusters(grid: OccupancyGrid) -> tuple[NDArray[np.int32], NDArray[np.float64]]:
+def frontier_clusters(
+    grid: OccupancyGrid, *, min_unknown_m2: float = 0.0
+) -> tuple[NDArray[np.int32], NDArray[np.float64]]:
     """8-connected clusters of the frontier cells: ``(labels, sizes_m)``.
 
     ``labels`` has the grid's shape (0: not a frontier cell, k: cluster k);
     ``sizes_m[k - 1]`` is cluster k's size, its cell count times the resolution (m).
+    ``min_unknown_m2``: see :func:`frontier_mask`.
     """
-    fm = frontier_mask(grid)
+    fm = frontier_mask(grid, min_unknown_m2=min_unknown_m2)
     labels, n = ndimage.label(fm, structure=np.ones((3, 3), dtype=bool))
     sizes = np.bincount(labels.ravel(), minlength=n + 1)[1:] * grid.resolution
     return labels, np.asarray(sizes, dtype=np.float64).reshape(n)

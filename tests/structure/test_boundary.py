@@ -182,3 +182,26 @@ def test_frontier_clusters_label_and_size_each_run_of_frontier_cells() -> None:
         assert sizes[k - 1] == pytest.approx(float((labels == k).sum()) * 0.5)
     empty = OccupancyGrid(np.zeros((4, 4), dtype=np.int8) + 100, 0.5, np.zeros(3))
     assert len(frontier_clusters(empty)[1]) == 0
+
+
+def test_enclosed_unknown_pockets_make_no_frontier():
+    from maslam.structure.boundary import enclosed_unknown
+
+    data = np.zeros((40, 60), dtype=np.int8)
+    data[10:13, 5:55] = 100  # a thick wall ...
+    data[11, 20:24] = -1  # ... with an unseen inside (4 cells = 0.04 m^2)
+    data[12, 22] = -1  # one of its cells touches the free side
+    data[25:40, 40:60] = -1  # a real unexplored region, open to the grid edge
+    data[30:34, 5:9] = -1  # an enclosed unknown room of 16 cells = 0.16 m^2
+    g = OccupancyGrid(data, 0.1)
+    pocket = enclosed_unknown(g, 0.1)
+    assert pocket[11, 20:24].all() and pocket[12, 22]
+    assert not pocket[30:34, 5:9].any()  # 0.16 m^2 >= 0.1 m^2: kept
+    assert not pocket[25:, 40:].any()  # touches the edge: kept
+    plain = frontier_mask(g)
+    screened = frontier_mask(g, min_unknown_m2=0.1)
+    assert plain[13, 22] and not screened[13, 22]  # next to the wall pocket
+    assert screened[30, 4] and screened[24, 45]  # the room and the open region
+    assert not (screened & ~plain).any()  # screening only removes frontier cells
+    big = frontier_mask(g, min_unknown_m2=0.2)  # now the 0.16 m^2 room is a pocket too
+    assert not big[30, 4] and big[24, 45]
