@@ -80,6 +80,17 @@ def cast_shapes(
     return out
 
 
+@njit(cache=True, nogil=True, inline="always")
+def _axis_start(u: float, c0: int, d: float) -> tuple[int, float, float]:
+    """One axis of a grid traversal from ``u`` (cell units, in cell ``c0``) along the
+    direction component ``d``: ``(step, t per cell, t of the first cell boundary)``."""
+    if abs(d) <= 1e-12:
+        return 0, np.inf, np.inf
+    if d > 0:
+        return 1, 1.0 / d, (c0 + 1 - u) / d
+    return -1, -1.0 / d, (c0 - u) / d
+
+
 @njit(cache=True, nogil=True)
 def cast_grid(occ: np.ndarray, ux: float, uy: float, th: np.ndarray, t_max: float) -> np.ndarray:
     """Exact grid traversal (Amanatides-Woo) of beams from ``(ux, uy)`` (cell units).
@@ -99,18 +110,8 @@ def cast_grid(occ: np.ndarray, ux: float, uy: float, th: np.ndarray, t_max: floa
         dx = np.cos(th[b])
         dy = np.sin(th[b])
         i, j = i0, j0
-        if abs(dx) > 1e-12:
-            si = 1 if dx > 0 else -1
-            tdx = abs(1.0 / dx)
-            tx = ((i0 + 1 - ux) / dx) if dx > 0 else ((i0 - ux) / dx)
-        else:
-            si, tdx, tx = 0, np.inf, np.inf
-        if abs(dy) > 1e-12:
-            sj = 1 if dy > 0 else -1
-            tdy = abs(1.0 / dy)
-            ty = ((j0 + 1 - uy) / dy) if dy > 0 else ((j0 - uy) / dy)
-        else:
-            sj, tdy, ty = 0, np.inf, np.inf
+        si, tdx, tx = _axis_start(ux, i0, dx)
+        sj, tdy, ty = _axis_start(uy, j0, dy)
         while True:
             if tx < ty:
                 t = tx

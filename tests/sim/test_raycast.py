@@ -1,4 +1,4 @@
-"""The numpy ray caster and the pybullet lidar against analytic ranges in box rooms."""
+"""The grid ray caster and the pybullet lidar against analytic ranges in box rooms."""
 
 from __future__ import annotations
 
@@ -10,6 +10,7 @@ from _simworlds import NOISE_OFF
 
 from maslam.sim.raycast import GridRaycaster, raycast_grid
 from maslam.sim.robot import FastRobot, PhysicsRobot
+from maslam.slam.grid import OccupancyGrid
 
 
 def analytic_box_ranges(pose, angles, x0, y0, x1, y1):
@@ -93,3 +94,35 @@ def test_physics_and_fast_agree_on_env1():
     assert e.size > 20 * 300
     assert float(np.median(e)) <= 0.02
     assert mismatch < 0.02 * 20 * 360
+
+
+def test_grid_traversal_finds_the_first_cell_a_fine_march_finds():
+    rng = np.random.default_rng(4)
+    data = np.zeros((50, 70), dtype=np.int8)
+    cells = rng.integers(0, [50, 70], (120, 2))
+    data[cells[:, 0], cells[:, 1]] = 100  # isolated cells: corner clips are common
+    g = OccupancyGrid(data, 0.1, origin=np.array([-1.0, 2.0, 0.3]))
+    occ = g.occupied_mask()
+    free = np.argwhere(~occ)
+    angles = np.linspace(-np.pi, np.pi, 60, endpoint=False)
+    checked = 0
+    for j, i in free[rng.integers(0, len(free), 12)]:
+        xy = g.cell_to_world([[i, j]])[0]
+        pose = np.array([xy[0], xy[1], rng.uniform(-np.pi, np.pi)])
+        got = raycast_grid(g, pose, angles, 4.0)
+        for a, r in zip(angles, got, strict=True):
+            ts = np.arange(1, 40001) * 1e-4  # 0.1 mm steps up to 4 m
+            th = pose[2] + a
+            ij = g.world_to_cell(
+                np.column_stack([pose[0] + ts * np.cos(th), pose[1] + ts * np.sin(th)])
+            )
+            ok = g.in_bounds(ij)
+            hit = np.zeros(len(ts), dtype=bool)
+            hit[ok] = occ[ij[ok, 1], ij[ok, 0]]
+            ref = ts[np.argmax(hit)] if hit.any() else np.inf
+            if np.isinf(ref):
+                assert np.isinf(r)
+            else:
+                assert abs(r - ref) < 2e-4
+                checked += 1
+    assert checked > 300
