@@ -60,6 +60,15 @@ class EvalConfig(StrictModel):
         description="the robot is also trapped when the explorer finds nothing reachable "
         "but a frontier at least this long (m) is left; 0 turns this test off",
     )
+    explore_tight_speed_mps: float = Field(
+        0.25, gt=0, description="speed cap (m/s) on paths planned with a fallback margin"
+    )
+    explore_tight_lookahead_m: float = Field(
+        0.2,
+        gt=0,
+        description="pure-pursuit lookahead (m) on paths planned with a fallback margin "
+        "(a shorter one cuts corners less in tight doors)",
+    )
 
 
 class MaslamConfig(StrictModel):

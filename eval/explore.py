@@ -117,6 +117,7 @@ class ExplorationRun:
         fallback_margins_m: tuple[float, ...] = (0.05, 0.0),
         goal_snap_m: float = 0.5,
         tight_speed_mps: float = 0.25,
+        tight_lookahead_m: float = 0.2,
         squeeze_m: float = 0.05,
         trapped_fraction: float = 0.1,
         squeeze_frontier_m: float = 2.0,
@@ -146,6 +147,7 @@ class ExplorationRun:
         self.margins = tuple(dict.fromkeys((inflation_margin_m, *fallback_margins_m)))
         self.goal_snap_m = goal_snap_m
         self.tight_speed_mps = tight_speed_mps  # speed cap on fallback-margin paths
+        self.tight_lookahead_m = tight_lookahead_m  # and their pure-pursuit lookahead
         if not squeeze_m >= 0 or squeeze_m >= robot_radius_m:
             raise EvalError(f"squeeze must be in [0, robot radius) m, got {squeeze_m}")
         self.squeeze_m = squeeze_m
@@ -453,18 +455,20 @@ class ExplorationRun:
                     replans = 0  # blocked-replan count is per target
                 target, path = nxt
                 limits = self.limits
+                lookahead = self.lookahead_m
                 if self._plan_margin < self.margin_m or self._radius_now < self.robot_radius_m:
                     # planned through a tight spot: creep, so that corner cutting and
                     # tracking lag stay inside the smaller margin
                     limits = dataclasses.replace(
                         limits, v_max=min(limits.v_max, self.tight_speed_mps)
                     )
+                    lookahead = min(lookahead, self.tight_lookahead_m)
                 follower = Follower(
                     smooth(path, limits),
                     v_max=limits.v_max,
                     w_max=self.limits.w_max,
                     control_rate_hz=1.0 / self.dt,
-                    lookahead_m=self.lookahead_m,
+                    lookahead_m=lookahead,
                     # a path planned through a tight spot with a smaller margin must not
                     # be reported blocked by the walls it was planned to pass; lidar noise
                     # (cm) puts wall points slightly inside the planned clearance

@@ -238,7 +238,8 @@ class Follower:
             self.best_s = self.s_proj
             self.t_progress = t
         frac = min(1.0, max(self.v_cmd / self.v_max, 0.3))
-        target, _ = self.traj.point_at_s(self.s_proj + max(self.lookahead_m * frac, 0.3))
+        ahead = max(self.lookahead_m * frac, min(0.3, self.lookahead_m))
+        target, _ = self.traj.point_at_s(self.s_proj + ahead)
         if d_goal < self.lookahead_m:
             target = self.goal
         alpha = _wrap(math.atan2(target[1] - xy[1], target[0] - xy[0]) - yaw)

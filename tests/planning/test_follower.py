@@ -107,3 +107,22 @@ def test_bad_parameters():
     with pytest.raises(PlanningError, match="pose"):
         Follower(tr).step((0.0, 0.0), 0.0)
     assert OccupancyGrid  # imported for type use in helpers
+
+
+def test_a_shorter_lookahead_cuts_the_door_corner_less():
+    """The tight-spot setting: below 0.3 m the lookahead is no longer floored at 0.3 m,
+    and the robot stays closer to a path that turns into a door."""
+    g = door_grid(0.8)
+    cm = Costmap.from_grid(g)
+    r = plan(cm, (0.5, 3.0), (6.5, 5.0), planner="grid")
+    assert r.ok
+    tr = smooth(r.path, Limits(v_max=0.25))
+    worst = {}
+    for la in (0.35, 0.2):
+        f = Follower(tr, lookahead_m=la, v_max=0.25)
+        poses, _, status = drive(f, g, (0.5, 3.0, 0.0))
+        assert status == "arrived"
+        dense = np.vstack([tr.point_at_s(s)[0] for s in np.linspace(0, tr.length_m, 400)])
+        d = np.min(np.hypot(*(poses[:, None, :2] - dense[None]).transpose(2, 0, 1)), axis=1)
+        worst[la] = d.max()
+    assert worst[0.2] < 0.8 * worst[0.35], worst  # measured 2.4 cm against 3.6 cm
