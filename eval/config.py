@@ -63,6 +63,13 @@ class EvalConfig(StrictModel):
     explore_tight_speed_mps: float = Field(
         0.25, gt=0, description="speed cap (m/s) on paths planned with a fallback margin"
     )
+    explore_push_spacing_m: float = Field(
+        0.25,
+        ge=0,
+        description="physics mode: planned paths get a vertex every this many m before "
+        "their vertices are pushed clear of walls (straight edges past door jambs too, "
+        "against tracking error); 0: corners only. The fast robot tracks paths exactly",
+    )
     explore_tight_lookahead_m: float = Field(
         0.2,
         gt=0,

@@ -118,6 +118,7 @@ class ExplorationRun:
         goal_snap_m: float = 0.5,
         tight_speed_mps: float = 0.25,
         tight_lookahead_m: float = 0.2,
+        push_spacing_m: float = 0.25,
         squeeze_m: float = 0.05,
         trapped_fraction: float = 0.1,
         squeeze_frontier_m: float = 2.0,
@@ -148,6 +149,7 @@ class ExplorationRun:
         self.goal_snap_m = goal_snap_m
         self.tight_speed_mps = tight_speed_mps  # speed cap on fallback-margin paths
         self.tight_lookahead_m = tight_lookahead_m  # and their pure-pursuit lookahead
+        self.push_spacing_m = float(push_spacing_m)  # see maslam.planning.plan
         if not squeeze_m >= 0 or squeeze_m >= robot_radius_m:
             raise EvalError(f"squeeze must be in [0, robot radius) m, got {squeeze_m}")
         self.squeeze_m = squeeze_m
@@ -248,6 +250,8 @@ class ExplorationRun:
                     robot_radius_m=self._radius_now,
                     margin_m=margin,
                     goal_snap_m=self.goal_snap_m,
+                    # physics only: the fast robot tracks its path exactly
+                    push_spacing_m=self.push_spacing_m if self.mode == "physics" else 0.0,
                 )
                 if res.ok:
                     self._plan_margin = margin

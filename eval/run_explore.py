@@ -106,6 +106,7 @@ def run_explore_command(
         squeeze_frontier_m=cfg.eval.explore_squeeze_frontier_m,
         tight_speed_mps=cfg.eval.explore_tight_speed_mps,
         tight_lookahead_m=cfg.eval.explore_tight_lookahead_m,
+        push_spacing_m=cfg.eval.explore_push_spacing_m,
         frame_every_s=10.0 if gif else None,
         progress=progress,
     )

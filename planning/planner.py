@@ -166,6 +166,7 @@ def plan(
     comfort_clearance_m: float = 0.1,
     goal_snap_m: float = 0.0,
     grid_fallback: bool = True,
+    push_spacing_m: float = 0.0,
 ) -> PlanResult:
     """Plan a path from ``start`` ``(2,)`` or ``(3,)`` (world m, yaw ignored) to ``goal``.
 
@@ -180,6 +181,10 @@ def plan(
     zone moves to the nearest traversable cell within ``goal_snap_m`` that the start can
     reach (0, or none there: reported as
     ``goal_blocked``), a goal in unknown or occupied space is ``goal_blocked``.
+    The path's vertices are pushed up the clearance field until they have
+    ``comfort_clearance_m`` (m) beyond the inflation, where both adjacent edges stay
+    valid; ``push_spacing_m`` > 0 first inserts a vertex every that many metres, so that
+    straight edges past a corner (a door jamb) move away from it too.
     """
     t0 = time.perf_counter()
     if planner not in PLANNER_NAMES:
@@ -280,7 +285,10 @@ def plan(
         pts = np.vstack([s_l, cm.cell_centres_local(cells), g_l])
         core = tighten_local(cm, shorten_local(cm, string_pull_local(cm, pts)))
 
-    pushed = push_corners_local(cm, core, comfort_clearance_m)
+    # With push_spacing_m, the path first gets a vertex every push_spacing_m, so that
+    # straight edges (through a door, past a jamb) are pushed clear too, not only corners.
+    to_push = densify(core, push_spacing_m) if push_spacing_m > 0 else core
+    pushed = push_corners_local(cm, to_push, comfort_clearance_m)
     if _valid_local(cm, pushed):
         core = pushed
     elif not _valid_local(cm, core):  # pragma: no cover - defensive re-check

@@ -139,10 +139,11 @@ def test_ctrl_c_leaves_valid_partial_outputs(tmp_path):
     import time
 
     out = tmp_path / "run"
-    cmd = explore_cmd("env2", out)
+    # physics mode: a whole env2 run takes 20 s or more of wall time (a fast one only
+    # ~7 s, which a loaded machine can finish before the interrupt arrives)
+    cmd = explore_cmd("env2", out, "--mode", "physics")
     p = subprocess.Popen(cmd, stderr=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
-    # Wait until the run loop reports progress, then interrupt it (a whole fast env2 run
-    # takes ~15 s or more, so half a second later it is surely still exploring).
+    # Wait until the run loop reports progress, then interrupt it.
     deadline = time.monotonic() + 120
     for line in p.stderr:
         if "coverage" in line or time.monotonic() > deadline:

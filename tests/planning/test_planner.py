@@ -164,3 +164,26 @@ def test_goal_snap_stays_in_the_component_the_start_can_reach() -> None:
     # a wider snap radius reaches the start's side of the wall (x = 2.65 m)
     r = plan(g, start, goal, goal_snap_m=0.7, **kw)
     assert r.ok and r.path[-1][0] == pytest.approx(2.65) and r.path[-1][0] < 3.0
+
+
+def test_push_spacing_moves_straight_edges_away_from_a_door_jamb():
+    from planning_helpers import door_grid
+
+    g = door_grid(1.0)
+    cm = Costmap.from_grid(g, robot_radius_m=0.25, margin_m=0.0)
+    start, goal = (2.0, 2.5), (4.0, 2.5)  # both low: the shortest path hugs the lower jamb
+
+    def clearances(path):
+        pts = np.vstack([path[k] + (path[k + 1] - path[k]) * t for k in range(len(path) - 1)
+                         for t in np.linspace(0, 1, 40)])  # fmt: skip
+        return cm.clearance_at_local(cm.to_local(pts))
+
+    plain = plan(cm, start, goal, planner="grid", comfort_clearance_m=0.1)
+    spaced = plan(cm, start, goal, planner="grid", comfort_clearance_m=0.1, push_spacing_m=0.25)
+    assert plain.ok and spaced.ok
+    assert cm.path_valid(spaced.path) and len(spaced.path) > len(plain.path)
+    near = 0.35  # inflation + comfort
+    c0, c1 = clearances(plain.path), clearances(spaced.path)
+    # less of the path runs inside the comfort band, and never closer than before
+    assert (c1 < near).mean() < 0.8 * (c0 < near).mean()
+    assert c1.min() >= c0.min() - 1e-9
