@@ -31,14 +31,12 @@ class GridRaycaster:
     def __init__(self, grid: OccupancyGrid, *, pad_m: float = 8.5) -> None:
         self.grid = grid
         occ = grid.occupied_mask()
-        # Free padding on every side: beams up to ``pad_m`` long from a sensor inside
-        # the map never leave the array, so no index clipping is needed for them.
+        # Free padding on every side (the traversal treats cells outside the array as
+        # free anyway): a sensor up to ``pad_m`` outside the map still sits in the array.
         self._pad = math.ceil(pad_m / grid.resolution) + 2
         self._occ = np.pad(occ, self._pad, constant_values=False)
-        self._flat = self._occ.ravel()
         self._w = occ.shape[1] + 2 * self._pad
         self._h = occ.shape[0] + 2 * self._pad
-        self._inner = (occ.shape[1], occ.shape[0])
         self._res = grid.resolution
         self._c = math.cos(grid.origin[2])
         self._s = math.sin(grid.origin[2])
