@@ -109,9 +109,9 @@ class FrontierExplorer:
         cand = (near > 0) & np.isfinite(cost)
         if self._blacklist or (context is not None and hasattr(context, "is_excluded")):
             jj, ii = np.nonzero(cand)
-            xy = grid.cell_to_world(np.column_stack([ii, jj]))
             bad = self._blacklist_mask(grid)[jj, ii]
             if context is not None and hasattr(context, "is_excluded"):
+                xy = grid.cell_to_world(np.column_stack([ii, jj]))
                 bad |= np.asarray(context.is_excluded(xy), dtype=bool)
             cand[jj[bad], ii[bad]] = False
         ij_robot = grid.world_to_cell(np.asarray(pose)[None, :2])[0]
@@ -147,18 +147,9 @@ class FrontierExplorer:
             },
         )
 
-    def _blacklisted(self, xy: NDArray[np.float64]) -> NDArray[np.bool_]:
-        """Whether each world point ``(M, 2)`` lies within the blacklist radius of a
-        blacklisted target."""
-        if not self._blacklist:
-            return np.zeros(len(xy), dtype=bool)
-        b = np.asarray(self._blacklist)
-        d2 = ((xy[:, None, :] - b[None, :, :]) ** 2).sum(axis=2)
-        return (d2 <= self.blacklist_radius_m**2).any(axis=1)
-
     def _blacklist_mask(self, grid: OccupancyGrid) -> NDArray[np.bool_]:
-        """:meth:`_blacklisted` of every cell centre of ``grid`` (same test, same
-        arithmetic), computed only in the windows around the blacklisted targets."""
+        """Cells of ``grid`` whose centre lies within ``blacklist_radius_m`` of a
+        blacklisted target, tested only in the windows around those targets."""
         mask = np.zeros(grid.shape, dtype=bool)
         if not self._blacklist:
             return mask

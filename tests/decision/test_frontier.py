@@ -72,7 +72,8 @@ def test_blacklist_mask_matches_the_pointwise_test(origin):
     for p in xy[rng.integers(0, len(xy), 6)]:
         ex.report_unreachable(p + rng.normal(0, 0.02, 2))
     ex.report_unreachable(xy[0] - 0.2)  # near the map edge, partly outside
-    ref = ex._blacklisted(xy)
+    b = np.asarray(ex._blacklist)  # the point-wise test, every cell against every target
+    ref = (((xy[:, None, :] - b[None, :, :]) ** 2).sum(axis=2) <= ex.blacklist_radius_m**2).any(1)
     got = ex._blacklist_mask(grid)[jj, ii]
     assert ref.any() and not ref.all()
     assert np.array_equal(got, ref)
