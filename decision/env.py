@@ -52,6 +52,7 @@ from maslam.decision.aou import (
 )
 from maslam.decision.config import DecisionConfig
 from maslam.decision.errors import DecisionError
+from maslam.decision.teacher import demonstration_action, nearest_boundary_point
 from maslam.planning.costmap import Costmap
 from maslam.planning.planner import plan
 from maslam.sim.generator import FLAVOURS, generate_office
@@ -167,6 +168,29 @@ class ExploreEnv(gym.Env):
     def completeness(self) -> float:
         assert self.world is not None
         return float(min(1.0, self.covered_m2 / self.world.explorable_area_m2))
+
+    def demonstration(self) -> NDArray[np.float32] | None:
+        """The demonstrator's action now (:mod:`maslam.decision.teacher`: the feasible
+        point of L nearest by path, as an action in the configured frame), or ``None``
+        when no point of L is feasible."""
+        if self.world is None:
+            raise DecisionError("ExploreEnv.demonstration() before reset()")
+        pose = self.robot.ground_truth_pose()
+        cm = Costmap.from_grid(
+            self.grid, robot_radius_m=self.cfg.robot_radius_m, margin_m=self.cfg.margin_m
+        )
+        got = nearest_boundary_point(
+            self.sm.boundary_points, self.grid, pose, self.state, cm, approach_m=self.cfg.approach_m
+        )
+        if got is None:
+            return None
+        return demonstration_action(
+            self.sm.boundary_points[got[0]],
+            self.sm.frame,
+            pose,
+            action_frame=self.cfg.action_frame,
+            radius_m=self.cfg.action_radius_m,
+        )
 
     # ---------------------------------------------------------------- gym API
     def reset(

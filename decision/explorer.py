@@ -87,4 +87,4 @@ def make_explorer(name: str, **kwargs: Any) -> Explorer:
 
 def _load_builtin() -> None:
     # Importing the modules registers their explorers.
-    from maslam.decision import frontier, masl  # noqa: F401
+    from maslam.decision import frontier, masl, teacher  # noqa: F401

@@ -29,6 +29,7 @@ import numpy as np
 
 from maslam.decision.config import DecisionConfig
 from maslam.decision.env import ExploreEnv, training_world
+from maslam.decision.errors import DecisionError
 
 log = logging.getLogger(__name__)
 
@@ -96,6 +97,9 @@ def train(
     progress_bar: bool = False,
     env: Any = None,
     max_wall_s: float | None = None,
+    demos: int = 0,
+    bc_epochs: int = 30,
+    workers: int = 1,
 ) -> TrainResult:
     """Train RecurrentPPO for ``timesteps`` decisions with ``seed``; write into ``out``.
 
@@ -103,7 +107,10 @@ def train(
     ``cfg``). ``checkpoint_every`` / ``eval_every``: decisions between checkpoints /
     held-out evaluations (0: none). ``max_wall_s``: stop early (and save as usual) once
     training has run this many seconds of wall time; ``model.json`` then records fewer
-    ``timesteps`` than ``requested_timesteps``.
+    ``timesteps`` than ``requested_timesteps``. ``demos > 0``: first collect that many
+    demonstrated episodes (``workers`` processes) and clone them for ``bc_epochs`` epochs
+    (:mod:`maslam.decision.imitation`; ``bc.csv``, ``bc_model.zip``), then PPO for
+    ``timesteps`` decisions (0: the cloned policy is the result).
     """
     from stable_baselines3.common.callbacks import (
         BaseCallback,
@@ -117,6 +124,10 @@ def train(
     from maslam.decision.policy import make_model
 
     cfg = cfg if cfg is not None else DecisionConfig()
+    if timesteps < 0 or demos < 0 or (timesteps == 0 and demos == 0):
+        raise DecisionError(
+            f"train: need timesteps > 0 or demos > 0 (got timesteps={timesteps}, demos={demos})"
+        )
     out_dir = Path(out)
     out_dir.mkdir(parents=True, exist_ok=True)
     base = env if env is not None else ExploreEnv(cfg)
@@ -134,6 +145,9 @@ def train(
     model.set_logger(configure(str(out_dir), ["csv"]))
     callbacks: list[Any] = []
     t0 = time.perf_counter()
+    bc_meta: dict[str, Any] = {}
+    if demos > 0:
+        bc_meta = _warm_start(model, cfg, out_dir, demos, bc_epochs, workers, seed)
 
     class _WallBudget(BaseCallback):
         def _on_step(self) -> bool:
@@ -163,7 +177,10 @@ def train(
                 verbose=0,
             )
         )
-    model.learn(total_timesteps=timesteps, callback=callbacks or None, progress_bar=progress_bar)
+    if timesteps > 0:
+        model.learn(
+            total_timesteps=timesteps, callback=callbacks or None, progress_bar=progress_bar
+        )
     wall = time.perf_counter() - t0
     model_path = out_dir / MODEL_FILE
     model.save(str(model_path))
@@ -174,9 +191,10 @@ def train(
         "seed": int(seed),
         "wall_s": round(wall, 2),
         "max_wall_s": max_wall_s,
-        "stopped_by_wall_budget": bool(model.num_timesteps < timesteps),
+        "stopped_by_wall_budget": bool(max_wall_s is not None and model.num_timesteps < timesteps),
         "episodes": episodes,
         "observation_shape": list(base.observation_space["map"].shape),
+        "imitation": bc_meta or None,
         "decision_config": cfg.model_dump(),
     }
     meta_path = out_dir / META_FILE
@@ -194,3 +212,40 @@ def train(
         model_path,
     )
     return TrainResult(model_path, meta_path, out_dir, int(model.num_timesteps), wall, episodes)
+
+
+def _warm_start(
+    model: Any,
+    cfg: DecisionConfig,
+    out_dir: Path,
+    episodes: int,
+    epochs: int,
+    workers: int,
+    seed: int,
+) -> dict[str, Any]:
+    """Demonstrations + behaviour cloning into ``model``; writes ``bc.csv`` and
+    ``bc_model.zip``; returns what ``model.json`` records of it."""
+    import csv
+
+    from maslam.decision.imitation import behaviour_clone, collect_demonstrations
+
+    t0 = time.perf_counter()
+    demos = collect_demonstrations(cfg, episodes, seed=seed, workers=workers)
+    t_collect = time.perf_counter() - t0
+    history = behaviour_clone(model, demos, epochs=epochs, gamma=cfg.gamma, seed=seed)
+    with (out_dir / "bc.csv").open("w", newline="") as f:
+        wr = csv.DictWriter(f, fieldnames=["epoch", "action_mse", "value_mse"])
+        wr.writeheader()
+        for rec in history:
+            wr.writerow({**rec, "epoch": int(rec["epoch"])})
+    model.save(str(out_dir / "bc_model.zip"))
+    return {
+        "demonstrator": "nearest-boundary",
+        "episodes": len(demos.episodes),
+        "decisions": demos.steps,
+        "epochs": epochs,
+        "workers": workers,
+        "collect_s": round(t_collect, 1),
+        "clone_s": round(time.perf_counter() - t0 - t_collect, 1),
+        "final_action_mse": round(history[-1]["action_mse"], 5) if history else None,
+    }

@@ -74,7 +74,10 @@ def explore(
 
 def train(
     timesteps: Annotated[
-        int, typer.Option(min=1, help="decisions (env steps) to train; ~20/s on one core")
+        int,
+        typer.Option(
+            min=0, help="PPO decisions (env steps) to train; ~20/s on one core (0: imitation only)"
+        ),
     ] = 100_000,
     seed: Annotated[int, typer.Option(help="seed of the policy and the environment")] = 0,
     out: Annotated[Path, typer.Option(help="output folder")] = Path("runs/train"),
@@ -90,6 +93,14 @@ def train(
     ] = None,
     progress: Annotated[bool, typer.Option(help="show a progress bar")] = True,
     config: Annotated[Path | None, typer.Option("--config", "-c", help="YAML config")] = None,
+    demos: Annotated[
+        int,
+        typer.Option(min=0, help="demonstrated episodes to clone before PPO (0: PPO from scratch)"),
+    ] = 0,
+    bc_epochs: Annotated[int, typer.Option(min=1, help="behaviour-cloning epochs")] = 30,
+    workers: Annotated[
+        int, typer.Option(min=1, help="processes collecting the demonstrations")
+    ] = 1,
 ) -> None:
     """Train the MA-SLAM policy (RecurrentPPO, fast mode) on env1 + generated offices.
 
@@ -113,6 +124,9 @@ def train(
         eval_episodes=eval_episodes,
         progress_bar=progress,
         max_wall_s=None if max_wall_min is None else 60.0 * max_wall_min,
+        demos=demos,
+        bc_epochs=bc_epochs,
+        workers=workers,
     )
     typer.echo(
         f"trained {res.timesteps} decisions ({res.episodes} episodes) in {res.wall_s:.1f} s: "

@@ -1,0 +1,250 @@
+"""Imitation warm start of the recurrent policy, before PPO.
+
+PPO from a random policy learns slowly on two CPU cores (42k-94k decisions reached
+neither the frontier explorer's speed nor a stable policy, see docs/decision.md). A
+warm start gives PPO a competent policy to improve on:
+
+1. :func:`collect_demonstrations`: episodes of ``maslam/Explore-v0`` driven by the
+   demonstrator (:mod:`maslam.decision.teacher`: the feasible point of L nearest by
+   path), recording the observations, the demonstrator's actions and the rewards.
+2. :func:`behaviour_clone`: supervised training of the *same* recurrent policy that PPO
+   trains -- the actor's deterministic action ``tanh(mean)`` regressed onto the
+   demonstrated action (mean squared error), and the critic onto the demonstrations'
+   discounted returns divided by their standard deviation (the scale PPO's
+   ``VecNormalize`` reward scaling gives it), whole episodes through the LSTMs.
+
+torch is imported here; :mod:`maslam.decision.train` calls both when ``demos > 0``.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from collections.abc import Callable
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from maslam.decision.config import DecisionConfig
+from maslam.decision.env import ExploreEnv
+from maslam.decision.errors import DecisionError
+
+log = logging.getLogger(__name__)
+
+#: targets of tanh regression are kept inside (-1, 1) so the pre-tanh mean stays finite
+_ACTION_LIMIT = 0.98
+
+
+@dataclass(frozen=True)
+class Demonstrations:
+    """Demonstrated episodes, each a dict of arrays over its steps.
+
+    ``obs``: ``{"map": (T, 3, F, G), "prev_action": (T, 2), "completeness": (T, 1)}``
+    float32; ``actions``: ``(T, 2)`` float32 in [-1, 1]; ``rewards``: ``(T,)`` float64
+    (the environment's reward, unnormalised).
+    """
+
+    episodes: list[dict[str, Any]]
+
+    @property
+    def steps(self) -> int:
+        return int(sum(len(e["actions"]) for e in self.episodes))
+
+    def returns(self, gamma: float) -> list[NDArray[np.float64]]:
+        """Discounted return from every step of every episode."""
+        out = []
+        for e in self.episodes:
+            r = np.asarray(e["rewards"], dtype=np.float64)
+            g = np.zeros_like(r)
+            acc = 0.0
+            for t in range(len(r) - 1, -1, -1):
+                acc = r[t] + gamma * acc
+                g[t] = acc
+            out.append(g)
+        return out
+
+
+def _collect(cfg: DecisionConfig, episodes: int, seed: int) -> list[dict[str, Any]]:
+    env = ExploreEnv(cfg)
+    out: list[dict[str, Any]] = []
+    obs, _ = env.reset(seed=seed)
+    for _ in range(episodes):
+        steps: dict[str, list[Any]] = {
+            "map": [],
+            "prev_action": [],
+            "completeness": [],
+            "actions": [],
+            "rewards": [],
+        }
+        while True:
+            a = env.demonstration()
+            if a is None:
+                break
+            for k in ("map", "prev_action", "completeness"):
+                steps[k].append(obs[k])
+            steps["actions"].append(a)
+            obs, r, terminated, truncated, _info = env.step(a)
+            steps["rewards"].append(r)
+            if terminated or truncated:
+                break
+        if steps["actions"]:
+            out.append(
+                {
+                    "obs": {
+                        k: np.stack(steps[k]).astype(np.float32)
+                        for k in ("map", "prev_action", "completeness")
+                    },
+                    "actions": np.stack(steps["actions"]).astype(np.float32),
+                    "rewards": np.asarray(steps["rewards"], dtype=np.float64),
+                }
+            )
+        obs, _ = env.reset()
+    return out
+
+
+def collect_demonstrations(
+    cfg: DecisionConfig | None,
+    episodes: int,
+    *,
+    seed: int = 0,
+    workers: int = 1,
+) -> Demonstrations:
+    """``episodes`` demonstrated episodes of the training environment of ``cfg``.
+
+    Worker ``w`` of ``workers`` (processes) runs its share of the episodes in its own
+    environment seeded ``seed + 7919 * w``, so the result depends only on ``seed`` and
+    ``workers``.
+    """
+    cfg = cfg if cfg is not None else DecisionConfig()
+    if episodes < 1:
+        raise DecisionError(f"demonstrations: need at least 1 episode, got {episodes}")
+    workers = max(1, min(workers, episodes))
+    share = [episodes // workers + (w < episodes % workers) for w in range(workers)]
+    t0 = time.perf_counter()
+    if workers == 1:
+        eps = _collect(cfg, share[0], seed)
+    else:
+        with ProcessPoolExecutor(workers) as pool:
+            futs = [pool.submit(_collect, cfg, n, seed + 7919 * w) for w, n in enumerate(share)]
+            eps = [e for f in futs for e in f.result()]
+    demos = Demonstrations(eps)
+    log.info(
+        "demonstrations: %d episodes, %d decisions in %.1f s (%d workers)",
+        len(eps),
+        demos.steps,
+        time.perf_counter() - t0,
+        workers,
+    )
+    return demos
+
+
+def _batch(
+    eps: list[dict[str, Any]], returns: list[NDArray[np.float64]], th: Any
+) -> tuple[dict[str, Any], Any, Any, Any, Any]:
+    """Pad a list of episodes to the longest: obs (n * T, ...), actions, value targets,
+    mask, episode starts -- sequence-major as sb3-contrib's ``_process_sequence`` wants."""
+    n = len(eps)
+    t_max = max(len(e["actions"]) for e in eps)
+
+    def pad(x: NDArray, fill: float = 0.0) -> NDArray:
+        out = np.full((n, t_max, *x.shape[1:]), fill, dtype=np.float32)
+        return out
+
+    obs = {}
+    for k in ("map", "prev_action", "completeness"):
+        arr = pad(eps[0]["obs"][k])
+        for i, e in enumerate(eps):
+            arr[i, : len(e["actions"])] = e["obs"][k]
+        obs[k] = th.as_tensor(arr.reshape(n * t_max, *arr.shape[2:]))
+    act = np.zeros((n, t_max, 2), dtype=np.float32)
+    ret = np.zeros((n, t_max), dtype=np.float32)
+    mask = np.zeros((n, t_max), dtype=np.float32)
+    for i, e in enumerate(eps):
+        t = len(e["actions"])
+        act[i, :t] = np.clip(e["actions"], -_ACTION_LIMIT, _ACTION_LIMIT)
+        ret[i, :t] = returns[i]
+        mask[i, :t] = 1.0
+    starts = np.zeros((n, t_max), dtype=np.float32)
+    starts[:, 0] = 1.0
+    return (
+        obs,
+        th.as_tensor(act.reshape(-1, 2)),
+        th.as_tensor(ret.reshape(-1)),
+        th.as_tensor(mask.reshape(-1)),
+        th.as_tensor(starts.reshape(-1)),
+    )
+
+
+def behaviour_clone(
+    model: Any,
+    demos: Demonstrations,
+    *,
+    epochs: int = 30,
+    batch_episodes: int = 16,
+    learning_rate: float = 1e-3,
+    value_coef: float = 0.5,
+    gamma: float = 0.99,
+    seed: int = 0,
+    on_epoch: Callable[[int, float, float], None] | None = None,
+) -> list[dict[str, float]]:
+    """Fit ``model.policy`` (a RecurrentPPO policy) to ``demos``; returns per epoch the
+    mean ``action_mse`` (squared error of the deterministic action, action units) and
+    ``value_mse`` (of the normalised return)."""
+    import torch as th
+    from stable_baselines3.common.policies import BasePolicy
+
+    if not demos.episodes:
+        raise DecisionError("behaviour cloning: no demonstrated episodes")
+    policy = model.policy
+    policy.set_training_mode(True)
+    rets = demos.returns(gamma)
+    scale = float(np.std(np.concatenate(rets))) or 1.0
+    rets = [r / scale for r in rets]
+    opt = th.optim.Adam(policy.parameters(), lr=learning_rate)
+    rng = np.random.default_rng(seed)
+    hidden = policy.lstm_actor.hidden_size
+    history: list[dict[str, float]] = []
+    for epoch in range(epochs):
+        order = rng.permutation(len(demos.episodes))
+        sums = np.zeros(3)
+        for b0 in range(0, len(order), batch_episodes):
+            idx = order[b0 : b0 + batch_episodes]
+            obs, act, ret, mask, starts = _batch(
+                [demos.episodes[i] for i in idx], [rets[i] for i in idx], th
+            )
+            n = len(idx)
+            zeros = (th.zeros(1, n, hidden), th.zeros(1, n, hidden))
+            feats = BasePolicy.extract_features(policy, obs, policy.pi_features_extractor)
+            latent_pi, _ = policy._process_sequence(feats, zeros, starts, policy.lstm_actor)
+            mean = policy.action_net(policy.mlp_extractor.forward_actor(latent_pi))
+            a_loss = (((th.tanh(mean) - act) ** 2).sum(dim=1) * mask).sum() / mask.sum()
+            vfeats = BasePolicy.extract_features(policy, obs, policy.vf_features_extractor)
+            latent_vf, _ = policy._process_sequence(vfeats, zeros, starts, policy.lstm_critic)
+            value = policy.value_net(policy.mlp_extractor.forward_critic(latent_vf)).flatten()
+            v_loss = (((value - ret) ** 2) * mask).sum() / mask.sum()
+            loss = a_loss + value_coef * v_loss
+            opt.zero_grad()
+            loss.backward()
+            th.nn.utils.clip_grad_norm_(policy.parameters(), 0.5)
+            opt.step()
+            m = float(mask.sum())
+            sums += (a_loss.item() * m, v_loss.item() * m, m)
+        rec = {
+            "epoch": float(epoch),
+            "action_mse": float(sums[0] / sums[2]),
+            "value_mse": float(sums[1] / sums[2]),
+        }
+        history.append(rec)
+        if on_epoch is not None:
+            on_epoch(epoch, rec["action_mse"], rec["value_mse"])
+        log.info(
+            "behaviour cloning epoch %d: action mse %.4f, value mse %.4f",
+            epoch,
+            rec["action_mse"],
+            rec["value_mse"],
+        )
+    policy.set_training_mode(False)
+    return history

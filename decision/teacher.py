@@ -1,0 +1,171 @@
+"""The demonstrator for imitation: the feasible boundary point of L nearest by path.
+
+The learned explorer picks a point of the structured map's boundary list L (through the
+AOU). Its demonstrator picks among exactly the same candidates -- the points of L that
+are not in Q and have a reachable cell within ``approach_m`` -- the one whose approach
+cell is cheapest to reach from the robot along the inflated grid (one Dijkstra sweep),
+skipping points closer than ``min_distance_m`` while others exist. Because it chooses
+from L, its choice is an action the policy can reproduce: the point's position in the
+observation frame (:func:`demonstration_action`), which the AOU snaps back onto it.
+
+Also registered as the explorer ``nearest-boundary`` (the AOU's candidate set with the
+classic nearest-frontier rule): a baseline that isolates what the policy adds.
+
+Pure numpy (no torch): usable by the environment and by other stacks.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from maslam.decision.aou import _excluded_fn, _near_reachable, approach_point, reachable_mask
+from maslam.decision.explorer import Decision, register_explorer
+from maslam.decision.frontier import path_cost_field
+from maslam.decision.masl import MIN_GAIN_M2
+from maslam.planning.costmap import Costmap
+from maslam.slam.grid import OccupancyGrid
+from maslam.structure.boundary import direct_boundary_points
+from maslam.structure.config import StructureParams
+from maslam.structure.frame import ObservationFrame
+from maslam.structure.state import StructureState
+from maslam.structure.structured_map import StructuredMap
+
+
+def nearest_boundary_point(
+    boundary: NDArray[np.float64],
+    grid: OccupancyGrid,
+    pose: NDArray[np.float64],
+    exclusion: Any,
+    cm: Costmap,
+    *,
+    reachable: NDArray[np.bool_] | None = None,
+    approach_m: float = 1.0,
+    min_distance_m: float = 0.3,
+) -> tuple[int, NDArray[np.float64]] | None:
+    """Index into ``boundary`` (K, 2) (world m) of the feasible point cheapest to reach,
+    and its approach cell (world m); ``None`` when no point is feasible.
+
+    ``exclusion``: Q (anything :func:`maslam.decision.aou.optimize_action` takes);
+    ``cm``: the costmap the path costs are measured on; ``reachable``: the robot's
+    reachable cells (default: the component of ``cm`` the robot is in).
+    """
+    pts = np.asarray(boundary, dtype=np.float64).reshape(-1, 2)
+    if len(pts) == 0:
+        return None
+    pose = np.asarray(pose, dtype=np.float64).reshape(3)
+    reach = reachable if reachable is not None else reachable_mask(cm, pose)
+    ok = ~_excluded_fn(exclusion)(pts) & _near_reachable(grid, reach, pts, approach_m)
+    idx = np.flatnonzero(ok)
+    if len(idx) == 0:
+        return None
+    cost = path_cost_field(cm, pose)
+    goals = np.empty((len(idx), 2))
+    c = np.full(len(idx), np.inf)
+    for n, k in enumerate(idx):
+        g = approach_point(grid, reach, pts[k], approach_m)
+        goals[n] = pts[k] if g is None else g
+        ij = grid.world_to_cell(goals[n][None])[0]
+        if bool(grid.in_bounds(ij[None])[0]):
+            c[n] = cost[int(ij[1]), int(ij[0])]
+    if not np.isfinite(c).any():  # no path field (robot boxed in): straight-line nearness
+        c = np.hypot(*(goals - pose[:2]).T)
+    far = np.hypot(*(goals - pose[:2]).T) >= min_distance_m
+    if far.any():
+        c = np.where(far, c, np.inf)
+    n = int(np.argmin(c))
+    return int(idx[n]), goals[n]
+
+
+def demonstration_action(
+    point: NDArray[np.float64],
+    frame: ObservationFrame,
+    pose: NDArray[np.float64],
+    *,
+    action_frame: str = "map",
+    radius_m: float = 10.0,
+) -> NDArray[np.float32]:
+    """The action ``[-1, 1]^2`` that points at world ``point`` (m): the inverse of
+    :func:`maslam.decision.actions.action_to_world` (clipped to the action bound)."""
+    p = np.asarray(point, dtype=np.float64).reshape(2)
+    if action_frame == "map":
+        a = frame.world_to_obs(p)
+    else:
+        a = (p - np.asarray(pose, dtype=np.float64)[:2]) / radius_m
+    return np.clip(a, -1.0, 1.0).astype(np.float32)
+
+
+@register_explorer("nearest-boundary")
+class NearestBoundaryExplorer:
+    """The nearest (by path) feasible point of the structured L; the imitation teacher."""
+
+    name = "nearest-boundary"
+
+    def __init__(
+        self,
+        *,
+        structure: StructureParams | None = None,
+        robot_radius_m: float = 0.25,
+        margin_m: float = 0.0,
+        approach_m: float = 1.0,
+        direct_fallback: bool = True,
+        **_: Any,
+    ) -> None:
+        self.structure = structure if structure is not None else StructureParams()
+        self.robot_radius_m = robot_radius_m
+        self.margin_m = margin_m
+        self.approach_m = approach_m
+        self.direct_fallback = direct_fallback
+        self._own_state = StructureState(self.structure)
+        self.reset()
+
+    def reset(self, seed: int | None = None) -> None:
+        self._own_state.reset()
+        self._state = self._own_state
+        self._last_target: NDArray[np.float64] | None = None
+        self._last_known_m2 = 0.0
+        self._reached = False
+
+    def report_unreachable(self, target: NDArray[np.float64]) -> None:
+        self._state.exclude(np.asarray(target, dtype=np.float64)[:2])
+        if self._last_target is not None:
+            self._state.exclude(self._last_target)
+        self._last_target = None
+
+    def report_reached(self, target: NDArray[np.float64]) -> None:
+        self._reached = True
+
+    def decide(
+        self, grid: OccupancyGrid, pose: NDArray[np.float64], context: Any = None
+    ) -> Decision | None:
+        state = context if isinstance(context, StructureState) else self._own_state
+        self._state = state
+        pose = np.asarray(pose, dtype=np.float64).reshape(3)
+        known_m2 = float(np.count_nonzero(~grid.unknown_mask())) * grid.cell_area_m2
+        if self._reached and self._last_target is not None:
+            if known_m2 - self._last_known_m2 < MIN_GAIN_M2:
+                state.exclude(self._last_target)
+        self._reached = False
+        sm = StructuredMap.from_grid(grid, pose, state.params, state)
+        cm = Costmap.from_grid(grid, robot_radius_m=self.robot_radius_m, margin_m=self.margin_m)
+        reach = reachable_mask(cm, pose)
+        choices = [sm.boundary_points]
+        if self.direct_fallback:
+            choices.append(direct_boundary_points(grid, state.params, state))
+        for n, pts in enumerate(choices):
+            got = nearest_boundary_point(
+                pts, grid, pose, state, cm, reachable=reach, approach_m=self.approach_m
+            )
+            if got is None:
+                continue
+            k, goal = got
+            self._last_target = pts[k].copy()
+            self._last_known_m2 = known_m2
+            return Decision(
+                target=goal,
+                look_at=pts[k].copy(),
+                info={"boundary_points": len(pts), "direct_fallback": n > 0},
+            )
+        return None

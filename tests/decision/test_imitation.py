@@ -1,0 +1,99 @@
+"""Imitation warm start: demonstrations, behaviour cloning, the train command's use of it."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from maslam.decision.config import DecisionConfig
+from maslam.decision.errors import DecisionError
+from maslam.decision.imitation import Demonstrations, behaviour_clone, collect_demonstrations
+
+CFG = DecisionConfig(
+    n_steps=32,
+    n_epochs=1,
+    generated_worlds=2,
+    generated_area_m2=120.0,
+    env1_probability=0.0,
+    episode_length=8,
+    eval_worlds=1,
+)
+
+
+@pytest.fixture(scope="module")
+def demos() -> Demonstrations:
+    return collect_demonstrations(CFG, 4, seed=1)
+
+
+def test_demonstrations_are_whole_episodes_and_repeatable(demos: Demonstrations) -> None:
+    assert len(demos.episodes) == 4
+    for e in demos.episodes:
+        t = len(e["actions"])
+        assert 1 <= t <= CFG.episode_length
+        assert e["obs"]["map"].shape == (t, 3, 32, 64)
+        assert e["obs"]["prev_action"].shape == (t, 2) and e["rewards"].shape == (t,)
+        assert np.all(np.abs(e["actions"]) <= 1.0)
+        np.testing.assert_array_equal(e["obs"]["prev_action"][0], 0.0)  # episode start
+        np.testing.assert_array_equal(e["obs"]["prev_action"][1:], e["actions"][:-1])
+    again = collect_demonstrations(CFG, 4, seed=1)
+    for a, b in zip(demos.episodes, again.episodes, strict=True):
+        np.testing.assert_array_equal(a["actions"], b["actions"])
+
+
+def test_discounted_returns() -> None:
+    d = Demonstrations([{"rewards": np.array([1.0, 2.0, 4.0]), "actions": np.zeros((3, 2))}])
+    np.testing.assert_allclose(d.returns(0.5)[0], [1 + 0.5 * 2 + 0.25 * 4, 2 + 0.5 * 4, 4.0])
+
+
+def _policy_error(model, demos: Demonstrations) -> float:
+    err = []
+    for e in demos.episodes:
+        state = None
+        for t in range(len(e["actions"])):
+            obs = {k: v[t] for k, v in e["obs"].items()}
+            a, state = model.predict(
+                obs, state=state, episode_start=np.array([t == 0]), deterministic=True
+            )
+            err.append(float(((np.asarray(a).reshape(2) - e["actions"][t]) ** 2).sum()))
+    return float(np.mean(err))
+
+
+def test_cloning_brings_the_policy_to_the_demonstrated_actions(demos: Demonstrations) -> None:
+    from stable_baselines3.common.vec_env import DummyVecEnv
+
+    from maslam.decision.env import ExploreEnv
+    from maslam.decision.policy import make_model
+
+    model = make_model(DummyVecEnv([lambda: ExploreEnv(CFG)]), CFG, seed=0)
+    before = _policy_error(model, demos)
+    hist = behaviour_clone(model, demos, epochs=40, batch_episodes=4, learning_rate=3e-3)
+    assert hist[-1]["action_mse"] < 0.5 * hist[0]["action_mse"]
+    assert hist[-1]["value_mse"] < hist[0]["value_mse"]
+    after = _policy_error(model, demos)
+    # predict() (sb3's inference path, LSTM state carried step by step) agrees with the
+    # sequence loss the cloning minimised
+    assert after < 0.5 * before
+    assert after == pytest.approx(hist[-1]["action_mse"], rel=0.5, abs=0.01)
+
+
+def test_train_with_demonstrations_only(tmp_path: Path) -> None:
+    from maslam.decision.masl import MaSlamExplorer
+    from maslam.decision.train import train
+
+    res = train(0, tmp_path, seed=0, cfg=CFG, demos=3, bc_epochs=2, checkpoint_every=0)
+    assert res.timesteps == 0
+    meta = json.loads((tmp_path / "model.json").read_text())
+    assert meta["imitation"]["episodes"] == 3 and meta["imitation"]["epochs"] == 2
+    assert len((tmp_path / "bc.csv").read_text().splitlines()) == 3  # header + 2 epochs
+    assert (tmp_path / "bc_model.zip").is_file()
+    MaSlamExplorer(weights=tmp_path / "model.zip")  # loads as a policy
+
+
+def test_train_needs_ppo_steps_or_demonstrations(tmp_path: Path) -> None:
+    from maslam.decision.train import train
+
+    with pytest.raises(DecisionError, match="timesteps > 0 or demos > 0"):
+        train(0, tmp_path, cfg=CFG, demos=0)

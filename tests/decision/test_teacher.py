@@ -1,0 +1,115 @@
+"""The demonstrator: the feasible point of L nearest by path, and its action."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from _decision_grids import half_known_grid
+
+from maslam.decision.actions import action_to_world
+from maslam.decision.config import DecisionConfig
+from maslam.decision.env import ExploreEnv
+from maslam.decision.explorer import make_explorer
+from maslam.decision.teacher import (
+    NearestBoundaryExplorer,
+    demonstration_action,
+    nearest_boundary_point,
+)
+from maslam.planning.costmap import Costmap
+from maslam.slam.grid import OccupancyGrid
+from maslam.structure.state import ExclusionSet
+from maslam.structure.structured_map import StructuredMap
+
+
+def _walled_grid() -> OccupancyGrid:
+    """10 m x 6 m at 0.1 m, known free, a wall at x = 3 m for y < 5 m (a gap above) and
+    two unknown pockets: one just behind the wall, one in the robot's own room."""
+    d = np.zeros((60, 100), dtype=np.int8)
+    d[[0, -1], :] = 100
+    d[:, [0, -1]] = 100
+    d[:50, 30] = 100
+    d[5:15, 35:45] = -1  # behind the wall: x 3.5-4.5 m, y 0.5-1.5 m
+    d[40:46, 10:20] = -1  # in the room: x 1-2 m, y 4-4.6 m
+    return OccupancyGrid(d, 0.1, np.array([0.0, 0.0, 0.0]))
+
+
+ROBOT = np.array([1.5, 1.0, 0.0])
+BEHIND_WALL = np.array([3.6, 1.0])  # 2.1 m straight, ~10 m by path
+IN_ROOM = np.array([1.5, 3.95])  # 2.95 m straight and by path
+
+
+def test_picks_the_point_nearest_by_path_not_by_straight_line() -> None:
+    g = _walled_grid()
+    cm = Costmap.from_grid(g, robot_radius_m=0.25, margin_m=0.0)
+    pts = np.array([BEHIND_WALL, IN_ROOM])
+    got = nearest_boundary_point(pts, g, ROBOT, None, cm)
+    assert got is not None
+    k, goal = got
+    assert k == 1
+    assert np.linalg.norm(goal - IN_ROOM) <= 1.0 + 1e-9
+    assert cm.traversable[tuple(g.world_to_cell(goal[None])[0][::-1])]
+
+
+def test_skips_excluded_points_and_returns_none_without_any() -> None:
+    g = _walled_grid()
+    cm = Costmap.from_grid(g, robot_radius_m=0.25, margin_m=0.0)
+    pts = np.array([BEHIND_WALL, IN_ROOM])
+    q = ExclusionSet()
+    q.exclude(IN_ROOM)
+    got = nearest_boundary_point(pts, g, ROBOT, q, cm)
+    assert got is not None and got[0] == 0
+    q.exclude(BEHIND_WALL)
+    assert nearest_boundary_point(pts, g, ROBOT, q, cm) is None
+    assert nearest_boundary_point(np.zeros((0, 2)), g, ROBOT, None, cm) is None
+
+
+def test_a_point_at_the_robot_is_skipped_while_others_exist() -> None:
+    g = _walled_grid()
+    cm = Costmap.from_grid(g, robot_radius_m=0.25, margin_m=0.0)
+    pts = np.array([ROBOT[:2] + np.array([0.1, 0.0]), IN_ROOM])
+    assert nearest_boundary_point(pts, g, ROBOT, None, cm)[0] == 1
+    assert nearest_boundary_point(pts[:1], g, ROBOT, None, cm)[0] == 0
+
+
+@pytest.mark.parametrize("frame_name", ["map", "robot"])
+def test_demonstration_action_inverts_action_to_world(frame_name: str) -> None:
+    g = half_known_grid(50)
+    frame = StructuredMap.from_grid(g, np.array([2.0, 2.0, 0.0])).frame
+    pose = np.array([2.0, 2.0, 0.3])
+    for p in ([5.2, 1.0], [3.0, 3.5], [7.5, 2.0]):
+        a = demonstration_action(np.array(p), frame, pose, action_frame=frame_name, radius_m=10.0)
+        assert a.dtype == np.float32 and np.all(np.abs(a) <= 1.0)
+        back = action_to_world(a, frame, pose, action_frame=frame_name, radius_m=10.0)
+        np.testing.assert_allclose(back, p, atol=1e-4)
+
+
+def test_env_demonstration_is_the_point_the_aou_then_takes() -> None:
+    cfg = DecisionConfig(generated_worlds=2, generated_area_m2=120.0, env1_probability=0.0)
+    env = ExploreEnv(cfg)
+    env.reset(seed=5)
+    for _ in range(4):
+        a = env.demonstration()
+        if a is None:
+            break
+        pose = env.robot.ground_truth_pose()
+        cm = Costmap.from_grid(env.grid, robot_radius_m=cfg.robot_radius_m, margin_m=cfg.margin_m)
+        k, _goal = nearest_boundary_point(env.sm.boundary_points, env.grid, pose, env.state, cm)
+        want = env.sm.boundary_points[k].copy()
+        _obs, _r, terminated, truncated, info = env.step(a)
+        assert np.linalg.norm(info["target"] - want) < 1e-3
+        if terminated or truncated:
+            break
+
+
+def test_registered_explorer_heads_for_the_frontier_and_stops_when_done(
+    half_known: OccupancyGrid, box_grid: OccupancyGrid
+) -> None:
+    ex = make_explorer("nearest-boundary")
+    assert isinstance(ex, NearestBoundaryExplorer)
+    ex.reset()
+    d = ex.decide(half_known, np.array([2.0, 2.0, 0.0]))
+    assert d is not None
+    assert 4.0 <= d.look_at[0] <= 6.0  # L sits on the known/unknown edge at x = 5 m
+    assert np.linalg.norm(d.target - d.look_at) <= 1.0 + 1e-9
+    ex.reset()
+    assert ex.decide(box_grid, np.array([2.0, 0.0, 0.0])) is None
