@@ -6,7 +6,10 @@ warm start gives PPO a competent policy to improve on:
 
 1. :func:`collect_demonstrations`: episodes of ``maslam/Explore-v0`` driven by the
    demonstrator (:mod:`maslam.decision.teacher`: the feasible point of L nearest by
-   path), recording the observations, the demonstrator's actions and the rewards.
+   path), recording the observations, the demonstrator's actions and the rewards;
+   with ``policy=`` the cloned policy drives and the demonstrator only labels the
+   states it reaches (DAgger rounds: a cloned policy drifts into states the
+   demonstrator never visits).
 2. :func:`behaviour_clone`: supervised training of the *same* recurrent policy that PPO
    trains -- the actor's deterministic action ``tanh(mean)`` regressed onto the
    demonstrated action (mean squared error), and the critic onto the demonstrations'
@@ -23,6 +26,7 @@ import time
 from collections.abc import Callable
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -67,11 +71,22 @@ class Demonstrations:
         return out
 
 
-def _collect(cfg: DecisionConfig, episodes: int, seed: int) -> list[dict[str, Any]]:
+def _collect(
+    cfg: DecisionConfig, episodes: int, seed: int, policy_path: str | None = None
+) -> list[dict[str, Any]]:
     env = ExploreEnv(cfg)
+    model = None
+    if policy_path is not None:
+        import torch
+
+        from maslam.decision.masl import load_policy
+
+        torch.set_num_threads(cfg.torch_threads)
+        model = load_policy(policy_path, env.observation_space["map"].shape)
     out: list[dict[str, Any]] = []
     obs, _ = env.reset(seed=seed)
     for _ in range(episodes):
+        lstm_state = None
         steps: dict[str, list[Any]] = {
             "map": [],
             "prev_action": [],
@@ -86,7 +101,15 @@ def _collect(cfg: DecisionConfig, episodes: int, seed: int) -> list[dict[str, An
             for k in ("map", "prev_action", "completeness"):
                 steps[k].append(obs[k])
             steps["actions"].append(a)
-            obs, r, terminated, truncated, _info = env.step(a)
+            act = a
+            if model is not None:  # DAgger: the learner drives, the demonstrator labels
+                act, lstm_state = model.predict(
+                    obs,
+                    state=lstm_state,
+                    episode_start=np.array([len(steps["actions"]) == 1]),
+                    deterministic=True,
+                )
+            obs, r, terminated, truncated, _info = env.step(act)
             steps["rewards"].append(r)
             if terminated or truncated:
                 break
@@ -111,8 +134,12 @@ def collect_demonstrations(
     *,
     seed: int = 0,
     workers: int = 1,
+    policy: str | Path | None = None,
 ) -> Demonstrations:
     """``episodes`` demonstrated episodes of the training environment of ``cfg``.
+
+    ``policy``: a policy file that drives instead of the demonstrator, which only labels
+    each visited state with its own action (DAgger: the states the learner reaches).
 
     Worker ``w`` of ``workers`` (processes) runs its share of the episodes in its own
     environment seeded ``seed + 7919 * w``, so the result depends only on ``seed`` and
@@ -122,17 +149,21 @@ def collect_demonstrations(
     if episodes < 1:
         raise DecisionError(f"demonstrations: need at least 1 episode, got {episodes}")
     workers = max(1, min(workers, episodes))
+    pol = None if policy is None else str(policy)
     share = [episodes // workers + (w < episodes % workers) for w in range(workers)]
     t0 = time.perf_counter()
     if workers == 1:
-        eps = _collect(cfg, share[0], seed)
+        eps = _collect(cfg, share[0], seed, pol)
     else:
         with ProcessPoolExecutor(workers) as pool:
-            futs = [pool.submit(_collect, cfg, n, seed + 7919 * w) for w, n in enumerate(share)]
+            futs = [
+                pool.submit(_collect, cfg, n, seed + 7919 * w, pol) for w, n in enumerate(share)
+            ]
             eps = [e for f in futs for e in f.result()]
     demos = Demonstrations(eps)
     log.info(
-        "demonstrations: %d episodes, %d decisions in %.1f s (%d workers)",
+        "demonstrations%s: %d episodes, %d decisions in %.1f s (%d workers)",
+        "" if policy is None else f" (DAgger, {policy} driving)",
         len(eps),
         demos.steps,
         time.perf_counter() - t0,

@@ -100,6 +100,7 @@ def train(
     demos: int = 0,
     bc_epochs: int = 30,
     workers: int = 1,
+    dagger_rounds: int = 0,
 ) -> TrainResult:
     """Train RecurrentPPO for ``timesteps`` decisions with ``seed``; write into ``out``.
 
@@ -109,7 +110,9 @@ def train(
     training has run this many seconds of wall time; ``model.json`` then records fewer
     ``timesteps`` than ``requested_timesteps``. ``demos > 0``: first collect that many
     demonstrated episodes (``workers`` processes) and clone them for ``bc_epochs`` epochs
-    (:mod:`maslam.decision.imitation`; ``bc.csv``, ``bc_model.zip``), then PPO for
+    (:mod:`maslam.decision.imitation`; ``bc.csv``, ``bc_model.zip``), then
+    ``dagger_rounds`` rounds of DAgger (the cloned policy drives ``demos`` more episodes,
+    the demonstrator labels them, cloning continues on all of it), then PPO for
     ``timesteps`` decisions (0: the cloned policy is the result).
     """
     from stable_baselines3.common.callbacks import (
@@ -147,7 +150,7 @@ def train(
     t0 = time.perf_counter()
     bc_meta: dict[str, Any] = {}
     if demos > 0:
-        bc_meta = _warm_start(model, cfg, out_dir, demos, bc_epochs, workers, seed)
+        bc_meta = _warm_start(model, cfg, out_dir, demos, bc_epochs, workers, seed, dagger_rounds)
 
     class _WallBudget(BaseCallback):
         def _on_step(self) -> bool:
@@ -222,30 +225,50 @@ def _warm_start(
     epochs: int,
     workers: int,
     seed: int,
+    dagger_rounds: int = 0,
 ) -> dict[str, Any]:
-    """Demonstrations + behaviour cloning into ``model``; writes ``bc.csv`` and
-    ``bc_model.zip``; returns what ``model.json`` records of it."""
+    """Demonstrations + behaviour cloning (+ DAgger rounds) into ``model``; writes
+    ``bc.csv`` and ``bc_model.zip`` (``bc_round<r>.zip`` per round); returns what
+    ``model.json`` records of it."""
     import csv
 
-    from maslam.decision.imitation import behaviour_clone, collect_demonstrations
+    from maslam.decision.imitation import (
+        Demonstrations,
+        behaviour_clone,
+        collect_demonstrations,
+    )
 
-    t0 = time.perf_counter()
-    demos = collect_demonstrations(cfg, episodes, seed=seed, workers=workers)
-    t_collect = time.perf_counter() - t0
-    history = behaviour_clone(model, demos, epochs=epochs, gamma=cfg.gamma, seed=seed)
+    t_collect = t_clone = 0.0
+    rows: list[dict[str, Any]] = []
+    data = Demonstrations([])
+    for r in range(dagger_rounds + 1):
+        t0 = time.perf_counter()
+        policy = None
+        if r > 0:
+            policy = out_dir / f"bc_round{r - 1}.zip"
+            model.save(str(policy))
+        new = collect_demonstrations(
+            cfg, episodes, seed=seed + 100_003 * r, workers=workers, policy=policy
+        )
+        data = Demonstrations(data.episodes + new.episodes)
+        t1 = time.perf_counter()
+        hist = behaviour_clone(model, data, epochs=epochs, gamma=cfg.gamma, seed=seed + r)
+        t_collect += t1 - t0
+        t_clone += time.perf_counter() - t1
+        rows += [{**h, "epoch": int(h["epoch"]), "round": r} for h in hist]
     with (out_dir / "bc.csv").open("w", newline="") as f:
-        wr = csv.DictWriter(f, fieldnames=["epoch", "action_mse", "value_mse"])
+        wr = csv.DictWriter(f, fieldnames=["round", "epoch", "action_mse", "value_mse"])
         wr.writeheader()
-        for rec in history:
-            wr.writerow({**rec, "epoch": int(rec["epoch"])})
+        wr.writerows(rows)
     model.save(str(out_dir / "bc_model.zip"))
     return {
         "demonstrator": "nearest-boundary",
-        "episodes": len(demos.episodes),
-        "decisions": demos.steps,
+        "episodes": len(data.episodes),
+        "decisions": data.steps,
         "epochs": epochs,
+        "dagger_rounds": dagger_rounds,
         "workers": workers,
         "collect_s": round(t_collect, 1),
-        "clone_s": round(time.perf_counter() - t0 - t_collect, 1),
-        "final_action_mse": round(history[-1]["action_mse"], 5) if history else None,
+        "clone_s": round(t_clone, 1),
+        "final_action_mse": round(rows[-1]["action_mse"], 5) if rows else None,
     }

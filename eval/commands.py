@@ -101,6 +101,9 @@ def train(
     workers: Annotated[
         int, typer.Option(min=1, help="processes collecting the demonstrations")
     ] = 1,
+    dagger_rounds: Annotated[
+        int, typer.Option(min=0, help="DAgger rounds after the first cloning")
+    ] = 0,
 ) -> None:
     """Train the MA-SLAM policy (RecurrentPPO, fast mode) on env1 + generated offices.
 
@@ -127,6 +130,7 @@ def train(
         demos=demos,
         bc_epochs=bc_epochs,
         workers=workers,
+        dagger_rounds=dagger_rounds,
     )
     typer.echo(
         f"trained {res.timesteps} decisions ({res.episodes} episodes) in {res.wall_s:.1f} s: "

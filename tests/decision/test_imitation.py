@@ -97,3 +97,23 @@ def test_train_needs_ppo_steps_or_demonstrations(tmp_path: Path) -> None:
 
     with pytest.raises(DecisionError, match="timesteps > 0 or demos > 0"):
         train(0, tmp_path, cfg=CFG, demos=0)
+
+
+def test_dagger_lets_the_policy_drive_and_the_demonstrator_label(tmp_path: Path) -> None:
+    from stable_baselines3.common.vec_env import DummyVecEnv
+
+    from maslam.decision.env import ExploreEnv
+    from maslam.decision.policy import make_model
+
+    model = make_model(DummyVecEnv([lambda: ExploreEnv(CFG)]), CFG, seed=0)
+    path = tmp_path / "p.zip"
+    model.save(str(path))
+    d = collect_demonstrations(CFG, 2, seed=1, policy=path)
+    labelled = collect_demonstrations(CFG, 2, seed=1)
+    assert len(d.episodes) == 2
+    e = d.episodes[0]
+    # prev_action is what was executed (the policy's action), not the label
+    assert not np.allclose(e["obs"]["prev_action"][1:], e["actions"][:-1])
+    assert np.all(np.abs(e["actions"]) <= 1.0)
+    # same first state (same seed), so the same first label as the demonstrator's own run
+    np.testing.assert_allclose(e["actions"][0], labelled.episodes[0]["actions"][0])
