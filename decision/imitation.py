@@ -279,3 +279,38 @@ def behaviour_clone(
         )
     policy.set_training_mode(False)
     return history
+
+
+def set_action_noise(model: Any, env: ExploreEnv, std: float, *, samples: int = 8) -> float:
+    """Scale the gSDE exploration noise of ``model`` so that PPO's first rollouts perturb
+    the (pre-squash) action by about ``std``; returns the ``log_std`` set.
+
+    A fresh policy's ``log_std = 0`` gives a noise of about the norm of the actor's latent
+    (several units before the tanh: nearly random actions), which would wash out a cloned
+    policy in the first PPO updates. The latent norm is measured on ``samples`` reset
+    observations of ``env`` (median). Policies without gSDE are left as they are (nan).
+    """
+    import math
+
+    import torch as th
+    from stable_baselines3.common.policies import BasePolicy
+
+    policy = model.policy
+    if not getattr(policy, "use_sde", False):
+        return float("nan")
+    norms = []
+    with th.no_grad():
+        for i in range(samples):
+            obs, _ = env.reset(seed=10_007 + i)
+            t_obs = {k: th.as_tensor(v[None]) for k, v in obs.items()}
+            hidden = policy.lstm_actor.hidden_size
+            zeros = (th.zeros(1, 1, hidden), th.zeros(1, 1, hidden))
+            feats = BasePolicy.extract_features(policy, t_obs, policy.pi_features_extractor)
+            latent, _ = policy._process_sequence(feats, zeros, th.ones(1), policy.lstm_actor)
+            latent = policy.mlp_extractor.forward_actor(latent)
+            norms.append(float(latent.norm()))
+    norm = float(np.median(norms)) or 1.0
+    log_std = math.log(std / norm)
+    policy.log_std.data.fill_(log_std)
+    log.info("exploration noise: latent norm %.2f -> log_std %.2f (std %.3g)", norm, log_std, std)
+    return log_std

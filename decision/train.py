@@ -101,6 +101,8 @@ def train(
     bc_epochs: int = 30,
     workers: int = 1,
     dagger_rounds: int = 0,
+    init_weights: str | Path | None = None,
+    action_noise: float | None = None,
 ) -> TrainResult:
     """Train RecurrentPPO for ``timesteps`` decisions with ``seed``; write into ``out``.
 
@@ -113,7 +115,10 @@ def train(
     (:mod:`maslam.decision.imitation`; ``bc.csv``, ``bc_model.zip``), then
     ``dagger_rounds`` rounds of DAgger (the cloned policy drives ``demos`` more episodes,
     the demonstrator labels them, cloning continues on all of it), then PPO for
-    ``timesteps`` decisions (0: the cloned policy is the result).
+    ``timesteps`` decisions (0: the cloned policy is the result). ``init_weights``: start
+    from that policy file's parameters instead (same shapes). ``action_noise``: after a
+    warm start or ``init_weights``, scale PPO's exploration noise to about this (pre-squash
+    action units; :func:`maslam.decision.imitation.set_action_noise`).
     """
     from stable_baselines3.common.callbacks import (
         BaseCallback,
@@ -149,8 +154,20 @@ def train(
     callbacks: list[Any] = []
     t0 = time.perf_counter()
     bc_meta: dict[str, Any] = {}
+    if init_weights is not None:
+        from maslam.decision.masl import load_policy
+
+        init = load_policy(init_weights, tuple(base.observation_space["map"].shape))
+        model.policy.load_state_dict(init.policy.state_dict())
+        bc_meta["init_weights"] = str(init_weights)
     if demos > 0:
-        bc_meta = _warm_start(model, cfg, out_dir, demos, bc_epochs, workers, seed, dagger_rounds)
+        bc_meta.update(
+            _warm_start(model, cfg, out_dir, demos, bc_epochs, workers, seed, dagger_rounds)
+        )
+    if action_noise is not None and bc_meta:
+        from maslam.decision.imitation import set_action_noise
+
+        bc_meta["log_std"] = set_action_noise(model, ExploreEnv(cfg), action_noise)
 
     class _WallBudget(BaseCallback):
         def _on_step(self) -> bool:

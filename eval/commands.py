@@ -104,6 +104,13 @@ def train(
     dagger_rounds: Annotated[
         int, typer.Option(min=0, help="DAgger rounds after the first cloning")
     ] = 0,
+    init_weights: Annotated[
+        Path | None, typer.Option(help="start PPO from this policy file (e.g. a cloned one)")
+    ] = None,
+    action_noise: Annotated[
+        float | None,
+        typer.Option(min=0.0, help="PPO exploration noise after a warm start (pre-tanh units)"),
+    ] = 0.2,
 ) -> None:
     """Train the MA-SLAM policy (RecurrentPPO, fast mode) on env1 + generated offices.
 
@@ -131,6 +138,8 @@ def train(
         bc_epochs=bc_epochs,
         workers=workers,
         dagger_rounds=dagger_rounds,
+        init_weights=init_weights,
+        action_noise=action_noise,
     )
     typer.echo(
         f"trained {res.timesteps} decisions ({res.episodes} episodes) in {res.wall_s:.1f} s: "

@@ -117,3 +117,62 @@ def test_dagger_lets_the_policy_drive_and_the_demonstrator_label(tmp_path: Path)
     assert np.all(np.abs(e["actions"]) <= 1.0)
     # same first state (same seed), so the same first label as the demonstrator's own run
     np.testing.assert_allclose(e["actions"][0], labelled.episodes[0]["actions"][0])
+
+
+def test_action_noise_is_scaled_for_fine_tuning(tmp_path: Path) -> None:
+    from stable_baselines3.common.vec_env import DummyVecEnv
+
+    from maslam.decision.env import ExploreEnv
+    from maslam.decision.imitation import set_action_noise
+    from maslam.decision.policy import make_model
+
+    env = ExploreEnv(CFG)
+    model = make_model(DummyVecEnv([lambda: ExploreEnv(CFG)]), CFG, seed=0)
+    obs, _ = env.reset(seed=3)
+
+    def spread() -> float:
+        det, _ = model.predict(obs, episode_start=np.array([True]), deterministic=True)
+        out = []
+        for _ in range(10):
+            model.policy.reset_noise()
+            a, _ = model.predict(obs, episode_start=np.array([True]), deterministic=False)
+            out.append(np.abs(np.asarray(a) - det).max())
+        return float(np.mean(out))
+
+    wide = spread()
+    log_std = set_action_noise(model, env, 0.02)
+    assert np.isfinite(log_std) and log_std < 0
+    assert spread() < 0.05 < wide
+
+
+def test_train_starts_from_given_weights(tmp_path: Path) -> None:
+    from maslam.decision.masl import load_policy
+    from maslam.decision.train import train
+
+    first = train(0, tmp_path / "a", cfg=CFG, demos=2, bc_epochs=1, checkpoint_every=0)
+    res = train(
+        32,
+        tmp_path / "b",
+        cfg=CFG,
+        init_weights=first.model_path,
+        action_noise=0.1,
+        checkpoint_every=0,
+    )
+    meta = json.loads(res.meta_path.read_text())
+    assert meta["imitation"]["init_weights"] == str(first.model_path)
+    assert np.isfinite(meta["imitation"]["log_std"])
+    assert res.timesteps >= 32
+    from stable_baselines3.common.vec_env import DummyVecEnv
+
+    from maslam.decision.env import ExploreEnv
+    from maslam.decision.policy import make_model
+
+    a = load_policy(first.model_path, (3, 32, 64)).policy.state_dict()
+    b = load_policy(res.model_path, (3, 32, 64)).policy.state_dict()
+    fresh = make_model(DummyVecEnv([lambda: ExploreEnv(CFG)]), CFG, seed=0).policy.state_dict()
+
+    def dist(x: dict, y: dict) -> float:
+        return sum(float((x[k] - y[k]).abs().sum()) for k in x if k != "log_std")
+
+    # 32 PPO steps move the cloned parameters a little; a fresh policy is far from them
+    assert dist(a, b) < 0.2 * dist(a, fresh)
