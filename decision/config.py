@@ -60,6 +60,12 @@ class DecisionConfig(StrictModel):
         10.0, gt=0, description="robot frame: the offset an action of 1 stands for (m)"
     )
     cnn_features: int = Field(128, ge=8, description="width of the map encoder's output")
+    keypoints: int = Field(
+        0,
+        ge=0,
+        description="spatial-softmax keypoints on the first convolution (expected positions "
+        "as features; 0: none, the shape of policies trained before the option)",
+    )
     torch_threads: int = Field(
         1,
         ge=1,

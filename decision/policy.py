@@ -29,17 +29,25 @@ EXTRA_KEYS = ("prev_action", "completeness")
 class MapFeatures(BaseFeaturesExtractor):
     """CNN on ``obs["map"]`` + concat of ``prev_action`` and ``completeness``.
 
-    Output size ``cnn_features + 3``. The map is read as is (float32 in [-1, 1]); no
-    image normalisation.
+    Output size ``cnn_features + 3`` (+ ``2 * keypoints``). The map is read as is
+    (float32 in [-1, 1]); no image normalisation.
+
+    ``keypoints > 0`` adds a spatial-softmax branch (Levine et al. 2016) on the first
+    convolution's output: ``keypoints`` 1x1-conv score maps, each turned into the
+    expected (column, row) position under its softmax, in [-1, 1] like the map-frame
+    action. A waypoint policy has to output positions; flattening the coarse last
+    convolution keeps them only implicitly.
     """
 
-    def __init__(self, observation_space: spaces.Dict, cnn_features: int = 128) -> None:
+    def __init__(
+        self, observation_space: spaces.Dict, cnn_features: int = 128, keypoints: int = 0
+    ) -> None:
         if not isinstance(observation_space, spaces.Dict) or (
             MAP_KEY not in observation_space.spaces
         ):
             raise DecisionError("MapFeatures needs a Dict observation space with a 'map' entry")
         extra = sum(int(observation_space[k].shape[0]) for k in EXTRA_KEYS)
-        super().__init__(observation_space, features_dim=cnn_features + extra)
+        super().__init__(observation_space, features_dim=cnn_features + extra + 2 * keypoints)
         c = int(observation_space[MAP_KEY].shape[0])
         self.cnn = nn.Sequential(
             nn.Conv2d(c, 16, kernel_size=3, stride=2, padding=1),
@@ -54,10 +62,24 @@ class MapFeatures(BaseFeaturesExtractor):
             sample = torch.as_tensor(observation_space[MAP_KEY].sample()[None]).float()
             n_flat = int(self.cnn(sample).shape[1])
         self.project = nn.Sequential(nn.Linear(n_flat, cnn_features), nn.ReLU())
+        self.keypoints = int(keypoints)
+        if self.keypoints > 0:
+            self.kp_score = nn.Conv2d(16, self.keypoints, kernel_size=1)
+            h, w = (int(v) for v in self.cnn[1](self.cnn[0](sample)).shape[2:])
+            ys, xs = torch.meshgrid(
+                torch.linspace(-1.0, 1.0, h), torch.linspace(-1.0, 1.0, w), indexing="ij"
+            )
+            self.register_buffer("kp_xy", torch.stack([xs.reshape(-1), ys.reshape(-1)], dim=1))
 
     def forward(self, obs: dict[str, torch.Tensor]) -> torch.Tensor:
-        z = self.project(self.cnn(obs[MAP_KEY].float()))
-        return torch.cat([z, *(obs[k].float() for k in EXTRA_KEYS)], dim=1)
+        x = obs[MAP_KEY].float()
+        h1 = self.cnn[1](self.cnn[0](x))
+        z = self.project(self.cnn[2:](h1))
+        parts = [z]
+        if self.keypoints > 0:
+            score = self.kp_score(h1).flatten(start_dim=2)  # (B, K, H*W)
+            parts.append((torch.softmax(score, dim=2) @ self.kp_xy).flatten(start_dim=1))
+        return torch.cat([*parts, *(obs[k].float() for k in EXTRA_KEYS)], dim=1)
 
 
 def policy_kwargs(cfg: DecisionConfig | None = None) -> dict[str, Any]:
@@ -65,7 +87,11 @@ def policy_kwargs(cfg: DecisionConfig | None = None) -> dict[str, Any]:
     cfg = cfg if cfg is not None else DecisionConfig()
     return {
         "features_extractor_class": MapFeatures,
-        "features_extractor_kwargs": {"cnn_features": cfg.cnn_features},
+        "features_extractor_kwargs": {
+            "cnn_features": cfg.cnn_features,
+            # only when used, so that policies saved before the option still load
+            **({"keypoints": cfg.keypoints} if cfg.keypoints > 0 else {}),
+        },
         "lstm_hidden_size": cfg.lstm_hidden,
         "n_lstm_layers": 1,
         "shared_lstm": False,

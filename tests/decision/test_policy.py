@@ -255,3 +255,29 @@ def test_squashed_actions_train_and_stay_inside_the_bound(tmp_path: Path) -> Non
     acts = [model.predict(obs, deterministic=False)[0] for _ in range(20)]
     # squashed, not clipped: strictly inside (-1, 1)
     assert np.all(np.abs(np.asarray(acts)) < 1.0)
+
+
+def test_keypoint_features_find_a_marked_cell() -> None:
+    import torch
+
+    from maslam.decision.policy import MapFeatures
+
+    env = ExploreEnv(SMOKE_CFG)
+    f = MapFeatures(env.observation_space, 128, keypoints=4)
+    assert f.features_dim == 128 + 3 + 8
+    with torch.no_grad():
+        conv = f.cnn[0]
+        conv.weight.zero_()
+        conv.bias.zero_()
+        conv.weight[0, 2, 1, 1] = 1.0  # h1 channel 0 = the M_p channel at stride 2
+        f.kp_score.weight.zero_()
+        f.kp_score.bias.zero_()
+        f.kp_score.weight[0, 0, 0, 0] = 60.0  # keypoint 0 peaks where M_p is set
+        m = torch.zeros(1, 3, 32, 64)
+        m[0, 2, 24, 48] = 1.0  # row 24 of 32, column 48 of 64
+        obs = {"map": m, "prev_action": torch.zeros(1, 2), "completeness": torch.zeros(1, 1)}
+        kp = f(obs)[0, 128:136].reshape(4, 2)
+    # h1 is 16 x 32; the marked cell lands at h1 (12, 24): x = -1 + 2 * 24 / 31
+    assert kp[0, 0].item() == pytest.approx(-1 + 2 * 24 / 31, abs=0.02)
+    assert kp[0, 1].item() == pytest.approx(-1 + 2 * 12 / 15, abs=0.02)
+    assert np.allclose(kp[1:].numpy(), 0.0, atol=1e-6)  # flat scores: the centre
