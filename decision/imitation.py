@@ -314,3 +314,70 @@ def set_action_noise(model: Any, env: ExploreEnv, std: float, *, samples: int = 
     policy.log_std.data.fill_(log_std)
     log.info("exploration noise: latent norm %.2f -> log_std %.2f (std %.3g)", norm, log_std, std)
     return log_std
+
+
+def on_policy_agreement(
+    model: Any,
+    cfg: DecisionConfig | None = None,
+    *,
+    env: ExploreEnv | None = None,
+    episodes: int = 12,
+    seed: int = 12345,
+) -> dict[str, float]:
+    """How closely ``model`` follows the demonstrator in the states *it* reaches.
+
+    Runs ``episodes`` episodes of the training environment with the policy's
+    deterministic actions; at each step compares the AOU's point with the
+    demonstrator's choice in the same state. Returns ``steps``, ``agree`` (fraction of
+    steps with the same point, within 0.1 m), ``within_2m`` and ``median_off_m`` (m),
+    and ``action_mse`` (squared action error, summed over both components). ``env``: the
+    environment to run (default: a new one from ``cfg``).
+    """
+    from maslam.decision.teacher import nearest_boundary_point
+    from maslam.planning.costmap import Costmap
+
+    cfg = cfg if cfg is not None else DecisionConfig()
+    env = env if env is not None else ExploreEnv(cfg)
+    obs, _ = env.reset(seed=seed)
+    off: list[float] = []
+    err: list[float] = []
+    for _ in range(episodes):
+        state = None
+        start = True
+        while True:
+            pose = env.robot.ground_truth_pose()
+            cm = Costmap.from_grid(
+                env.grid, robot_radius_m=cfg.robot_radius_m, margin_m=cfg.margin_m
+            )
+            got = nearest_boundary_point(
+                env.sm.boundary_points, env.grid, pose, env.state, cm, approach_m=cfg.approach_m
+            )
+            want = env.sm.boundary_points[got[0]].copy() if got is not None else None
+            label = env.demonstration()
+            a, state = model.predict(
+                obs, state=state, episode_start=np.array([start]), deterministic=True
+            )
+            start = False
+            obs, _r, terminated, truncated, info = env.step(a)
+            if want is not None and label is not None and info["target"] is not None:
+                off.append(float(np.linalg.norm(info["target"] - want)))
+                err.append(float(((np.asarray(a, dtype=np.float64).reshape(2) - label) ** 2).sum()))
+            if terminated or truncated:
+                break
+        obs, _ = env.reset()
+    o = np.asarray(off)
+    if len(o) == 0:
+        return {
+            "steps": 0.0,
+            "agree": float("nan"),
+            "within_2m": float("nan"),
+            "median_off_m": float("nan"),
+            "action_mse": float("nan"),
+        }
+    return {
+        "steps": float(len(o)),
+        "agree": float(np.mean(o < 0.1)),
+        "within_2m": float(np.mean(o < 2.0)),
+        "median_off_m": float(np.median(o)),
+        "action_mse": float(np.mean(err)),
+    }

@@ -176,3 +176,24 @@ def test_train_starts_from_given_weights(tmp_path: Path) -> None:
 
     # 32 PPO steps move the cloned parameters a little; a fresh policy is far from them
     assert dist(a, b) < 0.2 * dist(a, fresh)
+
+
+def test_on_policy_agreement_tells_the_demonstrator_from_an_untrained_policy() -> None:
+    from stable_baselines3.common.vec_env import DummyVecEnv
+
+    from maslam.decision.env import ExploreEnv
+    from maslam.decision.imitation import on_policy_agreement
+    from maslam.decision.policy import make_model
+
+    env = ExploreEnv(CFG)
+
+    class Demonstrator:
+        def predict(self, obs, state=None, episode_start=None, deterministic=True):
+            return env.demonstration(), state
+
+    res = on_policy_agreement(Demonstrator(), CFG, env=env, episodes=2, seed=3)
+    assert res["steps"] >= 2
+    assert res["agree"] == 1.0 and res["action_mse"] < 1e-10 and res["median_off_m"] < 1e-6
+    untrained = make_model(DummyVecEnv([lambda: ExploreEnv(CFG)]), CFG, seed=0)
+    other = on_policy_agreement(untrained, CFG, episodes=2, seed=3)
+    assert other["agree"] < 1.0 and other["action_mse"] > 1e-3
