@@ -136,8 +136,58 @@ def map_completeness(
     return free_m2 / (free_m2 + unk_m2) if free_m2 + unk_m2 > 0 else 0.0
 
 
+class BoundaryTargetBook:
+    """Q bookkeeping shared by the explorers that pick points of L.
+
+    An unreachable approach target goes into Q with the boundary point it was chosen for
+    (up to ``approach_m`` away); a reached one goes into Q when the next decision finds
+    less than :data:`MIN_GAIN_M2` of new known area (the point cannot be observed from
+    there). Subclasses set ``self._own_state`` before calling :meth:`_reset_book`, call
+    :meth:`_begin` first in ``decide`` and :meth:`_chose` with the point they pick.
+    """
+
+    _own_state: StructureState
+
+    def _reset_book(self) -> None:
+        self._own_state.reset()
+        self._state: StructureState = self._own_state
+        self._last_target: NDArray[np.float64] | None = None
+        self._last_known_m2 = 0.0
+        self._reached = False
+
+    def report_unreachable(self, target: NDArray[np.float64]) -> None:
+        """The approach target could not be reached: it and its boundary point go into Q."""
+        self._state.exclude(np.asarray(target, dtype=np.float64)[:2])
+        if self._last_target is not None:
+            self._state.exclude(self._last_target)
+        self._last_target = None
+
+    def report_reached(self, target: NDArray[np.float64]) -> None:
+        """The robot arrived; the next decision checks what the trip uncovered."""
+        self._reached = True
+
+    def _begin(self, grid: OccupancyGrid, context: Any) -> tuple[StructureState, float]:
+        """The run's state (``context`` when it is one, else our own) and the known area
+        (m^2); the previous point goes into Q when reaching it uncovered too little."""
+        state = context if isinstance(context, StructureState) else self._own_state
+        self._state = state
+        known_m2 = float(np.count_nonzero(~grid.unknown_mask())) * grid.cell_area_m2
+        if (
+            self._reached
+            and self._last_target is not None
+            and known_m2 - self._last_known_m2 < MIN_GAIN_M2
+        ):
+            state.exclude(self._last_target)
+        self._reached = False
+        return state, known_m2
+
+    def _chose(self, point: NDArray[np.float64], known_m2: float) -> None:
+        self._last_target = np.asarray(point, dtype=np.float64).copy()
+        self._last_known_m2 = known_m2
+
+
 @register_explorer("ma-slam")
-class MaSlamExplorer:
+class MaSlamExplorer(BoundaryTargetBook):
     """The paper's learned explorer (PPO + LSTM over the structured map, then the AOU)."""
 
     name = "ma-slam"
@@ -185,7 +235,6 @@ class MaSlamExplorer:
             enabled=aou, approach_m=approach_m, snap_free=self.action_frame == "robot"
         )
         self._own_state = StructureState(self.structure)
-        self._state: StructureState = self._own_state
         self.reset()
 
     def reset(self, seed: int | None = None) -> None:
@@ -193,31 +242,14 @@ class MaSlamExplorer:
         AOU counters and the previous action reset."""
         self.lstm_state: Any = None
         self.episode_start = True
-        self._last_target: NDArray[np.float64] | None = None
-        self._last_known_m2 = 0.0
-        self._reached = False
+        self._reset_book()
         self.prev_action = np.zeros(2, dtype=np.float32)
-        self._own_state.reset()
-        self._state = self._own_state
         self.aou.reset_counters()
         self.fallbacks = 0  # decisions that used the direct-extraction L
         if seed is not None:
             import torch
 
             torch.manual_seed(seed)
-
-    def report_unreachable(self, target: NDArray[np.float64]) -> None:
-        """The approach target could not be reached: it and the boundary point it was
-        chosen for (up to ``approach_m`` away) go into Q."""
-        self._state.exclude(np.asarray(target, dtype=np.float64)[:2])
-        if self._last_target is not None:
-            self._state.exclude(self._last_target)
-        self._last_target = None
-
-    def report_reached(self, target: NDArray[np.float64]) -> None:
-        """The robot arrived: if the next map shows < MIN_GAIN_M2 of new known area, the
-        boundary point is excluded (it cannot be observed from there)."""
-        self._reached = True
 
     def observation(self, sm: StructuredMap, grid: OccupancyGrid) -> dict[str, NDArray[np.float32]]:
         """The policy input for one decision."""
@@ -232,17 +264,8 @@ class MaSlamExplorer:
     def decide(
         self, grid: OccupancyGrid, pose: NDArray[np.float64], context: Any = None
     ) -> Decision | None:
-        state = context if isinstance(context, StructureState) else self._own_state
-        self._state = state
+        state, known_m2 = self._begin(grid, context)
         pose = np.asarray(pose, dtype=np.float64).reshape(3)
-        known_m2 = float(np.count_nonzero(~grid.unknown_mask())) * grid.cell_area_m2
-        if (
-            self._reached
-            and self._last_target is not None
-            and known_m2 - self._last_known_m2 < MIN_GAIN_M2
-        ):
-            state.exclude(self._last_target)
-        self._reached = False
         sm = StructuredMap.from_grid(grid, pose, state.params, state)
         boundary = sm.boundary_points
         fallback = False
@@ -293,8 +316,7 @@ class MaSlamExplorer:
         if res.target is None:
             return None
         goal = approach_point(grid, reach, res.target, self.approach_m)
-        self._last_target = res.target.copy()
-        self._last_known_m2 = known_m2
+        self._chose(res.target, known_m2)
         return Decision(
             target=goal if goal is not None else res.target,
             look_at=res.target,

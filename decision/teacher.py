@@ -24,7 +24,7 @@ from numpy.typing import NDArray
 from maslam.decision.aou import _excluded_fn, _near_reachable, approach_point, reachable_mask
 from maslam.decision.explorer import Decision, register_explorer
 from maslam.decision.frontier import path_cost_field
-from maslam.decision.masl import MIN_GAIN_M2
+from maslam.decision.masl import BoundaryTargetBook
 from maslam.planning.costmap import Costmap
 from maslam.slam.grid import OccupancyGrid
 from maslam.structure.boundary import direct_boundary_points
@@ -98,7 +98,7 @@ def demonstration_action(
 
 
 @register_explorer("nearest-boundary")
-class NearestBoundaryExplorer:
+class NearestBoundaryExplorer(BoundaryTargetBook):
     """The nearest (by path) feasible point of the structured L; the imitation teacher."""
 
     name = "nearest-boundary"
@@ -122,32 +122,13 @@ class NearestBoundaryExplorer:
         self.reset()
 
     def reset(self, seed: int | None = None) -> None:
-        self._own_state.reset()
-        self._state = self._own_state
-        self._last_target: NDArray[np.float64] | None = None
-        self._last_known_m2 = 0.0
-        self._reached = False
-
-    def report_unreachable(self, target: NDArray[np.float64]) -> None:
-        self._state.exclude(np.asarray(target, dtype=np.float64)[:2])
-        if self._last_target is not None:
-            self._state.exclude(self._last_target)
-        self._last_target = None
-
-    def report_reached(self, target: NDArray[np.float64]) -> None:
-        self._reached = True
+        self._reset_book()
 
     def decide(
         self, grid: OccupancyGrid, pose: NDArray[np.float64], context: Any = None
     ) -> Decision | None:
-        state = context if isinstance(context, StructureState) else self._own_state
-        self._state = state
+        state, known_m2 = self._begin(grid, context)
         pose = np.asarray(pose, dtype=np.float64).reshape(3)
-        known_m2 = float(np.count_nonzero(~grid.unknown_mask())) * grid.cell_area_m2
-        if self._reached and self._last_target is not None:
-            if known_m2 - self._last_known_m2 < MIN_GAIN_M2:
-                state.exclude(self._last_target)
-        self._reached = False
         sm = StructuredMap.from_grid(grid, pose, state.params, state)
         cm = Costmap.from_grid(grid, robot_radius_m=self.robot_radius_m, margin_m=self.margin_m)
         reach = reachable_mask(cm, pose)
@@ -161,8 +142,7 @@ class NearestBoundaryExplorer:
             if got is None:
                 continue
             k, goal = got
-            self._last_target = pts[k].copy()
-            self._last_known_m2 = known_m2
+            self._chose(pts[k], known_m2)
             return Decision(
                 target=goal,
                 look_at=pts[k].copy(),
