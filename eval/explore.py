@@ -22,6 +22,8 @@ from __future__ import annotations
 import dataclasses
 import logging
 import math
+import signal
+import threading
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -158,6 +160,7 @@ class ExplorationRun:
         self._radius_now = robot_radius_m  # footprint of the current decision's plan
         self.max_plan_failures = max_plan_failures
         self.frame_every_s = frame_every_s
+        self._stop_requested = False  # set by Ctrl-C during run()
         self.stop_coverage = stop_coverage
         self.progress = progress
         self.state = StructureState()
@@ -337,9 +340,28 @@ class ExplorationRun:
         return self.stop_coverage is not None and cov >= self.stop_coverage
 
     # --------------------------------------------------------------------- runs
+    def _on_sigint(self, signum: int, frame: Any) -> None:
+        """Ctrl-C: ask the loop to stop at its next step (a second Ctrl-C aborts at once).
+
+        Raising KeyboardInterrupt from the signal itself could land inside a planner
+        callback called from C++ (OMPL), where it does not reliably come back out as
+        KeyboardInterrupt; the flag stops the run between two steps instead."""
+        if self._stop_requested:
+            raise KeyboardInterrupt
+        self._stop_requested = True
+        log.warning("Ctrl-C: stopping after this step (Ctrl-C again to abort)")
+
+    def _check_stop(self) -> None:
+        if self._stop_requested:
+            raise KeyboardInterrupt
+
     def run(self) -> RunRecord:
         """Explore until the natural stop, the time limit, or Ctrl-C (partial record)."""
         t_wall = time.perf_counter()
+        self._stop_requested = False
+        previous = None
+        if threading.current_thread() is threading.main_thread():
+            previous = signal.signal(signal.SIGINT, self._on_sigint)
         try:
             self._start()
             if self.mode == "fast":
@@ -350,6 +372,9 @@ class ExplorationRun:
             self.record.partial = True
             self.record.stop_reason = "interrupted"
             log.warning("interrupted at robot time %.1f s: writing partial outputs", self.time_s)
+        finally:
+            if previous is not None:
+                signal.signal(signal.SIGINT, previous)
         self.record.time_s = self.time_s
         self.record.collisions = int(self.robot.collisions)
         self.record.wall_s = time.perf_counter() - t_wall
@@ -369,6 +394,7 @@ class ExplorationRun:
     def _run_fast(self) -> None:
         stuck = 0  # targets given up in a row because the robot could not move at all
         while self.time_s < self.max_time_s:
+            self._check_stop()
             nxt = self._decide_and_plan()
             if nxt is None:
                 self.record.natural_stop = not self.record.stop_reason
@@ -416,6 +442,7 @@ class ExplorationRun:
         w = math.copysign(min(w_max, self.limits.w_max), turn)
         remaining = abs(turn)
         while remaining > 1e-3 and self.time_s < self.max_time_s:
+            self._check_stop()
             step = min(self.dt, remaining / abs(w))
             before = self.pose_estimate()[2]
             self.robot.apply_command(0.0, w)
@@ -450,6 +477,7 @@ class ExplorationRun:
         replans = 0
         scan_world: FloatArray | None = None
         while self.time_s < self.max_time_s:
+            self._check_stop()
             if follower is None:
                 nxt = self._decide_and_plan()
                 if nxt is None:
