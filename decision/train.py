@@ -198,9 +198,23 @@ def train(
             )
         )
     if timesteps > 0:
-        model.learn(
-            total_timesteps=timesteps, callback=callbacks or None, progress_bar=progress_bar
-        )
+        try:
+            model.learn(
+                total_timesteps=timesteps, callback=callbacks or None, progress_bar=progress_bar
+            )
+        except ValueError as e:
+            if "invalid values" not in str(e):
+                raise
+            ckpts = sorted(
+                (out_dir / "checkpoints").glob("ckpt_*_steps.zip"),
+                key=lambda p: int(p.stem.split("_")[1]),
+            )
+            last = f"; last checkpoint: {ckpts[-1]}" if ckpts else ""
+            raise DecisionError(
+                f"PPO diverged (NaN in the policy) after {model.num_timesteps} decisions"
+                f"{last}. A small exploration noise (--action-noise) with squashed actions "
+                "can do this; train again with a larger one or without it"
+            ) from e
     wall = time.perf_counter() - t0
     model_path = out_dir / MODEL_FILE
     model.save(str(model_path))

@@ -109,8 +109,12 @@ def train(
     ] = None,
     action_noise: Annotated[
         float | None,
-        typer.Option(min=0.0, help="PPO exploration noise after a warm start (pre-tanh units)"),
-    ] = 0.2,
+        typer.Option(
+            min=0.0,
+            help="rescale PPO's exploration noise after a warm start (pre-tanh units; "
+            "default: keep the policy's own)",
+        ),
+    ] = None,
 ) -> None:
     """Train the MA-SLAM policy (RecurrentPPO, fast mode) on env1 + generated offices.
 

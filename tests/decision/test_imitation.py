@@ -197,3 +197,16 @@ def test_on_policy_agreement_tells_the_demonstrator_from_an_untrained_policy() -
     untrained = make_model(DummyVecEnv([lambda: ExploreEnv(CFG)]), CFG, seed=0)
     other = on_policy_agreement(untrained, CFG, episodes=2, seed=3)
     assert other["agree"] < 1.0 and other["action_mse"] > 1e-3
+
+
+def test_a_diverged_ppo_run_is_one_clear_error(tmp_path: Path, monkeypatch) -> None:
+    from sb3_contrib import RecurrentPPO
+
+    from maslam.decision.train import train
+
+    def diverge(self, *a, **k):
+        raise ValueError("Expected parameter loc ... but found invalid values: tensor([[nan]])")
+
+    monkeypatch.setattr(RecurrentPPO, "learn", diverge)
+    with pytest.raises(DecisionError, match="PPO diverged"):
+        train(64, tmp_path, cfg=CFG, checkpoint_every=0)
