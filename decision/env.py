@@ -169,25 +169,35 @@ class ExploreEnv(gym.Env):
         assert self.world is not None
         return float(min(1.0, self.covered_m2 / self.world.explorable_area_m2))
 
-    def demonstration(self) -> NDArray[np.float32] | None:
-        """The demonstrator's action now (:mod:`maslam.decision.teacher`: the feasible
-        point of L nearest by path, as an action in the configured frame), or ``None``
-        when no point of L is feasible."""
+    def demonstrated_point(self) -> NDArray[np.float64] | None:
+        """The demonstrator's choice now (:mod:`maslam.decision.teacher`: the feasible
+        point of L nearest by path), world ``[x, y]`` (m), or ``None`` when no point of L
+        is feasible."""
         if self.world is None:
-            raise DecisionError("ExploreEnv.demonstration() before reset()")
-        pose = self.robot.ground_truth_pose()
+            raise DecisionError("ExploreEnv: a demonstration needs reset() first")
         cm = Costmap.from_grid(
             self.grid, robot_radius_m=self.cfg.robot_radius_m, margin_m=self.cfg.margin_m
         )
         got = nearest_boundary_point(
-            self.sm.boundary_points, self.grid, pose, self.state, cm, approach_m=self.cfg.approach_m
+            self.sm.boundary_points,
+            self.grid,
+            self.robot.ground_truth_pose(),
+            self.state,
+            cm,
+            approach_m=self.cfg.approach_m,
         )
-        if got is None:
+        return None if got is None else self.sm.boundary_points[got[0]].copy()
+
+    def demonstration(self) -> NDArray[np.float32] | None:
+        """The demonstrator's action now: :meth:`demonstrated_point` as an action in the
+        configured frame, or ``None`` when no point of L is feasible."""
+        point = self.demonstrated_point()
+        if point is None:
             return None
         return demonstration_action(
-            self.sm.boundary_points[got[0]],
+            point,
             self.sm.frame,
-            pose,
+            self.robot.ground_truth_pose(),
             action_frame=self.cfg.action_frame,
             radius_m=self.cfg.action_radius_m,
         )

@@ -333,8 +333,7 @@ def on_policy_agreement(
     and ``action_mse`` (squared action error, summed over both components). ``env``: the
     environment to run (default: a new one from ``cfg``).
     """
-    from maslam.decision.teacher import nearest_boundary_point
-    from maslam.planning.costmap import Costmap
+    from maslam.decision.teacher import demonstration_action
 
     cfg = cfg if cfg is not None else DecisionConfig()
     env = env if env is not None else ExploreEnv(cfg)
@@ -345,15 +344,16 @@ def on_policy_agreement(
         state = None
         start = True
         while True:
-            pose = env.robot.ground_truth_pose()
-            cm = Costmap.from_grid(
-                env.grid, robot_radius_m=cfg.robot_radius_m, margin_m=cfg.margin_m
-            )
-            got = nearest_boundary_point(
-                env.sm.boundary_points, env.grid, pose, env.state, cm, approach_m=cfg.approach_m
-            )
-            want = env.sm.boundary_points[got[0]].copy() if got is not None else None
-            label = env.demonstration()
+            want = env.demonstrated_point()
+            label = None
+            if want is not None:
+                label = demonstration_action(
+                    want,
+                    env.sm.frame,
+                    env.robot.ground_truth_pose(),
+                    action_frame=env.cfg.action_frame,
+                    radius_m=env.cfg.action_radius_m,
+                )
             a, state = model.predict(
                 obs, state=state, episode_start=np.array([start]), deterministic=True
             )
