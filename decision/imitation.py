@@ -38,6 +38,8 @@ from maslam.decision.errors import DecisionError
 
 log = logging.getLogger(__name__)
 
+#: the keys of the environment's Dict observation
+OBS_KEYS = ("map", "prev_action", "completeness")
 #: targets of tanh regression are kept inside (-1, 1) so the pre-tanh mean stays finite
 _ACTION_LIMIT = 0.98
 
@@ -87,18 +89,12 @@ def _collect(
     obs, _ = env.reset(seed=seed)
     for _ in range(episodes):
         lstm_state = None
-        steps: dict[str, list[Any]] = {
-            "map": [],
-            "prev_action": [],
-            "completeness": [],
-            "actions": [],
-            "rewards": [],
-        }
+        steps: dict[str, list[Any]] = {k: [] for k in (*OBS_KEYS, "actions", "rewards")}
         while True:
             a = env.demonstration()
             if a is None:
                 break
-            for k in ("map", "prev_action", "completeness"):
+            for k in OBS_KEYS:
                 steps[k].append(obs[k])
             steps["actions"].append(a)
             act = a
@@ -116,10 +112,7 @@ def _collect(
         if steps["actions"]:
             out.append(
                 {
-                    "obs": {
-                        k: np.stack(steps[k]).astype(np.float32)
-                        for k in ("map", "prev_action", "completeness")
-                    },
+                    "obs": {k: np.stack(steps[k]).astype(np.float32) for k in OBS_KEYS},
                     "actions": np.stack(steps["actions"]).astype(np.float32),
                     "rewards": np.asarray(steps["rewards"], dtype=np.float64),
                 }
@@ -180,13 +173,9 @@ def _batch(
     n = len(eps)
     t_max = max(len(e["actions"]) for e in eps)
 
-    def pad(x: NDArray, fill: float = 0.0) -> NDArray:
-        out = np.full((n, t_max, *x.shape[1:]), fill, dtype=np.float32)
-        return out
-
     obs = {}
-    for k in ("map", "prev_action", "completeness"):
-        arr = pad(eps[0]["obs"][k])
+    for k in OBS_KEYS:
+        arr = np.zeros((n, t_max, *eps[0]["obs"][k].shape[1:]), dtype=np.float32)
         for i, e in enumerate(eps):
             arr[i, : len(e["actions"])] = e["obs"][k]
         obs[k] = th.as_tensor(arr.reshape(n * t_max, *arr.shape[2:]))

@@ -21,7 +21,9 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from maslam.decision.actions import ACTION_FRAMES
 from maslam.decision.aou import _excluded_fn, _near_reachable, approach_point, reachable_mask
+from maslam.decision.errors import DecisionError
 from maslam.decision.explorer import Decision, register_explorer
 from maslam.decision.frontier import path_cost_field
 from maslam.decision.masl import BoundaryTargetBook
@@ -92,8 +94,12 @@ def demonstration_action(
     p = np.asarray(point, dtype=np.float64).reshape(2)
     if action_frame == "map":
         a = frame.world_to_obs(p)
-    else:
+    elif action_frame == "robot":
         a = (p - np.asarray(pose, dtype=np.float64)[:2]) / radius_m
+    else:
+        raise DecisionError(
+            f"unknown action frame {action_frame!r}; valid: {', '.join(ACTION_FRAMES)}"
+        )
     return np.clip(a, -1.0, 1.0).astype(np.float32)
 
 

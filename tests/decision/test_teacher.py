@@ -9,6 +9,7 @@ from _decision_grids import half_known_grid
 from maslam.decision.actions import action_to_world
 from maslam.decision.config import DecisionConfig
 from maslam.decision.env import ExploreEnv
+from maslam.decision.errors import DecisionError
 from maslam.decision.explorer import make_explorer
 from maslam.decision.teacher import (
     NearestBoundaryExplorer,
@@ -113,3 +114,9 @@ def test_registered_explorer_heads_for_the_frontier_and_stops_when_done(
     assert np.linalg.norm(d.target - d.look_at) <= 1.0 + 1e-9
     ex.reset()
     assert ex.decide(box_grid, np.array([2.0, 0.0, 0.0])) is None
+
+
+def test_demonstration_action_rejects_an_unknown_frame() -> None:
+    frame = StructuredMap.from_grid(half_known_grid(50), np.array([2.0, 2.0, 0.0])).frame
+    with pytest.raises(DecisionError, match="unknown action frame 'ego'"):
+        demonstration_action(np.array([3.0, 1.0]), frame, np.zeros(3), action_frame="ego")
