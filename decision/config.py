@@ -10,7 +10,7 @@ from __future__ import annotations
 
 from typing import Literal
 
-from pydantic import Field
+from pydantic import Field, model_validator
 
 from maslam.slam.config import StrictModel
 
@@ -66,6 +66,16 @@ class DecisionConfig(StrictModel):
         description="spatial-softmax keypoints on the first convolution (expected positions "
         "as features; 0: none, the shape of policies trained before the option)",
     )
+    action_head: Literal["mlp", "point"] = Field(
+        "mlp",
+        description="how the actor outputs its target: mlp (a linear layer on the LSTM "
+        "output, the paper's) or point (a heatmap over the observation cells, read out as "
+        "its expected position, argmax when deterministic; see maslam.decision.policy)",
+    )
+    point_channels: int = Field(8, ge=4, description="point head: per-cell embedding width")
+    point_log_std: float = Field(
+        -2.0, description="point head: initial log std of the Gaussian action noise"
+    )
     torch_threads: int = Field(
         1,
         ge=1,
@@ -95,3 +105,12 @@ class DecisionConfig(StrictModel):
     eval_seed_offset: int = Field(
         10_000, ge=0, description="held-out offices use seeds offset + 0..eval_worlds-1"
     )
+
+    @model_validator(mode="after")
+    def _point_head_in_map_frame(self) -> DecisionConfig:
+        if self.action_head == "point" and self.action_frame != "map":
+            raise ValueError(
+                "action_head 'point' chooses a cell of the structured map's window: it needs "
+                f"action_frame 'map' (got {self.action_frame!r})"
+            )
+        return self

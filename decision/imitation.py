@@ -174,7 +174,7 @@ def _batch(
     t_max = max(len(e["actions"]) for e in eps)
 
     obs = {}
-    for k in OBS_KEYS:
+    for k in (*OBS_KEYS, *(("geo",) if "geo" in eps[0]["obs"] else ())):
         arr = np.zeros((n, t_max, *eps[0]["obs"][k].shape[1:]), dtype=np.float32)
         for i, e in enumerate(eps):
             arr[i, : len(e["actions"])] = e["obs"][k]
@@ -198,6 +198,26 @@ def _batch(
     )
 
 
+def _geodesic(maps: NDArray[np.float32], th: Any, chunk: int = 256) -> NDArray[np.float16]:
+    """:func:`maslam.decision.policy.geodesic_channels` of ``maps`` ``(T, 3, F, G)``."""
+    from maslam.decision.policy import geodesic_channels
+
+    out = []
+    with th.no_grad():
+        for b in range(0, len(maps), chunk):
+            out.append(geodesic_channels(th.as_tensor(maps[b : b + chunk])).numpy())
+    return np.concatenate(out).astype(np.float16)
+
+
+def _action_cells(act: Any, rows: int, cols: int) -> Any:
+    """Flat observation-cell index (row * cols + col) of map-frame actions ``(B, 2)``."""
+    import torch as th
+
+    col = th.clamp(th.floor((act[:, 0] + 1.0) * 0.5 * cols), 0, cols - 1).long()
+    row = th.clamp(th.floor((act[:, 1] + 1.0) * 0.5 * rows), 0, rows - 1).long()
+    return row * cols + col
+
+
 def behaviour_clone(
     model: Any,
     demos: Demonstrations,
@@ -212,9 +232,17 @@ def behaviour_clone(
 ) -> list[dict[str, float]]:
     """Fit ``model.policy`` (a RecurrentPPO policy) to ``demos``; returns per epoch the
     mean ``action_mse`` (squared error of the deterministic action, action units) and
-    ``value_mse`` (of the normalised return)."""
+    ``value_mse`` (of the normalised return).
+
+    The MLP head is fitted by squared error of ``tanh(mean)``; the point head
+    (:class:`~maslam.decision.policy.PointLstmPolicy`, map-frame actions) by the
+    cross-entropy of its cell logits against the demonstrated action's cell (also
+    reported, as ``cell_cross_entropy``).
+    """
     import torch as th
     from stable_baselines3.common.policies import BasePolicy
+
+    from maslam.decision.policy import PointLstmPolicy
 
     if not demos.episodes:
         raise DecisionError("behaviour cloning: no demonstrated episodes")
@@ -226,36 +254,78 @@ def behaviour_clone(
     opt = th.optim.Adam(policy.parameters(), lr=learning_rate)
     rng = np.random.default_rng(seed)
     hidden = policy.lstm_actor.hidden_size
+    point = isinstance(policy, PointLstmPolicy)
+    rows, cols = policy.map_shape if point else (0, 0)
+    episodes = demos.episodes
+    if point:
+        # the point head's parameter-free channels, once per demonstrated state
+        # (float16: 3 x F x G per state) instead of once per epoch
+        episodes = [
+            {**e, "obs": {**e["obs"], "geo": _geodesic(e["obs"]["map"], th)}} for e in episodes
+        ]
+    shared = policy.pi_features_extractor is policy.vf_features_extractor
+    # batches of episodes of similar length (shuffled within a length band, the batch
+    # order shuffled each epoch): little padding through the CNNs
+    by_length = np.argsort([len(e["actions"]) for e in episodes], kind="stable")
     history: list[dict[str, float]] = []
     for epoch in range(epochs):
-        order = rng.permutation(len(demos.episodes))
+        band = 4 * batch_episodes
+        order = np.concatenate(
+            [rng.permutation(by_length[b : b + band]) for b in range(0, len(by_length), band)]
+        )
+        batches = [order[b : b + batch_episodes] for b in range(0, len(order), batch_episodes)]
         sums = np.zeros(3)
-        for b0 in range(0, len(order), batch_episodes):
-            idx = order[b0 : b0 + batch_episodes]
+        ce_sum = 0.0
+        for bi in rng.permutation(len(batches)):
+            idx = batches[bi]
             obs, act, ret, mask, starts = _batch(
-                [demos.episodes[i] for i in idx], [rets[i] for i in idx], th
+                [episodes[i] for i in idx], [rets[i] for i in idx], th
             )
             n = len(idx)
             zeros = (th.zeros(1, n, hidden), th.zeros(1, n, hidden))
+            if point:
+                policy.features_extractor.precomputed_geo = obs.pop("geo")
             feats = BasePolicy.extract_features(policy, obs, policy.pi_features_extractor)
             latent_pi, _ = policy._process_sequence(feats, zeros, starts, policy.lstm_actor)
-            mean = policy.action_net(policy.mlp_extractor.forward_actor(latent_pi))
-            a_loss = (((th.tanh(mean) - act) ** 2).sum(dim=1) * mask).sum() / mask.sum()
-            vfeats = BasePolicy.extract_features(policy, obs, policy.vf_features_extractor)
+            latent_pi = policy.mlp_extractor.forward_actor(latent_pi)
+            if point:
+                # the point head: cross-entropy of the cell logits against the
+                # demonstrated action's cell; the reported error is the argmax cell's
+                logits = policy.cell_logits(latent_pi)
+                ce = th.nn.functional.cross_entropy(
+                    logits, _action_cells(act, rows, cols), reduction="none"
+                )
+                a_loss = (ce * mask).sum() / mask.sum()
+                with th.no_grad():
+                    hard = policy.cell_xy[logits.argmax(dim=1)]
+                    a_err = (((hard - act) ** 2).sum(dim=1) * mask).sum() / mask.sum()
+            else:
+                mean = policy.action_net(latent_pi)
+                a_loss = (((th.tanh(mean) - act) ** 2).sum(dim=1) * mask).sum() / mask.sum()
+                a_err = a_loss.detach()
+            vfeats = (
+                feats
+                if shared
+                else BasePolicy.extract_features(policy, obs, policy.vf_features_extractor)
+            )
             latent_vf, _ = policy._process_sequence(vfeats, zeros, starts, policy.lstm_critic)
             value = policy.value_net(policy.mlp_extractor.forward_critic(latent_vf)).flatten()
             v_loss = (((value - ret) ** 2) * mask).sum() / mask.sum()
+            if point:
+                policy.features_extractor.precomputed_geo = None
             loss = a_loss + value_coef * v_loss
             opt.zero_grad()
             loss.backward()
             th.nn.utils.clip_grad_norm_(policy.parameters(), 0.5)
             opt.step()
             m = float(mask.sum())
-            sums += (a_loss.item() * m, v_loss.item() * m, m)
+            sums += (a_err.item() * m, v_loss.item() * m, m)
+            ce_sum += a_loss.item() * m
         rec = {
             "epoch": float(epoch),
             "action_mse": float(sums[0] / sums[2]),
             "value_mse": float(sums[1] / sums[2]),
+            **({"cell_cross_entropy": ce_sum / sums[2]} if point else {}),
         }
         history.append(rec)
         if on_epoch is not None:

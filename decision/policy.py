@@ -7,6 +7,18 @@ projected to ``cnn_features`` units, concatenated with the previous action and t
 completeness. sb3-contrib's ``RecurrentPPO`` (``MultiInputLstmPolicy``) puts the LSTM
 (``lstm_hidden_size=32``, the paper's size) on top and the actor / critic heads after it.
 
+With ``action_head="point"`` the actor reads its target off a heatmap over the
+observation cells instead (:class:`PointLstmPolicy`): a full-resolution CNN over M' and
+three channels computed from it without parameters (:func:`geodesic_channels`: the cells
+the robot can reach over free space, their geodesic distance from the robot, and the
+free cells next to unknown space) gives every cell an embedding and a logit; the LSTM
+output adds a query, whose dot product with each embedding shifts that cell's logit. The
+action's mean is the expected cell position under the softmax of the logits (the action
+stays a point in ``[-1, 1]^2``, Gaussian exploration noise around it), and a
+deterministic action is the most likely cell itself. A policy that has to hit one
+boundary point among many 1-3 m apart chooses a cell this way, instead of regressing two
+numbers that average near-ties.
+
 Importing this module imports torch; the rest of the package imports it lazily.
 """
 
@@ -16,8 +28,11 @@ from typing import Any
 
 import torch
 from gymnasium import spaces
+from sb3_contrib.common.recurrent.policies import RecurrentMultiInputActorCriticPolicy
+from stable_baselines3.common.distributions import DiagGaussianDistribution
 from stable_baselines3.common.torch_layers import BaseFeaturesExtractor
 from torch import nn
+from torch.nn import functional as F
 
 from maslam.decision.config import DecisionConfig
 from maslam.decision.errors import DecisionError
@@ -82,9 +97,175 @@ class MapFeatures(BaseFeaturesExtractor):
         return torch.cat([*parts, *(obs[k].float() for k in EXTRA_KEYS)], dim=1)
 
 
+_FAR = 1.0e4  # "no path" distance in cells
+
+
+def geodesic_channels(m: torch.Tensor, iters: int | None = None) -> torch.Tensor:
+    """Three parameter-free channels of M' ``(B, 3, F, G)`` -> ``(B, 3, F, G)``.
+
+    0. ``reach``: 1 on the cells joined to the robot (M_p's cells) through free cells
+       (M_d = 0), 8-connected; 0 elsewhere;
+    1. ``dist``: their geodesic distance from the robot in cells (a diagonal step counts
+       1) divided by ``F + G``; 1 where unreachable;
+    2. ``frontier``: free cells with an unknown (M_d = -1) 8-neighbour.
+
+    ``iters`` bounds the wavefront's steps (default ``F * G``, which always suffices; it
+    stops as soon as nothing changes).
+    """
+    md, mp = m[:, 0:1], m[:, 2:3]
+    free = md.abs() < 0.5
+    unknown = md < -0.5
+    start = mp > 0.5
+    passable = free | start
+    far = torch.full_like(md, _FAR)
+    d = torch.where(start, torch.zeros_like(md), far)
+    h, w = md.shape[2:]
+    for _ in range(iters if iters is not None else h * w):
+        step = -F.max_pool2d(-d, 3, stride=1, padding=1) + 1.0
+        nd = torch.where(passable, torch.minimum(d, step), far)
+        if torch.equal(nd, d):
+            break
+        d = nd
+    reach = (d < _FAR).float()
+    dist = torch.where(d < _FAR, d / float(h + w), torch.ones_like(d))
+    near_unknown = F.max_pool2d(unknown.float(), 3, stride=1, padding=1) > 0.5
+    frontier = (free & near_unknown).float()
+    return torch.cat([reach, dist, frontier], dim=1)
+
+
+class PointMapFeatures(MapFeatures):
+    """:class:`MapFeatures` plus the point head's per-cell maps.
+
+    ``forward`` returns the flat features (for the LSTMs, as the parent does) and keeps,
+    for the actor's head of the same forward pass, ``self.cells``: the per-cell
+    embeddings ``(B, point_channels, F*G)`` and logits ``(B, F*G)`` of a stride-1 CNN
+    (dilations 1, 2, 4, 1: a 31-cell receptive field) over M' and
+    :func:`geodesic_channels` (``precomputed_geo`` when a caller has set them for this
+    batch: behaviour cloning computes them once per demonstrated state).
+    """
+
+    def __init__(
+        self,
+        observation_space: spaces.Dict,
+        cnn_features: int = 128,
+        keypoints: int = 0,
+        point_channels: int = 8,
+    ) -> None:
+        super().__init__(observation_space, cnn_features=cnn_features, keypoints=keypoints)
+        c = int(observation_space[MAP_KEY].shape[0]) + 3
+        k = int(point_channels)
+        layers: list[nn.Module] = []
+        for n, dil in enumerate((1, 2, 4, 1)):
+            layers += [nn.Conv2d(c if n == 0 else k, k, 3, padding=dil, dilation=dil), nn.ReLU()]
+        self.point_cnn = nn.Sequential(*layers)
+        self.point_logit = nn.Conv2d(k, 1, 1)
+        self.point_channels = k
+        self.cells: tuple[torch.Tensor, torch.Tensor] | None = None
+        self.precomputed_geo: torch.Tensor | None = None
+
+    def forward(self, obs: dict[str, torch.Tensor]) -> torch.Tensor:
+        flat = super().forward(obs)
+        x = obs[MAP_KEY].float()
+        geo = self.precomputed_geo
+        if geo is not None and geo.shape[0] == x.shape[0]:
+            geo = geo.float()
+        else:
+            with torch.no_grad():
+                geo = geodesic_channels(x)
+        h = self.point_cnn(torch.cat([x, geo], dim=1))
+        self.cells = (h.flatten(start_dim=2), self.point_logit(h).flatten(start_dim=1))
+        return flat
+
+
+class PointLstmPolicy(RecurrentMultiInputActorCriticPolicy):
+    """RecurrentPPO's Dict-observation LSTM policy with the point head (see the module).
+
+    Needs :class:`PointMapFeatures` (shared by actor and critic) and a Gaussian action
+    (no gSDE, no squashing: the expected cell position lies in ``[-1, 1]^2`` already).
+    ``last_logits`` keeps the cell logits ``(B, F*G)`` of the latest action distribution
+    (behaviour cloning fits them to the demonstrated cells).
+    """
+
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
+        super().__init__(*args, **kwargs)
+        fe = self.features_extractor
+        if not isinstance(fe, PointMapFeatures) or not self.share_features_extractor:
+            raise DecisionError("PointLstmPolicy needs a shared PointMapFeatures extractor")
+        if not isinstance(self.action_dist, DiagGaussianDistribution):
+            raise DecisionError("PointLstmPolicy needs Gaussian actions (no gSDE, no squash)")
+        rows, cols = (int(v) for v in self.observation_space[MAP_KEY].shape[1:])
+        self.map_shape = (rows, cols)
+        self.query = nn.Linear(self.mlp_extractor.latent_dim_pi, fe.point_channels)
+        nn.init.zeros_(self.query.weight)
+        nn.init.zeros_(self.query.bias)
+        ys, xs = torch.meshgrid(
+            (torch.arange(rows, dtype=torch.float32) + 0.5) / rows * 2.0 - 1.0,
+            (torch.arange(cols, dtype=torch.float32) + 0.5) / cols * 2.0 - 1.0,
+            indexing="ij",
+        )
+        self.register_buffer("cell_xy", torch.stack([xs.reshape(-1), ys.reshape(-1)], dim=1))
+        self.hard = False  # deterministic prediction: the argmax cell
+        self.last_logits: torch.Tensor | None = None
+        # the parent built its optimizer before the query existed
+        self.optimizer = self.optimizer_class(
+            self.parameters(), lr=self._lr0, **self.optimizer_kwargs
+        )
+
+    def _build(self, lr_schedule: Any) -> None:
+        self._lr0 = float(lr_schedule(1))
+        super()._build(lr_schedule)
+
+    def cell_logits(self, latent_pi: torch.Tensor) -> torch.Tensor:
+        """Per-cell logits ``(B, F*G)`` for the actor latent of the features just
+        extracted."""
+        cells = self.features_extractor.cells
+        if cells is None or cells[1].shape[0] != latent_pi.shape[0]:
+            raise DecisionError("point head: no cell maps for this batch (extract features first)")
+        emb, base = cells
+        q = self.query(latent_pi)
+        return base + torch.einsum("bkn,bk->bn", emb, q) / float(emb.shape[1]) ** 0.5
+
+    def _get_action_dist_from_latent(self, latent_pi: torch.Tensor) -> Any:
+        logits = self.cell_logits(latent_pi)
+        self.last_logits = logits
+        if self.hard:
+            mean = self.cell_xy[logits.argmax(dim=1)]
+        else:
+            mean = torch.softmax(logits, dim=1) @ self.cell_xy
+        return self.action_dist.proba_distribution(mean, self.log_std)
+
+    def _predict(
+        self,
+        observation: torch.Tensor,
+        lstm_states: tuple[torch.Tensor, torch.Tensor],
+        episode_starts: torch.Tensor,
+        deterministic: bool = False,
+    ) -> tuple[torch.Tensor, tuple[torch.Tensor, ...]]:
+        self.hard = bool(deterministic)
+        try:
+            return super()._predict(observation, lstm_states, episode_starts, deterministic)
+        finally:
+            self.hard = False
+
+
 def policy_kwargs(cfg: DecisionConfig | None = None) -> dict[str, Any]:
     """``policy_kwargs`` for ``RecurrentPPO("MultiInputLstmPolicy", ...)``."""
     cfg = cfg if cfg is not None else DecisionConfig()
+    if cfg.action_head == "point":
+        return {
+            "features_extractor_class": PointMapFeatures,
+            "features_extractor_kwargs": {
+                "cnn_features": cfg.cnn_features,
+                "keypoints": cfg.keypoints,
+                "point_channels": cfg.point_channels,
+            },
+            "lstm_hidden_size": cfg.lstm_hidden,
+            "n_lstm_layers": 1,
+            "shared_lstm": False,
+            "enable_critic_lstm": True,
+            "net_arch": {"pi": [64], "vf": [64]},
+            "log_std_init": cfg.point_log_std,
+        }
     return {
         "features_extractor_class": MapFeatures,
         "features_extractor_kwargs": {
@@ -114,7 +295,8 @@ def ppo_kwargs(cfg: DecisionConfig | None = None) -> dict[str, Any]:
         "gae_lambda": cfg.gae_lambda,
         "clip_range": cfg.clip_range,
         "ent_coef": cfg.ent_coef,
-        "use_sde": cfg.squash_actions,  # sb3 squashes only with gSDE
+        # sb3 squashes only with gSDE; the point head's mean is bounded by construction
+        "use_sde": cfg.squash_actions and cfg.action_head == "mlp",
         "policy_kwargs": policy_kwargs(cfg),
     }
 
@@ -125,6 +307,5 @@ def make_model(env: Any, cfg: DecisionConfig | None = None, *, seed: int | None 
 
     cfg = cfg if cfg is not None else DecisionConfig()
     torch.set_num_threads(cfg.torch_threads)
-    return RecurrentPPO(
-        "MultiInputLstmPolicy", env, seed=seed, device="cpu", verbose=0, **ppo_kwargs(cfg)
-    )
+    policy = PointLstmPolicy if cfg.action_head == "point" else "MultiInputLstmPolicy"
+    return RecurrentPPO(policy, env, seed=seed, device="cpu", verbose=0, **ppo_kwargs(cfg))
