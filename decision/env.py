@@ -24,6 +24,10 @@ grid's own resolution; see docs/decision.md for the scale this gives.
 
 Episode: ``episode_length`` (40) decisions (truncation), or terminated when the boundary
 list L is empty (nothing left to explore) or the AOU finds no feasible boundary point.
+With ``warmup_decisions = N > 0`` an episode starts after a uniform 0..N decisions of the
+nearest-boundary demonstrator in the same run (``warmup_steps`` after reset), so that
+training also sees half-explored maps; the episode's first observation then has no
+previous action, and its distance term starts at the robot's position.
 Worlds: env1 with probability ``env1_probability``, otherwise one of ``generated_worlds``
 generated offices (seed and flavour drawn from the env's ``np_random``), or an explicit
 ``worlds=`` list. All randomness comes from the env's seeded generator.
@@ -207,6 +211,30 @@ class ExploreEnv(gym.Env):
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
     ) -> tuple[dict[str, NDArray[np.float32]], dict[str, Any]]:
         super().reset(seed=seed)
+        obs = self._fresh()
+        warm = int(self.np_random.integers(self.cfg.warmup_decisions + 1))
+        for _ in range(warm):
+            a = self.demonstration()
+            if a is None:
+                break
+            obs, _, terminated, _, _ = self.step(a)
+            if terminated:  # explored to the end: start this episode from scratch
+                obs = self._fresh()
+                break
+        if warm:
+            # the episode starts here: no decision taken yet, no previous action
+            self.steps = 0
+            self.prev_action = np.zeros(2, dtype=np.float32)
+            self.last_waypoint = self.robot.ground_truth_pose()[:2].copy()
+            self.path_length_m = 0.0
+            self.time_s = 0.0
+            obs = self._observe()
+        self.warmup_steps = warm
+        assert self.world is not None
+        return obs, {"world": self.world.name, "coverage": self.completeness}
+
+    def _fresh(self) -> dict[str, NDArray[np.float32]]:
+        """A new world and robot, one turn in place scanned: the start of a run."""
         self.world = self._pick_world()
         rseed = int(self.np_random.integers(2**31 - 1))
         self.robot = FastRobot(self.world, seed=rseed)
@@ -219,8 +247,7 @@ class ExploreEnv(gym.Env):
         self.steps = 0
         self.path_length_m = 0.0
         self.time_s = 0.0
-        obs = self._observe()
-        return obs, {"world": self.world.name, "coverage": self.completeness}
+        return self._observe()
 
     def step(
         self, action: NDArray[np.float32]

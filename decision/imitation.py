@@ -59,6 +59,34 @@ class Demonstrations:
     def steps(self) -> int:
         return int(sum(len(e["actions"]) for e in self.episodes))
 
+    def save(self, path: str | Path) -> Path:
+        """Write all episodes to one ``.npz`` (maps as int8: M' holds only -1, 0, 1)."""
+        p = Path(path)
+        arrays: dict[str, NDArray[Any]] = {"n": np.array(len(self.episodes))}
+        for i, e in enumerate(self.episodes):
+            arrays[f"{i}/map"] = np.asarray(e["obs"]["map"]).astype(np.int8)
+            for k in OBS_KEYS[1:]:
+                arrays[f"{i}/{k}"] = np.asarray(e["obs"][k], dtype=np.float32)
+            arrays[f"{i}/actions"] = np.asarray(e["actions"], dtype=np.float32)
+            arrays[f"{i}/rewards"] = np.asarray(e["rewards"], dtype=np.float64)
+        np.savez_compressed(p, **arrays)
+        return p
+
+    @classmethod
+    def load(cls, path: str | Path) -> Demonstrations:
+        """Read episodes written by :meth:`save`."""
+        p = Path(path)
+        try:
+            z = np.load(p)
+            eps = []
+            for i in range(int(z["n"])):
+                obs = {"map": z[f"{i}/map"].astype(np.float32)}
+                obs.update({k: z[f"{i}/{k}"] for k in OBS_KEYS[1:]})
+                eps.append({"obs": obs, "actions": z[f"{i}/actions"], "rewards": z[f"{i}/rewards"]})
+        except (OSError, KeyError, ValueError) as e:
+            raise DecisionError(f"{p}: not a demonstrations file ({e})") from e
+        return cls(eps)
+
     def returns(self, gamma: float) -> list[NDArray[np.float64]]:
         """Discounted return from every step of every episode."""
         out = []
@@ -331,10 +359,11 @@ def behaviour_clone(
         if on_epoch is not None:
             on_epoch(epoch, rec["action_mse"], rec["value_mse"])
         log.info(
-            "behaviour cloning epoch %d: action mse %.4f, value mse %.4f",
+            "behaviour cloning epoch %d: action mse %.4f, value mse %.4f%s",
             epoch,
             rec["action_mse"],
             rec["value_mse"],
+            f", cell cross-entropy {rec['cell_cross_entropy']:.3f}" if point else "",
         )
     policy.set_training_mode(False)
     return history

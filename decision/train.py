@@ -287,11 +287,13 @@ def _warm_start(
         t_collect += t1 - t0
         t_clone += time.perf_counter() - t1
         rows += [{**h, "epoch": int(h["epoch"]), "round": r} for h in hist]
+    model.save(str(out_dir / "bc_model.zip"))
+    fields = ["round", "epoch", "action_mse", "value_mse"]
+    fields += [k for k in (rows[0] if rows else {}) if k not in fields]
     with (out_dir / "bc.csv").open("w", newline="") as f:
-        wr = csv.DictWriter(f, fieldnames=["round", "epoch", "action_mse", "value_mse"])
+        wr = csv.DictWriter(f, fieldnames=fields)
         wr.writeheader()
         wr.writerows(rows)
-    model.save(str(out_dir / "bc_model.zip"))
     return {
         "demonstrator": "nearest-boundary",
         "episodes": len(data.episodes),

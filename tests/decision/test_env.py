@@ -148,3 +148,33 @@ def test_robot_frame_zero_action_goes_to_the_nearest_boundary_point(long_hall: W
     assert info["aou_fired"] and info["aou_reason"] in ("free", "unknown")
     d = np.hypot(*(boundary - start).T)
     np.testing.assert_allclose(info["target"], boundary[int(np.argmin(d))])
+
+
+def test_warmup_starts_episodes_in_half_explored_maps() -> None:
+    from maslam.decision.config import DecisionConfig
+    from maslam.decision.env import ExploreEnv
+
+    cfg = DecisionConfig(
+        generated_worlds=2, generated_area_m2=120.0, env1_probability=0.0, warmup_decisions=6
+    )
+    plain = ExploreEnv(cfg.model_copy(update={"warmup_decisions": 0}))
+    warm = ExploreEnv(cfg)
+    seen = 0
+    for seed in range(6):
+        _, i0 = plain.reset(seed=seed)
+        o1, i1 = warm.reset(seed=seed)
+        assert i0["world"] == i1["world"]  # same world and start; the warm-up comes after
+        assert warm.steps == 0 and warm.path_length_m == 0.0
+        np.testing.assert_array_equal(o1["prev_action"], 0.0)
+        assert 0 <= warm.warmup_steps <= 6
+        if warm.warmup_steps > 0:
+            seen += 1
+            assert i1["coverage"] > i0["coverage"]
+            np.testing.assert_allclose(warm.last_waypoint, warm.robot.ground_truth_pose()[:2])
+        else:
+            assert i1["coverage"] == i0["coverage"]
+    assert seen >= 3
+    # repeatable for a seed
+    a, _ = warm.reset(seed=4)
+    b, _ = warm.reset(seed=4)
+    np.testing.assert_array_equal(a["map"], b["map"])

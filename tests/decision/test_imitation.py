@@ -210,3 +210,16 @@ def test_a_diverged_ppo_run_is_one_clear_error(tmp_path: Path, monkeypatch) -> N
     monkeypatch.setattr(RecurrentPPO, "learn", diverge)
     with pytest.raises(DecisionError, match="PPO diverged"):
         train(64, tmp_path, cfg=CFG, checkpoint_every=0)
+
+
+def test_demonstrations_round_trip_through_a_file(demos: Demonstrations, tmp_path: Path) -> None:
+    path = demos.save(tmp_path / "d.npz")
+    back = Demonstrations.load(path)
+    assert back.steps == demos.steps
+    for a, b in zip(demos.episodes, back.episodes, strict=True):
+        for k in a["obs"]:
+            np.testing.assert_array_equal(a["obs"][k], b["obs"][k])
+        np.testing.assert_array_equal(a["actions"], b["actions"])
+        np.testing.assert_array_equal(a["rewards"], b["rewards"])
+    with pytest.raises(DecisionError, match="not a demonstrations file"):
+        Demonstrations.load(tmp_path / "missing.npz")
