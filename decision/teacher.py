@@ -29,7 +29,7 @@ from maslam.decision.frontier import path_cost_field
 from maslam.decision.masl import BoundaryTargetBook
 from maslam.planning.costmap import Costmap
 from maslam.slam.grid import OccupancyGrid
-from maslam.structure.boundary import direct_boundary_points
+from maslam.structure.boundary import direct_boundary_points, frontier_clusters
 from maslam.structure.config import StructureParams
 from maslam.structure.frame import ObservationFrame
 from maslam.structure.state import StructureState
@@ -46,13 +46,18 @@ def nearest_boundary_point(
     reachable: NDArray[np.bool_] | None = None,
     approach_m: float = 1.0,
     min_distance_m: float = 0.3,
+    gain_m: NDArray[np.float64] | None = None,
+    potential_scale: float = 1.0,
+    gain_scale: float = 0.0,
 ) -> tuple[int, NDArray[np.float64]] | None:
     """Index into ``boundary`` (K, 2) (world m) of the feasible point cheapest to reach,
     and its approach cell (world m); ``None`` when no point is feasible.
 
     ``exclusion``: Q (anything :func:`maslam.decision.aou.optimize_action` takes);
     ``cm``: the costmap the path costs are measured on; ``reachable``: the robot's
-    reachable cells (default: the component of ``cm`` the robot is in).
+    reachable cells (default: the component of ``cm`` the robot is in). With ``gain_m``
+    (K,) the cost is explore_lite's ``potential_scale * path_cost_m - gain_scale *
+    gain_m`` (see :func:`frontier_size_near`); without it, the path cost alone.
     """
     pts = np.asarray(boundary, dtype=np.float64).reshape(-1, 2)
     if len(pts) == 0:
@@ -74,11 +79,38 @@ def nearest_boundary_point(
             c[n] = cost[int(ij[1]), int(ij[0])]
     if not np.isfinite(c).any():  # no path field (robot boxed in): straight-line nearness
         c = np.hypot(*(goals - pose[:2]).T)
+    if gain_m is not None:
+        c = potential_scale * c - gain_scale * np.asarray(gain_m, dtype=np.float64)[idx]
     far = np.hypot(*(goals - pose[:2]).T) >= min_distance_m
     if far.any():
         c = np.where(far, c, np.inf)
     n = int(np.argmin(c))
     return int(idx[n]), goals[n]
+
+
+def frontier_size_near(
+    grid: OccupancyGrid,
+    points: NDArray[np.float64],
+    *,
+    near_m: float = 1.5,
+    min_unknown_m2: float = 0.25,
+) -> NDArray[np.float64]:
+    """Per point (K, 2) (world m): the size (m of frontier) of the full-resolution
+    frontier cluster (:func:`maslam.structure.boundary.frontier_clusters`) whose cell is
+    nearest to it, 0 where no frontier cell lies within ``near_m``."""
+    pts = np.asarray(points, dtype=np.float64).reshape(-1, 2)
+    out = np.zeros(len(pts))
+    labels, sizes = frontier_clusters(grid, min_unknown_m2=min_unknown_m2)
+    fj, fi = np.nonzero(labels)
+    if len(fi) == 0 or len(pts) == 0:
+        return out
+    fxy = grid.cell_to_world(np.column_stack([fi, fj]))
+    for k, b in enumerate(pts):
+        d2 = ((fxy - b) ** 2).sum(axis=1)
+        m = int(np.argmin(d2))
+        if d2[m] <= near_m**2:
+            out[k] = float(sizes[labels[fj[m], fi[m]] - 1])
+    return out
 
 
 def demonstration_action(
@@ -130,6 +162,10 @@ class NearestBoundaryExplorer(BoundaryTargetBook):
     def reset(self, seed: int | None = None) -> None:
         self._reset_book()
 
+    def _score(self, grid: OccupancyGrid, points: NDArray[np.float64]) -> dict[str, Any]:
+        """Extra arguments of :func:`nearest_boundary_point` (none: path cost alone)."""
+        return {}
+
     def decide(
         self, grid: OccupancyGrid, pose: NDArray[np.float64], context: Any = None
     ) -> Decision | None:
@@ -143,7 +179,14 @@ class NearestBoundaryExplorer(BoundaryTargetBook):
             choices.append(direct_boundary_points(grid, state.params, state))
         for n, pts in enumerate(choices):
             got = nearest_boundary_point(
-                pts, grid, pose, state, cm, reachable=reach, approach_m=self.approach_m
+                pts,
+                grid,
+                pose,
+                state,
+                cm,
+                reachable=reach,
+                approach_m=self.approach_m,
+                **self._score(grid, pts),
             )
             if got is None:
                 continue
@@ -155,3 +198,37 @@ class NearestBoundaryExplorer(BoundaryTargetBook):
                 info={"boundary_points": len(pts), "direct_fallback": n > 0},
             )
         return None
+
+
+@register_explorer("boundary-score")
+class BoundaryScoreExplorer(NearestBoundaryExplorer):
+    """The frontier explorer's explore_lite score on the points of the structured L.
+
+    Same candidates as ``nearest-boundary`` (and as the AOU); a point's cost is
+    ``potential_scale * path_cost_m - gain_scale * size_m``, with ``size_m`` the size of
+    the full-resolution frontier cluster nearest to the point (within ``near_m``;
+    :func:`frontier_size_near`). A baseline that separates the candidate set from the
+    rule that picks among it (``docs/decision.md``).
+    """
+
+    name = "boundary-score"
+
+    def __init__(
+        self,
+        *,
+        potential_scale: float = 3.0,
+        gain_scale: float = 1.0,
+        near_m: float = 1.5,
+        **kwargs: Any,
+    ) -> None:
+        self.potential_scale = potential_scale
+        self.gain_scale = gain_scale
+        self.near_m = near_m
+        super().__init__(**kwargs)
+
+    def _score(self, grid: OccupancyGrid, points: NDArray[np.float64]) -> dict[str, Any]:
+        return {
+            "gain_m": frontier_size_near(grid, points, near_m=self.near_m),
+            "potential_scale": self.potential_scale,
+            "gain_scale": self.gain_scale,
+        }

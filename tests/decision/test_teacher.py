@@ -120,3 +120,22 @@ def test_demonstration_action_rejects_an_unknown_frame() -> None:
     frame = StructuredMap.from_grid(half_known_grid(50), np.array([2.0, 2.0, 0.0])).frame
     with pytest.raises(DecisionError, match="unknown action frame 'ego'"):
         demonstration_action(np.array([3.0, 1.0]), frame, np.zeros(3), action_frame="ego")
+
+
+def test_boundary_score_trades_path_cost_for_frontier_size() -> None:
+    from maslam.decision.teacher import BoundaryScoreExplorer, frontier_size_near
+
+    d = _walled_grid().data.copy()
+    d[5:35, 35:65] = -1  # the pocket behind the wall grows to 3 m x 3 m
+    g = OccupancyGrid(d, 0.1, np.array([0.0, 0.0, 0.0]))
+    cm = Costmap.from_grid(g, robot_radius_m=0.25, margin_m=0.0)
+    pts = np.array([BEHIND_WALL, IN_ROOM, [8.0, 5.0]])
+    size = frontier_size_near(g, pts)
+    assert size[0] > 2.5 * size[1] > 0 and size[2] == 0.0  # nothing near the third
+    near = nearest_boundary_point(pts[:2], g, ROBOT, None, cm)
+    assert near is not None and near[0] == 1  # by path alone: the room's pocket
+    scored = nearest_boundary_point(
+        pts[:2], g, ROBOT, None, cm, gain_m=size[:2], potential_scale=1.0, gain_scale=1.0
+    )
+    assert scored is not None and scored[0] == 0  # the big frontier is worth the detour
+    assert isinstance(make_explorer("boundary-score"), BoundaryScoreExplorer)
