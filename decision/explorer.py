@@ -85,6 +85,21 @@ def make_explorer(name: str, **kwargs: Any) -> Explorer:
     return factory(**kwargs)
 
 
+def explorer_accepts(name: str, keyword: str) -> bool:
+    """True when the explorer registered as ``name`` takes the keyword argument
+    ``keyword`` (by name; a bare ``**kwargs`` does not count)."""
+    import inspect
+
+    _load_builtin()
+    factory = _REGISTRY.get(name)
+    if factory is None:
+        return False
+    try:
+        return keyword in inspect.signature(factory).parameters
+    except (TypeError, ValueError):
+        return False
+
+
 def _load_builtin() -> None:
     # Importing the modules registers their explorers.
     from maslam.decision import frontier, masl, teacher  # noqa: F401

@@ -40,6 +40,7 @@ from maslam.sim.worlds import World
 from maslam.slam import pose2
 from maslam.slam.grid import OccupancyGrid
 from maslam.slam.pipeline import SlamPipeline
+from maslam.structure.config import StructureParams
 from maslam.structure.state import StructureState
 
 log = logging.getLogger(__name__)
@@ -124,6 +125,7 @@ class ExplorationRun:
         squeeze_m: float = 0.05,
         trapped_fraction: float = 0.1,
         squeeze_frontier_m: float = 2.0,
+        structure: StructureParams | None = None,
     ) -> None:
         if mode not in ("physics", "fast"):
             raise EvalError(f"mode must be physics or fast, got {mode!r}")
@@ -163,7 +165,8 @@ class ExplorationRun:
         self._stop_requested = False  # set by Ctrl-C during run()
         self.stop_coverage = stop_coverage
         self.progress = progress
-        self.state = StructureState()
+        # Q and M_v of the run (the explorers that build a structured map use its params)
+        self.state = StructureState(structure)
         self.scorer = CoverageScorer(world.grid, world.explorable_mask, world.start)
         self.record = RunRecord(
             world=world.name,

@@ -52,7 +52,7 @@ def run_explore_command(
     resolution: float | None = None,
     gif: bool = False,
 ) -> dict[str, Any]:
-    from maslam.decision.explorer import make_explorer
+    from maslam.decision.explorer import explorer_accepts, make_explorer
     from maslam.eval.explore import ExplorationRun, summarise, write_outputs
     from maslam.eval.rundir import prepare_run_dir
     from maslam.planning import Limits
@@ -77,6 +77,9 @@ def run_explore_command(
             explorable_area_m2=w.explorable_area_m2,
             aou=cfg.decision.aou,
         )
+    if explorer_accepts(method, "structure"):
+        # the structured map the explorer builds follows the config's structure section
+        kwargs["structure"] = cfg.structure
     explorer = make_explorer(method, **kwargs)
     out = prepare_run_dir(out, cfg)
     explorer.reset(seed)
@@ -109,6 +112,7 @@ def run_explore_command(
         push_spacing_m=cfg.eval.explore_push_spacing_m,
         frame_every_s=10.0 if gif else None,
         progress=progress,
+        structure=cfg.structure,
     )
     try:
         record = run.run()

@@ -180,3 +180,38 @@ def test_robot_radius_option_sets_robot_and_planner(small_world, tmp_path):
         timeout=300,
     )
     assert bad.returncode != 0 and "robot-radius" in bad.stderr
+
+
+def test_structure_section_reaches_the_explorer_and_the_run(small_world, tmp_path, monkeypatch):
+    from maslam.decision.explorer import explorer_accepts
+    from maslam.eval import explore as explore_mod
+    from maslam.eval.config import load_config
+    from maslam.eval.run_explore import run_explore_command
+
+    assert explorer_accepts("nearest-boundary", "structure")
+    assert explorer_accepts("ma-slam", "structure")
+    assert not explorer_accepts("frontier", "structure")
+    seen = []
+    init = explore_mod.ExplorationRun.__init__
+
+    def spy(self, *a, **k):
+        init(self, *a, **k)
+        seen.append(self)
+
+    monkeypatch.setattr(explore_mod.ExplorationRun, "__init__", spy)
+    cfg = load_config(None)
+    cfg = cfg.model_copy(
+        update={"structure": cfg.structure.model_copy(update={"bandwidth_quantile": 0.1})}
+    )
+    for n, method in enumerate(("nearest-boundary", "frontier")):
+        run_explore_command(
+            cfg,
+            world=str(small_world),
+            method=method,
+            seed=0,
+            out=tmp_path / method,
+            mode="fast",
+            max_time_s=15.0,
+        )
+        assert seen[n].state.params.bandwidth_quantile == 0.1
+    assert seen[0].explorer.structure.bandwidth_quantile == 0.1
