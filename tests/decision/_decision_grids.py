@@ -1,9 +1,10 @@
-"""Synthetic grids of the decision tests."""
+"""Synthetic grids and a small config of the decision tests."""
 
 from __future__ import annotations
 
 import numpy as np
 
+from maslam.decision.config import DecisionConfig
 from maslam.slam.grid import OccupancyGrid
 
 
@@ -15,3 +16,18 @@ def half_known_grid(frontier_col: int = 50) -> OccupancyGrid:
     d[[0, -1], :frontier_col] = 100
     d[:, 0] = 100
     return OccupancyGrid(d, 0.1, np.array([0.0, 0.0, 0.0]))
+
+
+def small_training_config(**overrides: object) -> DecisionConfig:
+    """A decision config for quick tests: small generated offices, 8-decision episodes,
+    32-step rollouts, one optimisation epoch."""
+    base = {
+        "n_steps": 32,
+        "n_epochs": 1,
+        "generated_worlds": 2,
+        "generated_area_m2": 120.0,
+        "env1_probability": 0.0,
+        "episode_length": 8,
+        "eval_worlds": 1,
+    }
+    return DecisionConfig(**{**base, **overrides})

@@ -7,21 +7,13 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from _decision_grids import small_training_config
 
 from maslam.decision.config import DecisionConfig
 
 torch = pytest.importorskip("torch")
 
-CFG = DecisionConfig(
-    action_head="point",
-    n_steps=32,
-    n_epochs=1,
-    generated_worlds=2,
-    generated_area_m2=120.0,
-    env1_probability=0.0,
-    episode_length=8,
-    eval_worlds=1,
-)
+CFG = small_training_config(action_head="point")
 
 
 def _bfs(md: np.ndarray, start: np.ndarray) -> np.ndarray:
