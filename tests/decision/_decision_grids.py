@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 
 from maslam.decision.config import DecisionConfig
@@ -31,3 +33,20 @@ def small_training_config(**overrides: object) -> DecisionConfig:
         "eval_worlds": 1,
     }
     return DecisionConfig(**{**base, **overrides})
+
+
+def replay_actions(model: Any, demos: Any) -> tuple[np.ndarray, np.ndarray]:
+    """The deterministic actions of ``model`` on every demonstrated state, the LSTM state
+    carried step by step through each episode (sb3's inference path), and the
+    demonstrated actions: two ``(N, 2)`` arrays."""
+    got, want = [], []
+    for e in demos.episodes:
+        state = None
+        for t in range(len(e["actions"])):
+            obs = {k: v[t] for k, v in e["obs"].items()}
+            a, state = model.predict(
+                obs, state=state, episode_start=np.array([t == 0]), deterministic=True
+            )
+            got.append(np.asarray(a, dtype=np.float64).reshape(2))
+            want.append(np.asarray(e["actions"][t], dtype=np.float64))
+    return np.array(got), np.array(want)

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from _decision_grids import small_training_config
+from _decision_grids import replay_actions, small_training_config
 
 from maslam.decision.errors import DecisionError
 from maslam.decision.imitation import Demonstrations, behaviour_clone, collect_demonstrations
@@ -41,16 +41,8 @@ def test_discounted_returns() -> None:
 
 
 def _policy_error(model, demos: Demonstrations) -> float:
-    err = []
-    for e in demos.episodes:
-        state = None
-        for t in range(len(e["actions"])):
-            obs = {k: v[t] for k, v in e["obs"].items()}
-            a, state = model.predict(
-                obs, state=state, episode_start=np.array([t == 0]), deterministic=True
-            )
-            err.append(float(((np.asarray(a).reshape(2) - e["actions"][t]) ** 2).sum()))
-    return float(np.mean(err))
+    got, want = replay_actions(model, demos)
+    return float(np.mean(((got - want) ** 2).sum(axis=1)))
 
 
 def test_cloning_brings_the_policy_to_the_demonstrated_actions(demos: Demonstrations) -> None:

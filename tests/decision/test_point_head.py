@@ -7,7 +7,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from _decision_grids import small_training_config
+from _decision_grids import replay_actions, small_training_config
 
 from maslam.decision.config import DecisionConfig
 
@@ -103,19 +103,9 @@ def test_point_cloning_picks_the_demonstrated_cells() -> None:
     hist = behaviour_clone(model, demos, epochs=60, batch_episodes=4, learning_rate=3e-3)
     assert hist[-1]["cell_cross_entropy"] < 0.3 * hist[0]["cell_cross_entropy"]
     # through predict (the LSTM state carried step by step): the demonstrated cell
-    hits, n = 0, 0
-    for e in demos.episodes:
-        state = None
-        for t in range(len(e["actions"])):
-            obs = {k: v[t] for k, v in e["obs"].items()}
-            a, state = model.predict(
-                obs, state=state, episode_start=np.array([t == 0]), deterministic=True
-            )
-            a = np.asarray(a).reshape(2)
-            cell = np.floor((np.array([a, e["actions"][t]]) + 1) / 2 * [64, 32])
-            hits += bool((cell[0] == cell[1]).all())
-            n += 1
-    assert hits / n >= 0.8
+    got, want = replay_actions(model, demos)
+    cells = np.floor((np.stack([got, want]) + 1) / 2 * [64, 32])
+    assert (cells[0] == cells[1]).all(axis=1).mean() >= 0.8
 
 
 def test_point_head_needs_the_map_frame() -> None:
