@@ -212,14 +212,16 @@ class ExploreEnv(gym.Env):
     ) -> tuple[dict[str, NDArray[np.float32]], dict[str, Any]]:
         super().reset(seed=seed)
         obs = self._fresh()
-        warm = int(self.np_random.integers(self.cfg.warmup_decisions + 1))
-        for _ in range(warm):
+        warm = 0
+        for _ in range(int(self.np_random.integers(self.cfg.warmup_decisions + 1))):
             a = self.demonstration()
             if a is None:
                 break
             obs, _, terminated, _, _ = self.step(a)
+            warm += 1
             if terminated:  # explored to the end: start this episode from scratch
                 obs = self._fresh()
+                warm = 0
                 break
         if warm:
             # the episode starts here: no decision taken yet, no previous action

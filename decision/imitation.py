@@ -77,12 +77,14 @@ class Demonstrations:
         """Read episodes written by :meth:`save`."""
         p = Path(path)
         try:
-            z = np.load(p)
             eps = []
-            for i in range(int(z["n"])):
-                obs = {"map": z[f"{i}/map"].astype(np.float32)}
-                obs.update({k: z[f"{i}/{k}"] for k in OBS_KEYS[1:]})
-                eps.append({"obs": obs, "actions": z[f"{i}/actions"], "rewards": z[f"{i}/rewards"]})
+            with np.load(p) as z:
+                for i in range(int(z["n"])):
+                    obs = {"map": z[f"{i}/map"].astype(np.float32)}
+                    obs.update({k: z[f"{i}/{k}"] for k in OBS_KEYS[1:]})
+                    eps.append(
+                        {"obs": obs, "actions": z[f"{i}/actions"], "rewards": z[f"{i}/rewards"]}
+                    )
         except (OSError, KeyError, ValueError) as e:
             raise DecisionError(f"{p}: not a demonstrations file ({e})") from e
         return cls(eps)

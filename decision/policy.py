@@ -182,8 +182,7 @@ class PointLstmPolicy(RecurrentMultiInputActorCriticPolicy):
 
     Needs :class:`PointMapFeatures` (shared by actor and critic) and a Gaussian action
     (no gSDE, no squashing: the expected cell position lies in ``[-1, 1]^2`` already).
-    ``last_logits`` keeps the cell logits ``(B, F*G)`` of the latest action distribution
-    (behaviour cloning fits them to the demonstrated cells).
+    Behaviour cloning fits :meth:`cell_logits` to the demonstrated cells.
     """
 
     def __init__(self, *args: Any, **kwargs: Any) -> None:
@@ -205,7 +204,6 @@ class PointLstmPolicy(RecurrentMultiInputActorCriticPolicy):
         )
         self.register_buffer("cell_xy", torch.stack([xs.reshape(-1), ys.reshape(-1)], dim=1))
         self.hard = False  # deterministic prediction: the argmax cell
-        self.last_logits: torch.Tensor | None = None
         # the parent built its optimizer before the query existed
         self.optimizer = self.optimizer_class(
             self.parameters(), lr=self._lr0, **self.optimizer_kwargs
@@ -227,7 +225,6 @@ class PointLstmPolicy(RecurrentMultiInputActorCriticPolicy):
 
     def _get_action_dist_from_latent(self, latent_pi: torch.Tensor) -> Any:
         logits = self.cell_logits(latent_pi)
-        self.last_logits = logits
         if self.hard:
             mean = self.cell_xy[logits.argmax(dim=1)]
         else:

@@ -219,12 +219,13 @@ class BoundaryScoreExplorer(NearestBoundaryExplorer):
         potential_scale: float = 3.0,
         gain_scale: float = 1.0,
         near_m: float = 1.5,
+        structure: StructureParams | None = None,
         **kwargs: Any,
     ) -> None:
         self.potential_scale = potential_scale
         self.gain_scale = gain_scale
         self.near_m = near_m
-        super().__init__(**kwargs)
+        super().__init__(structure=structure, **kwargs)
 
     def _score(self, grid: OccupancyGrid, points: NDArray[np.float64]) -> dict[str, Any]:
         return {

@@ -190,6 +190,7 @@ def test_structure_section_reaches_the_explorer_and_the_run(small_world, tmp_pat
 
     assert explorer_accepts("nearest-boundary", "structure")
     assert explorer_accepts("ma-slam", "structure")
+    assert explorer_accepts("boundary-score", "structure")
     assert not explorer_accepts("frontier", "structure")
     seen = []
     init = explore_mod.ExplorationRun.__init__
