@@ -30,6 +30,22 @@ class Decision:
     info: dict[str, Any] = field(default_factory=dict)
 
 
+def unknown_near(grid: OccupancyGrid, point: NDArray[np.float64], radius_m: float = 1.0) -> bool:
+    """True while an unknown cell lies within ``radius_m`` (square window) of ``point``
+    (m, map frame), or the point is off the map.
+
+    The run loops retire a target once this turns False on the way there: the boundary
+    it was chosen for has been seen, so the robot re-decides instead of driving on.
+    """
+    r = max(1, round(radius_m / grid.resolution))
+    ij = grid.world_to_cell(np.asarray(point, dtype=np.float64).reshape(1, 2))[0]
+    i0, i1 = max(ij[0] - r, 0), min(ij[0] + r + 1, grid.width)
+    j0, j1 = max(ij[1] - r, 0), min(ij[1] + r + 1, grid.height)
+    if i0 >= i1 or j0 >= j1:
+        return True  # outside the current map: surely unknown
+    return bool((grid.data[j0:j1, i0:i1] < 0).any())
+
+
 @runtime_checkable
 class Explorer(Protocol):
     """What the run loop needs from an exploration method."""

@@ -32,10 +32,11 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from maslam.decision.explorer import Explorer
+from maslam.decision.explorer import Explorer, unknown_near
 from maslam.eval.coverage import CoverageLog, CoverageScorer
 from maslam.eval.errors import EvalError
 from maslam.planning import Follower, Limits, plan, smooth
+from maslam.planning.follower import polyline_blocked
 from maslam.sim.worlds import World
 from maslam.slam import pose2
 from maslam.slam.grid import OccupancyGrid
@@ -107,6 +108,8 @@ class ExplorationRun:
         max_time_s: float = 1800.0,
         control_rate_hz: float = 10.0,
         recheck_period_s: float = 1.0,
+        retire_radius_m: float = 1.0,
+        fast_check_every_m: float = 0.5,
         limits: Limits | None = None,
         plan_time_budget_s: float = 0.05,
         planner: str | None = None,
@@ -138,6 +141,12 @@ class ExplorationRun:
         self.max_time_s = max_time_s
         self.dt = 1.0 / control_rate_hz
         self.recheck_period_s = recheck_period_s
+        # a target whose surroundings (this radius) hold no unknown cell is retired on
+        # the way: checked every recheck period (physics) or path part (fast)
+        self.retire_radius_m = float(retire_radius_m)
+        if not fast_check_every_m > 0:
+            raise EvalError(f"fast_check_every_m must be > 0 m, got {fast_check_every_m}")
+        self.fast_check_every_m = float(fast_check_every_m)
         self.limits = limits or Limits(v_max=0.45)
         self.plan_budget = plan_time_budget_s
         self.lookahead_m = lookahead_m
@@ -396,6 +405,8 @@ class ExplorationRun:
 
     def _run_fast(self) -> None:
         stuck = 0  # targets given up in a row because the robot could not move at all
+        replans = 0  # blocked-path replans of the current target
+        last_target: FloatArray | None = None
         while self.time_s < self.max_time_s:
             self._check_stop()
             nxt = self._decide_and_plan()
@@ -403,17 +414,45 @@ class ExplorationRun:
                 self.record.natural_stop = not self.record.stop_reason
                 return
             target, path = nxt
+            if last_target is None or not np.allclose(target, last_target):
+                replans = 0
+            last_target = target
             est = self.pose_estimate()
             gt = self.robot.ground_truth_pose()
             # Execute the SLAM-frame path relative to the true pose.
             t_true_est = pose2.compose(gt, pose2.inverse(est))
             world_path = pose2.transform_points(t_true_est, path)
-            res = self.robot.follow_path(world_path[1:], scan_at_start=False)
-            self._ingest(res.scans, list(res.odom_poses), list(res.poses))
-            if self._done_by_coverage(self._sample(self.slam.grid())):
-                return
-            _count(self.record, "arrived" if res.completed else "stopped_short")
-            if not res.completed and res.length_m < 0.05:
+            # Followed in parts, the map and the latest scan re-checked between them as
+            # physics mode does every recheck period: done by coverage, the path ahead
+            # blocked by a wall it did not know (re-plan), or the target retired once the
+            # boundary it was chosen for has been seen.
+            completed, moved_m, outcome = True, 0.0, ""
+            for res in self.robot.follow_path_in_parts(
+                world_path[1:], self.fast_check_every_m, scan_at_start=False
+            ):
+                self._ingest(res.scans, list(res.odom_poses), list(res.poses))
+                moved_m += res.length_m
+                completed = res.completed
+                grid = self.slam.grid()
+                if self._done_by_coverage(self._sample(grid)):
+                    return
+                if not completed:
+                    break
+                if res.scans and self._fast_path_blocked(path, moved_m, res.scans[-1]):
+                    outcome = "blocked_replan"
+                    break
+                if not self._target_still_useful(grid, target):
+                    outcome = "target_explored"
+                    break
+            if outcome == "blocked_replan":
+                _count(self.record, outcome)
+                replans += 1
+                if replans > 3:
+                    self._give_up(target)
+                    replans = 0
+                continue
+            _count(self.record, outcome or ("arrived" if completed else "stopped_short"))
+            if not completed and moved_m < 0.05:
                 # Blocked at once (touching close to a wall): do not pick this target
                 # again, and make room before the next path.
                 self._give_up(target)
@@ -426,6 +465,13 @@ class ExplorationRun:
                 continue
             stuck = 0
             self.explorer_reached(target)
+
+    def _fast_path_blocked(self, path: FloatArray, done_m: float, scan: Any) -> bool:
+        """Physics mode's follower check, between two fast-mode path parts: the latest
+        scan (SLAM frame) against the SLAM-frame ``path`` ahead of the ``done_m`` driven."""
+        r = self._radius_now + min(0.05, self._plan_margin) - BLOCKED_NOISE_M
+        pts = pose2.transform_points(self._est_scan, scan.points())
+        return polyline_blocked(path, done_m, pts, r)
 
     def face_look_at(self, w_max: float = 1.0, min_turn_rad: float = 0.35) -> None:
         """On arrival, turn in place to face the decision's ``look_at`` point, scanning at
@@ -465,13 +511,7 @@ class ExplorationRun:
 
     def _target_still_useful(self, grid: OccupancyGrid, target: FloatArray) -> bool:
         """True while unknown cells remain within ~1 m of the target."""
-        r = max(1, round(1.0 / grid.resolution))
-        ij = grid.world_to_cell(target[None, :])[0]
-        i0, i1 = max(ij[0] - r, 0), min(ij[0] + r + 1, grid.width)
-        j0, j1 = max(ij[1] - r, 0), min(ij[1] + r + 1, grid.height)
-        if i0 >= i1 or j0 >= j1:
-            return True  # outside the current map: surely unknown
-        return bool((grid.data[j0:j1, i0:i1] < 0).any())
+        return unknown_near(grid, target, self.retire_radius_m)
 
     def _run_physics(self) -> None:
         follower: Follower | None = None

@@ -100,6 +100,8 @@ def run_explore_command(
         control_rate_hz=p.control_rate_hz,
         limits=Limits(v_max=p.v_max, a_max=p.a_max, j_max=p.j_max, w_max=p.w_max),
         plan_time_budget_s=p.time_budget_s,
+        # fast mode (training, tests) keeps the deterministic grid search
+        planner=p.planner if mode == "physics" else None,
         robot_radius_m=p.robot_radius_m,
         inflation_margin_m=max(p.inflation_margin_m, cfg.eval.explore_margin_m),
         fallback_margins_m=cfg.eval.explore_fallback_margins_m,

@@ -32,6 +32,42 @@ from maslam.planning.errors import PlanningError
 from maslam.planning.trajectory import Trajectory
 from maslam.slam.grid import OccupancyGrid
 
+
+def _any_within(pts: NDArray[np.float64], points: ArrayLike, r: float) -> bool:
+    """Whether any finite point of ``points`` (N, 2) lies closer than ``r`` to ``pts``."""
+    sp = np.asarray(points, dtype=np.float64).reshape(-1, 2)
+    sp = sp[np.all(np.isfinite(sp), axis=1)]
+    if not len(sp):
+        return False
+    d2 = ((pts[:, None, :] - sp[None, :, :]) ** 2).sum(axis=2)
+    return bool((d2 < r * r).any())
+
+
+def polyline_blocked(
+    path_xy: ArrayLike,
+    done_m: float,
+    scan_points_world: ArrayLike,
+    clearance_m: float,
+    *,
+    skip_m: float = 0.2,
+    check_m: float = 1.5,
+) -> bool:
+    """The follower's blockage test for a robot ``done_m`` along a polyline ``(N, 2)``
+    (m): whether a scan point (same frame) lies closer than ``clearance_m`` to the path
+    from ``skip_m`` to ``check_m`` past that point (sampled every 5 cm). False when less
+    than ``skip_m`` + 5 cm of path is left. Fast mode uses it between path parts."""
+    pts = np.asarray(path_xy, dtype=np.float64).reshape(-1, 2)
+    if len(pts) < 2:
+        return False
+    cum = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(pts, axis=0).T))])
+    s0, s1 = min(done_m + skip_m, cum[-1]), min(done_m + check_m, cum[-1])
+    if cum[-1] - done_m < skip_m + 0.05 or s1 <= s0:
+        return False
+    s = np.linspace(s0, s1, max(2, math.ceil((s1 - s0) / 0.05) + 1))
+    ahead = np.column_stack([np.interp(s, cum, pts[:, 0]), np.interp(s, cum, pts[:, 1])])
+    return _any_within(ahead, scan_points_world, clearance_m)
+
+
 STATUSES = ("following", "arrived", "blocked_replan", "stuck_recovering", "failed", "timeout")
 _TERMINAL = ("arrived", "failed", "timeout")
 
@@ -161,13 +197,8 @@ class Follower:
             return False
         pts = self._path_ahead()
         r = self.blocked_clearance_m
-        if scan_points_world is not None:
-            sp = np.asarray(scan_points_world, dtype=np.float64).reshape(-1, 2)
-            sp = sp[np.all(np.isfinite(sp), axis=1)]
-            if len(sp):
-                d2 = ((pts[:, None, :] - sp[None, :, :]) ** 2).sum(axis=2)
-                if bool((d2 < r * r).any()):
-                    return True
+        if scan_points_world is not None and _any_within(pts, scan_points_world, r):
+            return True
         if grid is not None:
             rc = math.ceil(r / grid.resolution)
             oi, oj = np.meshgrid(np.arange(-rc, rc + 1), np.arange(-rc, rc + 1))

@@ -28,6 +28,7 @@ from __future__ import annotations
 import logging
 import math
 import tempfile
+from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -460,6 +461,37 @@ class PhysicsRobot(_RobotBase):
         self._gt = self._read_pose()
 
 
+def split_polyline(path_xy: ArrayLike, part_m: float) -> list[NDArray[np.float64]]:
+    """Cut a polyline ``(N, 2)`` (m) into consecutive pieces of ``part_m`` of arc length
+    (the last one shorter); each piece starts where the previous one ended and keeps the
+    polyline's vertices in between. A polyline of one point gives one piece."""
+    pts = np.asarray(path_xy, dtype=np.float64).reshape(-1, 2)
+    if not part_m > 0:
+        raise SimError(f"part length must be > 0 m, got {part_m}")
+    if len(pts) < 2:
+        return [pts.copy()]
+    seg = np.hypot(*np.diff(pts, axis=0).T)
+    cum = np.concatenate([[0.0], np.cumsum(seg)])
+    total = float(cum[-1])
+    n = max(1, math.ceil(total / part_m - 1e-9))
+    cuts = np.minimum(np.arange(1, n + 1) * part_m, total)
+    cuts[-1] = total
+    pieces: list[NDArray[np.float64]] = []
+    prev_s, prev_pt = 0.0, pts[0]
+    for c in cuts:
+        inner = (cum > prev_s + 1e-12) & (cum < c - 1e-12)
+        k = int(np.searchsorted(cum, c, side="left"))
+        if k >= len(pts) or cum[k] - c > 1e-12:
+            i = max(k - 1, 0)
+            f = (c - cum[i]) / seg[i] if seg[i] > 0 else 0.0
+            end = pts[i] + f * (pts[i + 1] - pts[i])
+        else:
+            end = pts[k]
+        pieces.append(np.vstack([prev_pt, pts[inner], end]))
+        prev_s, prev_pt = float(c), end
+    return pieces
+
+
 @dataclass
 class PathResult:
     """What :meth:`FastRobot.follow_path` produced.
@@ -741,6 +773,32 @@ class FastRobot(_RobotBase):
         if since_m > 0 or since_rad > 0 or not rec.poses:
             take()
         return rec.finish(completed)
+
+    def follow_path_in_parts(
+        self,
+        path_xy: ArrayLike,
+        part_m: float,
+        scan_every_m: float | None = None,
+        *,
+        scan_at_start: bool = True,
+    ) -> Iterator[PathResult]:
+        """Follow a polyline ``(N, 2)`` (m, world frame) like :meth:`follow_path`, in
+        parts of ``part_m`` of path length, yielding each part's :class:`PathResult`.
+
+        Between parts a caller can update its map and stop following by not asking for
+        the next part (physics mode re-checks its target about every metre the same
+        way). Each part ends with a scan; the iteration ends after a part that did not
+        complete (a collision).
+        """
+        if not part_m > 0:
+            raise SimError(f"follow_path_in_parts needs part_m > 0, got {part_m}")
+        pts = np.asarray(path_xy, dtype=np.float64).reshape(-1, 2)
+        start = self._gt[:2].copy()
+        for k, part in enumerate(split_polyline(np.vstack([start, pts]), part_m)):
+            res = self.follow_path(part[1:], scan_every_m, scan_at_start=scan_at_start and k == 0)
+            yield res
+            if not res.completed:
+                return
 
 
 def robot_from_config(cfg: SimConfig, world: World | None = None) -> PhysicsRobot | FastRobot:

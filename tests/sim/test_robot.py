@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 import math
 
 import numpy as np
@@ -176,6 +177,51 @@ def test_fast_follow_path_stops_at_walls(big_box):
     assert robot.collisions == 1
     # stopped one footprint radius before the east wall's face (to half a cell)
     assert 11.9 - 0.25 - 0.1 < res.poses[-1, 0] < 11.9 - 0.25 + 0.05 + 1e-6
+
+
+def test_split_polyline_keeps_vertices_and_arc_length():
+    from maslam.sim.robot import split_polyline
+
+    path = np.array([[0.0, 0.0], [1.0, 0.0], [1.0, 2.3]])
+    parts = split_polyline(path, 0.5)
+    assert len(parts) == 7  # 3.3 m in 0.5 m parts, the last 0.3 m
+    lengths = [float(np.hypot(*np.diff(p, axis=0).T).sum()) for p in parts]
+    np.testing.assert_allclose(lengths, [0.5] * 6 + [0.3], atol=1e-12)
+    for a, b in itertools.pairwise(parts):
+        np.testing.assert_array_equal(a[-1], b[0])  # continuous
+    np.testing.assert_array_equal(parts[0][0], path[0])
+    np.testing.assert_array_equal(parts[-1][-1], path[-1])
+    # a part that straddles the corner keeps the corner vertex
+    long = split_polyline(path, 1.2)
+    np.testing.assert_allclose(long[0], [[0, 0], [1, 0], [1, 0.2]], atol=1e-12)
+    assert len(split_polyline(path, 10.0)) == 1
+    with pytest.raises(SimError):
+        split_polyline(path, 0.0)
+
+
+def test_fast_follow_path_in_parts_matches_one_call_and_can_stop(big_box):
+    path = np.array([[6.0, 6.0], [9.0, 6.0], [9.0, 8.0]])
+    whole = FastRobot(big_box, **NOISE_OFF).follow_path(path, scan_every_m=0.25)
+    robot = FastRobot(big_box, **NOISE_OFF)
+    parts = list(robot.follow_path_in_parts(path, 0.5, scan_every_m=0.25))
+    assert len(parts) == 10  # 5 m of path (from the start pose) in 0.5 m parts
+    assert sum(p.length_m for p in parts) == pytest.approx(whole.length_m)
+    assert sum(p.time_s for p in parts) == pytest.approx(whole.time_s)
+    np.testing.assert_allclose(parts[-1].poses[-1], whole.poses[-1], atol=1e-9)
+    # the same scan places (part ends fall on the scan spacing)
+    ours = np.vstack([p.poses for p in parts])
+    np.testing.assert_allclose(ours[:, :2], whole.poses[:, :2], atol=1e-9)
+    # not asking for the next part stops the robot where the last part ended
+    robot2 = FastRobot(big_box, **NOISE_OFF)
+    for k, _ in enumerate(robot2.follow_path_in_parts(path, 0.5)):
+        if k == 2:
+            break
+    assert robot2.distance_m == pytest.approx(1.5)
+    # a collision ends the parts
+    robot3 = FastRobot(big_box, **NOISE_OFF)
+    hit = list(robot3.follow_path_in_parts([[6.0, 6.0], [14.0, 6.0]], 1.0))
+    assert not hit[-1].completed and all(p.completed for p in hit[:-1])
+    assert robot3.collisions == 1
 
 
 def test_robot_from_config():

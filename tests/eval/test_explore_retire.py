@@ -1,0 +1,126 @@
+"""Fast mode retires a target on the way once its boundary has been seen, as physics does."""
+
+import numpy as np
+
+from maslam.decision.explorer import Decision, unknown_near
+from maslam.eval.explore import ExplorationRun
+from maslam.sim.generator import generate_office
+from maslam.sim.robot import PathResult
+from maslam.slam.grid import OccupancyGrid
+
+RES = 0.05
+
+
+def _room(unknown_east: bool) -> OccupancyGrid:
+    """A 6 x 3 m free room walled in; its east metre unknown when ``unknown_east``."""
+    data = np.full((round(3.2 / RES), round(6.2 / RES)), 100, dtype=np.int8)
+    data[2:-2, 2:-2] = 0
+    if unknown_east:
+        data[2:-2, -round(1.0 / RES) - 2 : -2] = -1
+    return OccupancyGrid(data, RES, np.zeros(3))
+
+
+def test_unknown_near_sees_the_window_and_off_map_points():
+    grid = _room(unknown_east=True)
+    assert unknown_near(grid, np.array([4.8, 1.6]), 1.0)  # 0.3 m from the unknown strip
+    assert not unknown_near(grid, np.array([2.0, 1.6]), 1.0)
+    assert unknown_near(grid, np.array([2.0, 1.6]), 3.5)  # a wider window reaches it
+    assert unknown_near(grid, np.array([50.0, 1.0]), 1.0)  # off the map
+
+
+class _Slam:
+    """A map that becomes fully known once the robot has driven ``known_after_m``."""
+
+    def __init__(self, robot: "_Robot", known_after_m: float) -> None:
+        self.robot, self.known_after_m = robot, known_after_m
+        self.before, self.after = _room(True), _room(False)
+
+    def grid(self) -> OccupancyGrid:
+        return self.after if self.robot.distance_m >= self.known_after_m else self.before
+
+
+class _Robot:
+    """Drives path parts exactly (no scans) and counts how far it went."""
+
+    collisions = 0
+
+    def __init__(self) -> None:
+        self.time_ns = 0
+        self.distance_m = 0.0
+        self.pose = np.array([1.0, 1.6, 0.0])
+        self.parts_taken = 0
+
+    def odometry_pose(self):
+        return self.pose.copy()
+
+    def ground_truth_pose(self):
+        return self.pose.copy()
+
+    def follow_path_in_parts(self, path, part_m, *, scan_at_start=True):
+        from maslam.sim.robot import split_polyline
+
+        pts = np.vstack([self.pose[:2], np.asarray(path)])
+        for part in split_polyline(pts, part_m):
+            d = float(np.hypot(*np.diff(part, axis=0).T).sum())
+            self.pose[:2] = part[-1]
+            self.distance_m += d
+            self.time_ns += round(d / 0.5 * 1e9)
+            self.parts_taken += 1
+            yield PathResult([], np.zeros((0, 3)), np.zeros((0, 3)), d, d / 0.5, True)
+
+
+class _OneTarget:
+    """Goes for one target east, next to the unknown strip, then stops."""
+
+    name = "one-target"
+    robot_radius_m = 0.25
+
+    def __init__(self) -> None:
+        self.reached: list = []
+        self.asked = 0
+
+    def reset(self, seed=None):
+        pass
+
+    def decide(self, grid, pose, context):
+        self.asked += 1
+        return Decision(target=np.array([4.8, 1.6])) if self.asked == 1 else None
+
+    def report_unreachable(self, target):
+        pass
+
+    def report_reached(self, target):
+        self.reached.append(np.asarray(target).copy())
+
+
+def _run(known_after_m: float):
+    robot = _Robot()
+    explorer = _OneTarget()
+    run = ExplorationRun(
+        generate_office(1, target_area_m2=40, flavour="rooms"),
+        explorer,
+        robot,
+        _Slam(robot, known_after_m),
+        mode="fast",
+        planner="grid",
+        squeeze_m=0.0,
+        fast_check_every_m=0.5,
+    )
+    run._est_scan = robot.pose.copy()
+    run._odom_scan = robot.pose.copy()
+    run._run_fast()
+    return run, robot, explorer
+
+
+def test_fast_mode_retires_a_target_whose_boundary_was_seen():
+    run, robot, explorer = _run(known_after_m=1.0)
+    assert run.record.outcomes == {"target_explored": 1}
+    assert robot.distance_m == 1.0  # stopped after the part that revealed it
+    assert len(explorer.reached) == 1 and run.record.natural_stop
+
+
+def test_fast_mode_drives_on_while_the_boundary_is_unseen():
+    run, robot, explorer = _run(known_after_m=1e9)
+    assert run.record.outcomes == {"arrived": 1}
+    assert robot.distance_m > 3.5  # the whole way, about 3.8 m
+    assert len(explorer.reached) == 1
