@@ -126,3 +126,21 @@ def test_a_shorter_lookahead_cuts_the_door_corner_less():
         d = np.min(np.hypot(*(poses[:, None, :2] - dense[None]).transpose(2, 0, 1)), axis=1)
         worst[la] = d.max()
     assert worst[0.2] < 0.8 * worst[0.35], worst  # measured 2.4 cm against 3.6 cm
+
+
+def test_polyline_blocked_checks_the_stretch_ahead_only():
+    from maslam.planning.follower import polyline_blocked
+
+    path = np.array([[0.0, 0.0], [2.0, 0.0], [2.0, 2.0]])
+    wall = np.array([[2.0, 1.0], [np.inf, np.inf]])  # a point on the second leg
+    # 1.2 m along: the point is 0.8 + 1.0 = 1.8 m of path ahead, past the 1.5 m checked
+    assert not polyline_blocked(path, 1.2, wall, 0.2)
+    # 1.5 m along: 1.5 m ahead, inside the checked stretch
+    assert polyline_blocked(path, 1.5, wall, 0.2)
+    # beside the path by more than the clearance
+    assert not polyline_blocked(path, 1.5, wall + [0.3, 0.0], 0.2)
+    # under the robot (within the skipped first 0.2 m): not a blockage
+    assert not polyline_blocked(path, 3.0, wall, 0.15)
+    assert polyline_blocked(path, 2.9, wall, 0.15)
+    # nothing left to drive
+    assert not polyline_blocked(path, 3.9, np.array([[2.0, 2.0]]), 0.2)
