@@ -138,7 +138,7 @@ def test_polyline_blocked_checks_the_stretch_ahead_only():
     # 1.5 m along: 1.5 m ahead, inside the checked stretch
     assert polyline_blocked(path, 1.5, wall, 0.2)
     # beside the path by more than the clearance
-    assert not polyline_blocked(path, 1.5, wall + [0.3, 0.0], 0.2)
+    assert not polyline_blocked(path, 1.5, wall + np.array([0.3, 0.0]), 0.2)
     # under the robot (within the skipped first 0.2 m): not a blockage
     assert not polyline_blocked(path, 3.0, wall, 0.15)
     assert polyline_blocked(path, 2.9, wall, 0.15)
