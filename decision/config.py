@@ -98,6 +98,15 @@ class DecisionConfig(StrictModel):
         "(a 40-decision episode from the start never reaches the end of a large world)",
     )
     scan_every_m: float = Field(0.5, gt=0, description="fast-mode scan spacing along a path (m)")
+    follow_checks: bool = Field(
+        True,
+        description="the env drives a path as the run loop does: in parts, re-planning when "
+        "the latest scan blocks the path ahead (at most 3 times), retiring the target once "
+        "no unknown cell is left within 1 m of it, then turning to face it, and a robot "
+        "shut in by a narrowed door squeezes through with a 5 cm smaller footprint; false: "
+        "straight to the end of the first plan, no squeeze (the game the shipped weights "
+        "were trained in)",
+    )
     approach_m: float = Field(
         1.0, gt=0, description="AOU / env: a reachable cell within this of a target (m)"
     )

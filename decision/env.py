@@ -56,13 +56,16 @@ from maslam.decision.aou import (
 )
 from maslam.decision.config import DecisionConfig
 from maslam.decision.errors import DecisionError
+from maslam.decision.explorer import unknown_near
 from maslam.decision.teacher import demonstration_action, nearest_boundary_point
 from maslam.planning.costmap import Costmap
+from maslam.planning.follower import BLOCKED_NOISE_M, polyline_blocked
 from maslam.planning.planner import plan
 from maslam.sim.generator import FLAVOURS, generate_office
 from maslam.sim.mapping_fast import FastMapper
 from maslam.sim.robot import FastRobot, PathResult
 from maslam.sim.worlds import World, load_world
+from maslam.slam import pose2
 from maslam.structure.config import StructureParams
 from maslam.structure.state import StructureState
 from maslam.structure.structured_map import StructuredMap
@@ -70,6 +73,12 @@ from maslam.structure.structured_map import StructuredMap
 log = logging.getLogger(__name__)
 
 ENV_ID = "maslam/Explore-v0"
+#: on arrival the robot turns to face its target when it is this far off (rad), as the
+#: run loop's ``face_look_at`` does
+FACE_MIN_TURN_RAD = 0.35
+#: a robot shut in by a door the map narrowed decides with a footprint this much (m)
+#: smaller (the run loop's ``eval.explore_squeeze_m``)
+SQUEEZE_M = 0.05
 _FLAVOURS = tuple(FLAVOURS)
 #: a reached waypoint that uncovered less than this (m^2) goes into Q (never again);
 #: the ma-slam explorer applies the same rule (``maslam.decision.masl.MIN_GAIN_M2``)
@@ -136,6 +145,7 @@ class ExploreEnv(gym.Env):
         )
         self.world: World | None = None
         self.step_ms: list[float] = []
+        self._squeezed = False  # this step decides with the squeezed footprint
 
     # ------------------------------------------------------------------ helpers
     def _pick_world(self) -> World:
@@ -266,13 +276,23 @@ class ExploreEnv(gym.Env):
             action_frame=self.cfg.action_frame,
             radius_m=self.cfg.action_radius_m,
         )
-        cm = Costmap.from_grid(
-            self.grid, robot_radius_m=self.cfg.robot_radius_m, margin_m=self.cfg.margin_m
-        )
+        self._squeezed = False
+        cm = self._costmap()
         reach = reachable_mask(cm, pose)
         res: AouResult = self.aou(
             raw, self.sm.boundary_points, self.grid, self.state, reachable=reach
         )
+        if res.target is None and len(self.sm.boundary_points) and self.cfg.follow_checks:
+            # Shut in by a door the map narrowed (the run loop squeezes the same way):
+            # decide and drive once with a footprint SQUEEZE_M smaller and no margin.
+            self._squeezed = True
+            cm = self._costmap()
+            reach = reachable_mask(cm, pose)
+            res = self.aou(raw, self.sm.boundary_points, self.grid, self.state, reachable=reach)
+            self._squeezed = res.target is not None
+            if not self._squeezed:
+                cm = self._costmap()
+                reach = reachable_mask(cm, pose)
         self.steps += 1
         self.prev_action = a.astype(np.float32)
         info: dict[str, Any] = {
@@ -281,6 +301,7 @@ class ExploreEnv(gym.Env):
             "aou_fired": res.snapped,
             "plan_reason": "",
             "path_length_m": 0.0,
+            "squeezed": self._squeezed,
         }
         if res.target is None:
             obs = self._observe()
@@ -294,25 +315,7 @@ class ExploreEnv(gym.Env):
         goal = approach_point(self.grid, reach, target, self.cfg.approach_m)
         failed = goal is None
         if goal is not None:
-            pr = plan(
-                cm,
-                pose,
-                goal,
-                planner="grid",
-                robot_radius_m=self.cfg.robot_radius_m,
-                margin_m=self.cfg.margin_m,
-            )
-            info["plan_reason"] = pr.reason
-            if pr.ok and pr.path is not None:
-                path = self.robot.follow_path(
-                    pr.path, scan_every_m=self.cfg.scan_every_m, scan_at_start=False
-                )
-                self._integrate(path)
-                self.path_length_m += path.length_m
-                self.time_s += path.time_s
-                info["path_length_m"] = path.length_m
-            else:
-                failed = True
+            failed = not self._drive(cm, pose, goal, target, info)
         else:
             info["plan_reason"] = "no_approach"
         self.covered_m2 = self._covered_m2()
@@ -335,6 +338,87 @@ class ExploreEnv(gym.Env):
         )
         self.step_ms.append((time.perf_counter() - t0) * 1e3)
         return obs, float(reward), terminated, truncated, info
+
+    def _costmap(self) -> Costmap:
+        """The current map inflated for this step's footprint (squeezed or not)."""
+        if self._squeezed:
+            return Costmap.from_grid(
+                self.grid, robot_radius_m=self.cfg.robot_radius_m - SQUEEZE_M, margin_m=0.0
+            )
+        return Costmap.from_grid(
+            self.grid, robot_radius_m=self.cfg.robot_radius_m, margin_m=self.cfg.margin_m
+        )
+
+    def _plan(self, cm: Costmap, pose: NDArray[np.float64], goal: NDArray[np.float64]) -> Any:
+        return plan(cm, pose, goal, planner="grid")
+
+    def _drive(
+        self,
+        cm: Costmap,
+        pose: NDArray[np.float64],
+        goal: NDArray[np.float64],
+        target: NDArray[np.float64],
+        info: dict[str, Any],
+    ) -> bool:
+        """Plan to ``goal`` and drive there, mapping on the way; False when no plan.
+
+        With ``follow_checks`` the path is driven in parts of ``scan_every_m`` as the
+        run loop does (:class:`maslam.eval.explore.ExplorationRun`, fast mode): a scan
+        that blocks the path ahead makes a new plan from here (at most 3), the target
+        retires once no unknown cell is left within 1 m of it, and the robot then turns
+        to face it.
+        """
+        pr = self._plan(cm, pose, goal)
+        info["plan_reason"] = pr.reason
+        if not (pr.ok and pr.path is not None):
+            return False
+        if not self.cfg.follow_checks:
+            self._account(
+                self.robot.follow_path(
+                    pr.path, scan_every_m=self.cfg.scan_every_m, scan_at_start=False
+                ),
+                info,
+            )
+            return True
+        clearance = cm.robot_radius_m + min(0.05, cm.margin_m) - BLOCKED_NOISE_M
+        replans = 0
+        path = pr.path
+        while True:
+            done_m, blocked = 0.0, False
+            for part in self.robot.follow_path_in_parts(
+                path[1:], self.cfg.scan_every_m, self.cfg.scan_every_m, scan_at_start=False
+            ):
+                self._account(part, info)
+                done_m += part.length_m
+                if not part.completed or not unknown_near(self.grid, target, 1.0):
+                    break
+                if part.scans:
+                    pts = pose2.transform_points(part.poses[-1], part.scans[-1].points())
+                    if polyline_blocked(path, done_m, pts, clearance):
+                        blocked = True
+                        break
+            if not blocked or replans >= 3:
+                break
+            replans += 1
+            here = self.robot.ground_truth_pose()
+            cm = self._costmap()
+            again = self._plan(cm, here, goal)
+            if not (again.ok and again.path is not None and len(again.path) >= 2):
+                break
+            path = again.path
+        info["replans"] = replans
+        d = target - self.robot.ground_truth_pose()[:2]
+        turn = pose2.wrap_angle(math.atan2(d[1], d[0]) - self.robot.ground_truth_pose()[2])
+        if abs(float(turn)) >= FACE_MIN_TURN_RAD:
+            self._account(self.robot.turn(float(turn)), info)
+        return True
+
+    def _account(self, res: PathResult, info: dict[str, Any]) -> None:
+        """Map one motion's scans and add its length and time to the episode's."""
+        self._integrate(res)
+        self.path_length_m += res.length_m
+        self.time_s += res.time_s
+        info["path_length_m"] = info.get("path_length_m", 0.0) + res.length_m
 
 
 def register_env() -> None:

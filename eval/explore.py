@@ -36,7 +36,7 @@ from maslam.decision.explorer import Explorer, unknown_near
 from maslam.eval.coverage import CoverageLog, CoverageScorer
 from maslam.eval.errors import EvalError
 from maslam.planning import Follower, Limits, plan, smooth
-from maslam.planning.follower import polyline_blocked
+from maslam.planning.follower import BLOCKED_NOISE_M, polyline_blocked
 from maslam.sim.worlds import World
 from maslam.slam import pose2
 from maslam.slam.grid import OccupancyGrid
@@ -46,9 +46,6 @@ from maslam.structure.state import StructureState
 
 log = logging.getLogger(__name__)
 
-#: the follower's blockage check tolerates scan points this much (m) inside the path's
-#: planned clearance: range noise, and walls sampled between map cells
-BLOCKED_NOISE_M = 0.03
 
 FloatArray = NDArray[np.float64]
 

@@ -32,6 +32,10 @@ from maslam.planning.errors import PlanningError
 from maslam.planning.trajectory import Trajectory
 from maslam.slam.grid import OccupancyGrid
 
+#: a run loop's blockage check tolerates scan points this much (m) inside the path's
+#: planned clearance: range noise, and walls sampled between map cells
+BLOCKED_NOISE_M = 0.03
+
 
 def _any_within(pts: NDArray[np.float64], points: ArrayLike, r: float) -> bool:
     """Whether any finite point of ``points`` (N, 2) lies closer than ``r`` to ``pts``."""

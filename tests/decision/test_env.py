@@ -81,6 +81,52 @@ def test_reward_is_coverage_gain_minus_waypoint_distance(long_hall: World) -> No
     assert r2 < 0
 
 
+def test_follow_checks_retire_a_target_seen_on_the_way(long_hall: World) -> None:
+    """Driving east along the hall, the lidar sees the boundary point's surroundings
+    before the robot gets there: the step ends early, facing the target."""
+    steps = {}
+    for checks in (True, False):
+        env = ExploreEnv(worlds=[long_hall], follow_checks=checks)
+        env.reset(seed=3)
+        _, _, _, _, info = env.step(np.array([0.9, -0.5], dtype=np.float32))
+        steps[checks] = (info, env.robot.ground_truth_pose())
+    (on, pose_on), (off, pose_off) = steps[True], steps[False]
+    np.testing.assert_allclose(on["target"], off["target"])
+    # without the checks the robot drives to the approach point, 1 m before the target
+    assert np.hypot(*(pose_off[:2] - off["goal"])) < 0.1
+    # with them it stops once nothing within 1 m of the target is unknown
+    assert on["path_length_m"] < off["path_length_m"] - 0.5
+    assert np.hypot(*(pose_on[:2] - on["goal"])) > 0.5
+    assert on["replans"] == 0
+    d = on["target"] - pose_on[:2]
+    assert abs(np.arctan2(d[1], d[0]) - pose_on[2]) < 0.35 + 1e-9
+
+
+def test_follow_checks_squeeze_a_robot_out_of_a_room_with_a_narrow_door() -> None:
+    """Room A (1.8 m wide) opens into room B through a 0.8 m door that the mapper's
+    thick door jambs narrow: too narrow for the planning footprint (0.25 m + 0.05 m
+    margin) seen from room A, wide enough for the robot (0.25 m)."""
+    res = 0.1
+    d = np.full((round(4.2 / res), round(12.0 / res)), 0, dtype=np.int8)
+    d[[0, 1, -2, -1], :] = 100
+    d[:, [0, 1, -2, -1]] = 100
+    wall = slice(round(1.8 / res), round(1.9 / res))
+    d[:, wall] = 100
+    mid, half = d.shape[0] // 2, 4
+    d[mid - half : mid + half, wall] = 0
+    world = make_world("narrow-door", OccupancyGrid(d, res, np.zeros(3)), start=[0.9, 2.1, 0.0])
+    for checks, moved in ((True, True), (False, False)):
+        env = ExploreEnv(worlds=[world], follow_checks=checks)
+        env.reset(seed=0)
+        _, _, term, _, info = env.step(np.array([0.8, 0.0], dtype=np.float32))
+        assert info["squeezed"] is moved
+        assert (info["target"] is not None) is moved
+        if moved:  # through the door, into room B
+            assert info["path_length_m"] > 1.0 and env.robot.ground_truth_pose()[0] > 1.9
+        else:
+            assert term
+
+
 def test_episode_ends_at_the_decision_limit_or_when_L_is_empty(long_hall: World) -> None:
     env = ExploreEnv(worlds=[long_hall], episode_length=2)
     env.reset(seed=0)
