@@ -35,6 +35,7 @@ from numpy.typing import NDArray
 from maslam.decision.config import DecisionConfig
 from maslam.decision.env import ExploreEnv
 from maslam.decision.errors import DecisionError
+from maslam.structure.config import StructureParams
 
 log = logging.getLogger(__name__)
 
@@ -104,9 +105,13 @@ class Demonstrations:
 
 
 def _collect(
-    cfg: DecisionConfig, episodes: int, seed: int, policy_path: str | None = None
+    cfg: DecisionConfig,
+    episodes: int,
+    seed: int,
+    policy_path: str | None = None,
+    structure: StructureParams | None = None,
 ) -> list[dict[str, Any]]:
-    env = ExploreEnv(cfg)
+    env = ExploreEnv(cfg, structure=structure)
     model = None
     if policy_path is not None:
         import torch
@@ -158,8 +163,10 @@ def collect_demonstrations(
     seed: int = 0,
     workers: int = 1,
     policy: str | Path | None = None,
+    structure: StructureParams | None = None,
 ) -> Demonstrations:
-    """``episodes`` demonstrated episodes of the training environment of ``cfg``.
+    """``episodes`` demonstrated episodes of the training environment of ``cfg`` (its
+    structured map built with ``structure``, default :class:`StructureParams`).
 
     ``policy``: a policy file that drives instead of the demonstrator, which only labels
     each visited state with its own action (DAgger: the states the learner reaches).
@@ -176,11 +183,12 @@ def collect_demonstrations(
     share = [episodes // workers + (w < episodes % workers) for w in range(workers)]
     t0 = time.perf_counter()
     if workers == 1:
-        eps = _collect(cfg, share[0], seed, pol)
+        eps = _collect(cfg, share[0], seed, pol, structure)
     else:
         with ProcessPoolExecutor(workers) as pool:
             futs = [
-                pool.submit(_collect, cfg, n, seed + 7919 * w, pol) for w, n in enumerate(share)
+                pool.submit(_collect, cfg, n, seed + 7919 * w, pol, structure)
+                for w, n in enumerate(share)
             ]
             eps = [e for f in futs for e in f.result()]
     demos = Demonstrations(eps)

@@ -30,6 +30,7 @@ import numpy as np
 from maslam.decision.config import DecisionConfig
 from maslam.decision.env import ExploreEnv, training_world
 from maslam.decision.errors import DecisionError
+from maslam.structure.config import StructureParams
 
 log = logging.getLogger(__name__)
 
@@ -103,6 +104,7 @@ def train(
     dagger_rounds: int = 0,
     init_weights: str | Path | None = None,
     action_noise: float | None = None,
+    structure: StructureParams | None = None,
 ) -> TrainResult:
     """Train RecurrentPPO for ``timesteps`` decisions with ``seed``; write into ``out``.
 
@@ -118,7 +120,9 @@ def train(
     ``timesteps`` decisions (0: the cloned policy is the result). ``init_weights``: start
     from that policy file's parameters instead (same shapes). ``action_noise``: after a
     warm start or ``init_weights``, scale PPO's exploration noise to about this (pre-squash
-    action units; :func:`maslam.decision.imitation.set_action_noise`).
+    action units; :func:`maslam.decision.imitation.set_action_noise`). ``structure``: the
+    structured-map parameters of every environment (training, demonstrations, held-out
+    evaluation; default :class:`StructureParams`), recorded in ``model.json``.
     """
     from stable_baselines3.common.callbacks import (
         BaseCallback,
@@ -138,7 +142,8 @@ def train(
         )
     out_dir = Path(out)
     out_dir.mkdir(parents=True, exist_ok=True)
-    base = env if env is not None else ExploreEnv(cfg)
+    structure = structure if structure is not None else StructureParams()
+    base = env if env is not None else ExploreEnv(cfg, structure=structure)
     train_env = Monitor(base, str(out_dir / "monitor.csv"), info_keywords=("coverage",))
     # Returns are O(100) (DeltaC in cells); the value loss would swamp the policy's
     # gradient in the shared map encoder, so PPO sees rewards divided by a running
@@ -162,12 +167,16 @@ def train(
         bc_meta["init_weights"] = str(init_weights)
     if demos > 0:
         bc_meta.update(
-            _warm_start(model, cfg, out_dir, demos, bc_epochs, workers, seed, dagger_rounds)
+            _warm_start(
+                model, cfg, out_dir, demos, bc_epochs, workers, seed, dagger_rounds, structure
+            )
         )
     if action_noise is not None and bc_meta:
         from maslam.decision.imitation import set_action_noise
 
-        bc_meta["log_std"] = set_action_noise(model, ExploreEnv(cfg), action_noise)
+        bc_meta["log_std"] = set_action_noise(
+            model, ExploreEnv(cfg, structure=structure), action_noise
+        )
 
     class _WallBudget(BaseCallback):
         def _on_step(self) -> bool:
@@ -181,7 +190,9 @@ def train(
         )
     if eval_every > 0 and cfg.eval_worlds > 0:
         eval_env = VecNormalize(
-            DummyVecEnv([lambda: Monitor(ExploreEnv(cfg, worlds=held_out_worlds(cfg)))]),
+            DummyVecEnv(
+                [lambda: Monitor(ExploreEnv(cfg, worlds=held_out_worlds(cfg), structure=structure))]
+            ),
             norm_obs=False,
             norm_reward=False,
             training=False,
@@ -230,6 +241,7 @@ def train(
         "observation_shape": list(base.observation_space["map"].shape),
         "imitation": bc_meta or None,
         "decision_config": cfg.model_dump(),
+        "structure_config": structure.model_dump(),
     }
     meta_path = out_dir / META_FILE
     meta_path.write_text(json.dumps(meta, indent=2) + "\n")
@@ -257,6 +269,7 @@ def _warm_start(
     workers: int,
     seed: int,
     dagger_rounds: int = 0,
+    structure: StructureParams | None = None,
 ) -> dict[str, Any]:
     """Demonstrations + behaviour cloning (+ DAgger rounds) into ``model``; writes
     ``bc.csv`` and ``bc_model.zip`` (``bc_round<r>.zip`` per round); returns what
@@ -279,7 +292,12 @@ def _warm_start(
             policy = out_dir / f"bc_round{r - 1}.zip"
             model.save(str(policy))
         new = collect_demonstrations(
-            cfg, episodes, seed=seed + 100_003 * r, workers=workers, policy=policy
+            cfg,
+            episodes,
+            seed=seed + 100_003 * r,
+            workers=workers,
+            policy=policy,
+            structure=structure,
         )
         data = Demonstrations(data.episodes + new.episodes)
         t1 = time.perf_counter()

@@ -119,8 +119,9 @@ def train(
     """Train the MA-SLAM policy (RecurrentPPO, fast mode) on env1 + generated offices.
 
     The ``decision:`` section of the config (file, then ``MASLAM__DECISION__*``
-    variables) sets the environment, network and PPO parameters; the resolved config
-    is written to ``OUT/config.yaml``.
+    variables) sets the environment, network and PPO parameters, the ``structure:``
+    section the structured map (and so the boundary points L) of every training
+    environment; the resolved config is written to ``OUT/config.yaml``.
     """
     from maslam.decision.train import train as run_training
     from maslam.eval.config import load_config
@@ -144,6 +145,7 @@ def train(
         dagger_rounds=dagger_rounds,
         init_weights=init_weights,
         action_noise=action_noise,
+        structure=cfg.structure,
     )
     typer.echo(
         f"trained {res.timesteps} decisions ({res.episodes} episodes) in {res.wall_s:.1f} s: "

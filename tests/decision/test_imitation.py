@@ -76,6 +76,28 @@ def test_train_with_demonstrations_only(tmp_path: Path) -> None:
     MaSlamExplorer(weights=tmp_path / "model.zip")  # loads as a policy
 
 
+def test_train_builds_every_structured_map_with_the_given_structure(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    from maslam.decision.train import train
+    from maslam.structure.config import StructureParams
+    from maslam.structure.structured_map import StructuredMap
+
+    seen: list[float] = []
+    real = StructuredMap.from_grid.__func__
+
+    def spy(cls, grid, pose, params=None, state=None, **kw):
+        seen.append(None if params is None else params.bandwidth_quantile)
+        return real(cls, grid, pose, params, state, **kw)
+
+    monkeypatch.setattr(StructuredMap, "from_grid", classmethod(spy))
+    fine = StructureParams(bandwidth_quantile=0.1)
+    train(8, tmp_path, seed=0, cfg=CFG, demos=2, bc_epochs=1, checkpoint_every=0, structure=fine)
+    assert len(seen) > 10 and set(seen) == {0.1}  # demonstrations and PPO alike
+    meta = json.loads((tmp_path / "model.json").read_text())
+    assert meta["structure_config"]["bandwidth_quantile"] == 0.1
+
+
 def test_train_needs_ppo_steps_or_demonstrations(tmp_path: Path) -> None:
     from maslam.decision.train import train
 
