@@ -58,12 +58,13 @@ DEFAULT_WEIGHTS = WEIGHTS_DIR / "ma-slam.zip"
 MIN_GAIN_M2 = 0.5
 
 
-def _trained_action_frame(weights: Path) -> tuple[str, float]:
-    """``(action_frame, action_radius_m)`` the policy in ``weights`` was trained with.
+def _trained_sections(weights: Path) -> tuple[dict[str, Any], dict[str, Any] | None]:
+    """The ``decision`` and ``structure`` config sections the policy in ``weights`` was
+    trained with, ``({}, None)`` when unknown.
 
-    Read from ``X.json`` beside ``X.zip`` (``decision_config``), else from the training
-    run's ``model.json`` or resolved ``config.yaml`` (``decision:``) for a file in its
-    ``checkpoints/``; ``("map", 10.0)`` when there is none or it predates the option.
+    Read from ``X.json`` beside ``X.zip`` (``decision_config``, ``structure_config``),
+    else from the training run's ``model.json`` or resolved ``config.yaml``
+    (``decision:``, ``structure:``) for a file in its ``checkpoints/``.
     """
     import json
 
@@ -78,10 +79,20 @@ def _trained_action_frame(weights: Path) -> tuple[str, float]:
             doc = json.loads(text) if side.suffix == ".json" else yaml.safe_load(text)
         except (OSError, ValueError, yaml.YAMLError):
             continue
-        cfg = (doc or {}).get("decision_config" if side.suffix == ".json" else "decision")
+        doc = doc or {}
+        js = side.suffix == ".json"
+        cfg = doc.get("decision_config" if js else "decision")
         if isinstance(cfg, dict):
-            return str(cfg.get("action_frame", "map")), float(cfg.get("action_radius_m", 10.0))
-    return "map", 10.0
+            st = doc.get("structure_config" if js else "structure")
+            return cfg, st if isinstance(st, dict) else None
+    return {}, None
+
+
+def _trained_action_frame(weights: Path) -> tuple[str, float]:
+    """``(action_frame, action_radius_m)`` the policy in ``weights`` was trained with
+    (:func:`_trained_sections`); ``("map", 10.0)`` when unknown or older than the option."""
+    cfg, _ = _trained_sections(weights)
+    return str(cfg.get("action_frame", "map")), float(cfg.get("action_radius_m", 10.0))
 
 
 def load_policy(path: str | Path, expected_map_shape: tuple[int, int, int]) -> Any:
@@ -213,7 +224,8 @@ class MaSlamExplorer(BoundaryTargetBook):
         self.structure = structure if structure is not None else StructureParams()
         shape = (3, self.structure.map_rows, self.structure.map_cols)
         self.weights = Path(weights) if weights is not None else DEFAULT_WEIGHTS
-        if model is None:
+        from_file = model is None
+        if from_file:
             import torch
 
             torch.set_num_threads(torch_threads)
@@ -226,7 +238,22 @@ class MaSlamExplorer(BoundaryTargetBook):
         self.explorable_area_m2 = explorable_area_m2
         self.direct_fallback = direct_fallback
         # the frame the policy was trained in (its sidecar JSON), unless given
-        trained = _trained_action_frame(self.weights) if model is None else ("map", 10.0)
+        trained = _trained_action_frame(self.weights) if from_file else ("map", 10.0)
+        if from_file:
+            _, trained_structure = _trained_sections(self.weights)
+            if trained_structure is not None:
+                try:
+                    then = StructureParams.model_validate(trained_structure).model_dump()
+                except ValueError:  # an older or foreign section: nothing to compare
+                    then = {}
+                now = self.structure.model_dump()
+                diff = {k: (v, now[k]) for k, v in then.items() if now.get(k) != v}
+                if diff:
+                    log.warning(
+                        "%s was trained with other structure parameters (trained, now): %s",
+                        self.weights,
+                        diff,
+                    )
         self.action_frame = action_frame if action_frame is not None else trained[0]
         self.action_radius_m = (
             float(action_radius_m) if action_radius_m is not None else float(trained[1])

@@ -54,3 +54,28 @@ def test_the_explorer_uses_the_frame_its_weights_were_trained_in(tmp_path: Path)
     (run / "checkpoints").mkdir(parents=True)
     (run / "config.yaml").write_text("decision:\n  action_frame: robot\n  action_radius_m: 6.0\n")
     assert _trained_action_frame(run / "checkpoints" / "m.zip") == ("robot", 6.0)
+
+
+def test_the_explorer_reads_its_frame_and_warns_of_other_structure_parameters(
+    tmp_path: Path, caplog: pytest.LogCaptureFixture
+) -> None:
+    import shutil
+
+    from maslam.decision.masl import DEFAULT_WEIGHTS, MaSlamExplorer
+    from maslam.structure.config import StructureParams
+
+    w = tmp_path / "model.zip"
+    shutil.copy(DEFAULT_WEIGHTS, w)
+    side = {
+        "decision_config": {"action_frame": "robot", "action_radius_m": 7.5},
+        "structure_config": StructureParams(bandwidth_quantile=0.1).model_dump(),
+    }
+    w.with_suffix(".json").write_text(json.dumps(side))
+    with caplog.at_level("WARNING", logger="maslam.decision.masl"):
+        ex = MaSlamExplorer(weights=w)
+    assert (ex.action_frame, ex.action_radius_m) == ("robot", 7.5)
+    assert "bandwidth_quantile" in caplog.text
+    caplog.clear()
+    with caplog.at_level("WARNING", logger="maslam.decision.masl"):
+        MaSlamExplorer(weights=w, structure=StructureParams(bandwidth_quantile=0.1))
+    assert "structure parameters" not in caplog.text
