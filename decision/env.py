@@ -56,10 +56,10 @@ from maslam.decision.aou import (
 )
 from maslam.decision.config import DecisionConfig
 from maslam.decision.errors import DecisionError
-from maslam.decision.explorer import unknown_near
+from maslam.decision.explorer import FACE_MIN_TURN_RAD, unknown_near
 from maslam.decision.teacher import demonstration_action, nearest_boundary_point
 from maslam.planning.costmap import Costmap
-from maslam.planning.follower import BLOCKED_NOISE_M, polyline_blocked
+from maslam.planning.follower import blocked_clearance, polyline_blocked
 from maslam.planning.planner import plan
 from maslam.sim.generator import FLAVOURS, generate_office
 from maslam.sim.mapping_fast import FastMapper
@@ -73,9 +73,6 @@ from maslam.structure.structured_map import StructuredMap
 log = logging.getLogger(__name__)
 
 ENV_ID = "maslam/Explore-v0"
-#: on arrival the robot turns to face its target when it is this far off (rad), as the
-#: run loop's ``face_look_at`` does
-FACE_MIN_TURN_RAD = 0.35
 #: a robot shut in by a door the map narrowed decides with a footprint this much (m)
 #: smaller (the run loop's ``eval.explore_squeeze_m``)
 SQUEEZE_M = 0.05
@@ -380,7 +377,7 @@ class ExploreEnv(gym.Env):
                 info,
             )
             return True
-        clearance = cm.robot_radius_m + min(0.05, cm.margin_m) - BLOCKED_NOISE_M
+        clearance = blocked_clearance(cm.robot_radius_m, cm.margin_m)
         replans = 0
         path = pr.path
         while True:
@@ -390,7 +387,7 @@ class ExploreEnv(gym.Env):
             ):
                 self._account(part, info)
                 done_m += part.length_m
-                if not part.completed or not unknown_near(self.grid, target, 1.0):
+                if not part.completed or not unknown_near(self.grid, target):
                     break
                 if part.scans:
                     pts = pose2.transform_points(part.poses[-1], part.scans[-1].points())
@@ -407,8 +404,8 @@ class ExploreEnv(gym.Env):
                 break
             path = again.path
         info["replans"] = replans
-        d = target - self.robot.ground_truth_pose()[:2]
-        turn = pose2.wrap_angle(math.atan2(d[1], d[0]) - self.robot.ground_truth_pose()[2])
+        here = self.robot.ground_truth_pose()
+        turn = pose2.wrap_angle(math.atan2(*(target - here[:2])[::-1]) - here[2])
         if abs(float(turn)) >= FACE_MIN_TURN_RAD:
             self._account(self.robot.turn(float(turn)), info)
         return True

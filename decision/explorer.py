@@ -30,7 +30,15 @@ class Decision:
     info: dict[str, Any] = field(default_factory=dict)
 
 
-def unknown_near(grid: OccupancyGrid, point: NDArray[np.float64], radius_m: float = 1.0) -> bool:
+#: a target is retired once no unknown cell is left this close (m) to it
+RETIRE_RADIUS_M = 1.0
+#: on arrival the robot turns to face the boundary it came for when it is this far off (rad)
+FACE_MIN_TURN_RAD = 0.35
+
+
+def unknown_near(
+    grid: OccupancyGrid, point: NDArray[np.float64], radius_m: float = RETIRE_RADIUS_M
+) -> bool:
     """True while an unknown cell lies within ``radius_m`` (square window) of ``point``
     (m, map frame), or the point is off the map.
 

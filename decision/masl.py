@@ -88,11 +88,16 @@ def _trained_sections(weights: Path) -> tuple[dict[str, Any], dict[str, Any] | N
     return {}, None
 
 
+def _action_frame_of(cfg: dict[str, Any]) -> tuple[str, float]:
+    """``(action_frame, action_radius_m)`` of a training run's decision section;
+    ``("map", 10.0)`` when it predates the option (or is empty)."""
+    return str(cfg.get("action_frame", "map")), float(cfg.get("action_radius_m", 10.0))
+
+
 def _trained_action_frame(weights: Path) -> tuple[str, float]:
     """``(action_frame, action_radius_m)`` the policy in ``weights`` was trained with
-    (:func:`_trained_sections`); ``("map", 10.0)`` when unknown or older than the option."""
-    cfg, _ = _trained_sections(weights)
-    return str(cfg.get("action_frame", "map")), float(cfg.get("action_radius_m", 10.0))
+    (:func:`_trained_sections`)."""
+    return _action_frame_of(_trained_sections(weights)[0])
 
 
 def load_policy(path: str | Path, expected_map_shape: tuple[int, int, int]) -> Any:
@@ -238,22 +243,23 @@ class MaSlamExplorer(BoundaryTargetBook):
         self.explorable_area_m2 = explorable_area_m2
         self.direct_fallback = direct_fallback
         # the frame the policy was trained in (its sidecar JSON), unless given
-        trained = _trained_action_frame(self.weights) if from_file else ("map", 10.0)
-        if from_file:
-            _, trained_structure = _trained_sections(self.weights)
-            if trained_structure is not None:
-                try:
-                    then = StructureParams.model_validate(trained_structure).model_dump()
-                except ValueError:  # an older or foreign section: nothing to compare
-                    then = {}
-                now = self.structure.model_dump()
-                diff = {k: (v, now[k]) for k, v in then.items() if now.get(k) != v}
-                if diff:
-                    log.warning(
-                        "%s was trained with other structure parameters (trained, now): %s",
-                        self.weights,
-                        diff,
-                    )
+        trained_cfg, trained_structure = (
+            _trained_sections(self.weights) if from_file else ({}, None)
+        )
+        trained = _action_frame_of(trained_cfg)
+        if trained_structure is not None:
+            try:
+                then = StructureParams.model_validate(trained_structure).model_dump()
+            except ValueError:  # an older or foreign section: nothing to compare
+                then = {}
+            now = self.structure.model_dump()
+            diff = {k: (v, now[k]) for k, v in then.items() if now.get(k) != v}
+            if diff:
+                log.warning(
+                    "%s was trained with other structure parameters (trained, now): %s",
+                    self.weights,
+                    diff,
+                )
         self.action_frame = action_frame if action_frame is not None else trained[0]
         self.action_radius_m = (
             float(action_radius_m) if action_radius_m is not None else float(trained[1])

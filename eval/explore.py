@@ -32,11 +32,16 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from maslam.decision.explorer import Explorer, unknown_near
+from maslam.decision.explorer import (
+    FACE_MIN_TURN_RAD,
+    RETIRE_RADIUS_M,
+    Explorer,
+    unknown_near,
+)
 from maslam.eval.coverage import CoverageLog, CoverageScorer
 from maslam.eval.errors import EvalError
 from maslam.planning import Follower, Limits, plan, smooth
-from maslam.planning.follower import BLOCKED_NOISE_M, polyline_blocked
+from maslam.planning.follower import blocked_clearance, polyline_blocked
 from maslam.sim.worlds import World
 from maslam.slam import pose2
 from maslam.slam.grid import OccupancyGrid
@@ -105,7 +110,7 @@ class ExplorationRun:
         max_time_s: float = 1800.0,
         control_rate_hz: float = 10.0,
         recheck_period_s: float = 1.0,
-        retire_radius_m: float = 1.0,
+        retire_radius_m: float = RETIRE_RADIUS_M,
         fast_check_every_m: float = 0.5,
         limits: Limits | None = None,
         plan_time_budget_s: float = 0.05,
@@ -466,11 +471,11 @@ class ExplorationRun:
     def _fast_path_blocked(self, path: FloatArray, done_m: float, scan: Any) -> bool:
         """Physics mode's follower check, between two fast-mode path parts: the latest
         scan (SLAM frame) against the SLAM-frame ``path`` ahead of the ``done_m`` driven."""
-        r = self._radius_now + min(0.05, self._plan_margin) - BLOCKED_NOISE_M
         pts = pose2.transform_points(self._est_scan, scan.points())
+        r = blocked_clearance(self._radius_now, self._plan_margin)
         return polyline_blocked(path, done_m, pts, r)
 
-    def face_look_at(self, w_max: float = 1.0, min_turn_rad: float = 0.35) -> None:
+    def face_look_at(self, w_max: float = 1.0, min_turn_rad: float = FACE_MIN_TURN_RAD) -> None:
         """On arrival, turn in place to face the decision's ``look_at`` point, scanning at
         the lidar rate, so that a 180-degree lidar sees the frontier it came for."""
         if self._look_at is None:
@@ -541,12 +546,7 @@ class ExplorationRun:
                     w_max=self.limits.w_max,
                     control_rate_hz=1.0 / self.dt,
                     lookahead_m=lookahead,
-                    # a path planned through a tight spot with a smaller margin must not
-                    # be reported blocked by the walls it was planned to pass; lidar noise
-                    # (cm) puts wall points slightly inside the planned clearance
-                    blocked_clearance_m=self._radius_now
-                    + min(0.05, self._plan_margin)
-                    - BLOCKED_NOISE_M,
+                    blocked_clearance_m=blocked_clearance(self._radius_now, self._plan_margin),
                     # the path was planned on this map: checked against it, the part that
                     # leaves an inflated start would read as blocked and re-plan forever
                     map_blockage=False,

@@ -37,6 +37,14 @@ from maslam.slam.grid import OccupancyGrid
 BLOCKED_NOISE_M = 0.03
 
 
+def blocked_clearance(robot_radius_m: float, margin_m: float) -> float:
+    """The clearance (m) a run loop's blockage check asks of the path ahead, for a path
+    planned with this footprint and margin: a path through a tight spot (small margin) is
+    not reported blocked by the walls it was planned to pass, and lidar noise (cm) puts
+    wall points slightly inside the planned clearance."""
+    return robot_radius_m + min(0.05, margin_m) - BLOCKED_NOISE_M
+
+
 def _any_within(pts: NDArray[np.float64], points: ArrayLike, r: float) -> bool:
     """Whether any finite point of ``points`` (N, 2) lies closer than ``r`` to ``pts``."""
     sp = np.asarray(points, dtype=np.float64).reshape(-1, 2)
