@@ -90,11 +90,17 @@ class DecisionConfig(StrictModel):
     env1_probability: float = Field(
         0.25, ge=0, le=1, description="chance an episode uses env1 (else a generated office)"
     )
+    demonstrator: Literal["nearest-boundary", "boundary-score"] = Field(
+        "nearest-boundary",
+        description="who demonstrates (imitation, warm-up decisions): the feasible point "
+        "of L nearest by path, or the one with the best explore_lite score (3 x path cost "
+        "- size of the nearest frontier cluster; the boundary-score explorer's rule)",
+    )
     warmup_decisions: int = Field(
         0,
         ge=0,
         description="training: before each episode, a uniform 0..N decisions of the "
-        "nearest-boundary demonstrator, so that episodes also start in half-explored maps "
+        "demonstrator, so that episodes also start in half-explored maps "
         "(a 40-decision episode from the start never reaches the end of a large world)",
     )
     scan_every_m: float = Field(0.5, gt=0, description="fast-mode scan spacing along a path (m)")

@@ -57,7 +57,11 @@ from maslam.decision.aou import (
 from maslam.decision.config import DecisionConfig
 from maslam.decision.errors import DecisionError
 from maslam.decision.explorer import FACE_MIN_TURN_RAD, unknown_near
-from maslam.decision.teacher import demonstration_action, nearest_boundary_point
+from maslam.decision.teacher import (
+    BoundaryScoreExplorer,
+    demonstration_action,
+    nearest_boundary_point,
+)
 from maslam.planning.costmap import Costmap
 from maslam.planning.follower import blocked_clearance, polyline_blocked
 from maslam.planning.planner import plan
@@ -182,13 +186,17 @@ class ExploreEnv(gym.Env):
 
     def demonstrated_point(self) -> NDArray[np.float64] | None:
         """The demonstrator's choice now (:mod:`maslam.decision.teacher`: the feasible
-        point of L nearest by path), world ``[x, y]`` (m), or ``None`` when no point of L
+        point of L nearest by path, or with ``demonstrator: boundary-score`` the one with
+        the best explore_lite score), world ``[x, y]`` (m), or ``None`` when no point of L
         is feasible."""
         if self.world is None:
             raise DecisionError("ExploreEnv: a demonstration needs reset() first")
         cm = Costmap.from_grid(
             self.grid, robot_radius_m=self.cfg.robot_radius_m, margin_m=self.cfg.margin_m
         )
+        score: dict[str, Any] = {}
+        if self.cfg.demonstrator == "boundary-score":
+            score = BoundaryScoreExplorer.score_arguments(self.grid, self.sm.boundary_points)
         got = nearest_boundary_point(
             self.sm.boundary_points,
             self.grid,
@@ -196,6 +204,7 @@ class ExploreEnv(gym.Env):
             self.state,
             cm,
             approach_m=self.cfg.approach_m,
+            **score,
         )
         return None if got is None else self.sm.boundary_points[got[0]].copy()
 

@@ -227,9 +227,28 @@ class BoundaryScoreExplorer(NearestBoundaryExplorer):
         self.near_m = near_m
         super().__init__(structure=structure, **kwargs)
 
-    def _score(self, grid: OccupancyGrid, points: NDArray[np.float64]) -> dict[str, Any]:
+    @staticmethod
+    def score_arguments(
+        grid: OccupancyGrid,
+        points: NDArray[np.float64],
+        *,
+        potential_scale: float = 3.0,
+        gain_scale: float = 1.0,
+        near_m: float = 1.5,
+    ) -> dict[str, Any]:
+        """The keyword arguments of :func:`nearest_boundary_point` that make it this
+        rule (the demonstrator ``boundary-score`` of the training env uses them too)."""
         return {
-            "gain_m": frontier_size_near(grid, points, near_m=self.near_m),
-            "potential_scale": self.potential_scale,
-            "gain_scale": self.gain_scale,
+            "gain_m": frontier_size_near(grid, points, near_m=near_m),
+            "potential_scale": potential_scale,
+            "gain_scale": gain_scale,
         }
+
+    def _score(self, grid: OccupancyGrid, points: NDArray[np.float64]) -> dict[str, Any]:
+        return self.score_arguments(
+            grid,
+            points,
+            potential_scale=self.potential_scale,
+            gain_scale=self.gain_scale,
+            near_m=self.near_m,
+        )

@@ -313,7 +313,7 @@ def _warm_start(
         wr.writeheader()
         wr.writerows(rows)
     return {
-        "demonstrator": "nearest-boundary",
+        "demonstrator": cfg.demonstrator,
         "episodes": len(data.episodes),
         "decisions": data.steps,
         "epochs": epochs,

@@ -102,6 +102,35 @@ def test_env_demonstration_is_the_point_the_aou_then_takes() -> None:
             break
 
 
+def test_env_boundary_score_demonstrator_follows_the_explorers_rule() -> None:
+    from maslam.decision.teacher import BoundaryScoreExplorer
+
+    cfg = DecisionConfig(
+        generated_worlds=2,
+        generated_area_m2=120.0,
+        env1_probability=0.0,
+        demonstrator="boundary-score",
+    )
+    env = ExploreEnv(cfg)
+    env.reset(seed=5)
+    differs = 0
+    for _ in range(10):
+        got = env.demonstrated_point()
+        if got is None:
+            break
+        pts, pose = env.sm.boundary_points, env.robot.ground_truth_pose()
+        cm = Costmap.from_grid(env.grid, robot_radius_m=cfg.robot_radius_m, margin_m=cfg.margin_m)
+        score = BoundaryScoreExplorer.score_arguments(env.grid, pts)
+        k, _ = nearest_boundary_point(pts, env.grid, pose, env.state, cm, **score)
+        np.testing.assert_allclose(got, pts[k])
+        near, _ = nearest_boundary_point(pts, env.grid, pose, env.state, cm)
+        differs += near != k
+        *_, terminated, truncated, _ = env.step(env.demonstration())
+        if terminated or truncated:
+            break
+    assert differs >= 1  # the score chose otherwise than the path cost alone
+
+
 def test_registered_explorer_heads_for_the_frontier_and_stops_when_done(
     half_known: OccupancyGrid, box_grid: OccupancyGrid
 ) -> None:
