@@ -41,7 +41,7 @@ from maslam.decision.explorer import (
 from maslam.eval.coverage import CoverageLog, CoverageScorer
 from maslam.eval.errors import EvalError
 from maslam.planning import Follower, Limits, plan, smooth
-from maslam.planning.follower import blocked_clearance, polyline_blocked
+from maslam.planning.follower import blocked_clearance, polyline_blockers
 from maslam.sim.worlds import World
 from maslam.slam import pose2
 from maslam.slam.grid import OccupancyGrid
@@ -112,6 +112,7 @@ class ExplorationRun:
         recheck_period_s: float = 1.0,
         retire_radius_m: float = RETIRE_RADIUS_M,
         fast_check_every_m: float = 0.5,
+        blocker_memory_s: float = 60.0,
         limits: Limits | None = None,
         plan_time_budget_s: float = 0.05,
         planner: str | None = None,
@@ -149,6 +150,11 @@ class ExplorationRun:
         if not fast_check_every_m > 0:
             raise EvalError(f"fast_check_every_m must be > 0 m, got {fast_check_every_m}")
         self.fast_check_every_m = float(fast_check_every_m)
+        # scan points that blocked a path are planned around (marked occupied in the
+        # planning grid) for this long (robot s): the map alone can hold a door a few cm
+        # wider than the scans show it, and the same plan would be blocked again
+        self.blocker_memory_s = float(blocker_memory_s)
+        self._blockers: list[tuple[float, FloatArray]] = []
         self.limits = limits or Limits(v_max=0.45)
         self.plan_budget = plan_time_budget_s
         self.lookahead_m = lookahead_m
@@ -256,9 +262,10 @@ class ExplorationRun:
                 return None
             # With the comfort margin first; through tight spots (a door narrowed by map
             # noise) with the fallback margins.
+            pgrid = self._planning_grid(grid)
             for margin in self.margins:
                 res = plan(
-                    grid,
+                    pgrid,
                     pose,
                     decision.target,
                     planner=self.planner,
@@ -285,6 +292,26 @@ class ExplorationRun:
             failures += 1
         self.record.stop_reason = "too many planning failures"
         return None
+
+    def _remember_blockers(self, points: FloatArray) -> None:
+        """Keep scan points (SLAM frame) that blocked a path, for the next plans."""
+        if self.blocker_memory_s > 0 and len(points):
+            self._blockers.append((self.time_s, np.asarray(points, dtype=np.float64).copy()))
+
+    def _planning_grid(self, grid: OccupancyGrid) -> OccupancyGrid:
+        """``grid`` with the recently remembered blocking scan points marked occupied."""
+        self._blockers = [
+            (t, p) for t, p in self._blockers if self.time_s - t <= self.blocker_memory_s
+        ]
+        if not self._blockers:
+            return grid
+        ij = grid.world_to_cell(np.vstack([p for _, p in self._blockers]))
+        ij = ij[grid.in_bounds(ij)]
+        if not len(ij):
+            return grid
+        out = grid.copy()
+        out.data[ij[:, 1], ij[:, 0]] = 100
+        return out
 
     def _decide_squeezed(self, grid: OccupancyGrid, pose: FloatArray) -> Any:
         """The explorer's decision with a footprint ``squeeze_m`` smaller, or ``None``.
@@ -440,7 +467,9 @@ class ExplorationRun:
                     return
                 if not completed:
                     break
-                if res.scans and self._fast_path_blocked(path, moved_m, res.scans[-1]):
+                blockers = self._fast_blockers(path, moved_m, res.scans[-1]) if res.scans else ()
+                if len(blockers):
+                    self._remember_blockers(blockers)
                     outcome = "blocked_replan"
                     break
                 if not self._target_still_useful(grid, target):
@@ -468,12 +497,13 @@ class ExplorationRun:
             stuck = 0
             self.explorer_reached(target)
 
-    def _fast_path_blocked(self, path: FloatArray, done_m: float, scan: Any) -> bool:
-        """Physics mode's follower check, between two fast-mode path parts: the latest
-        scan (SLAM frame) against the SLAM-frame ``path`` ahead of the ``done_m`` driven."""
+    def _fast_blockers(self, path: FloatArray, done_m: float, scan: Any) -> FloatArray:
+        """Physics mode's follower check, between two fast-mode path parts: the points of
+        the latest scan (SLAM frame) that block the SLAM-frame ``path`` ahead of the
+        ``done_m`` driven."""
         pts = pose2.transform_points(self._est_scan, scan.points())
         r = blocked_clearance(self._radius_now, self._plan_margin)
-        return polyline_blocked(path, done_m, pts, r)
+        return polyline_blockers(path, done_m, pts, r)
 
     def face_look_at(self, w_max: float = 1.0, min_turn_rad: float = FACE_MIN_TURN_RAD) -> None:
         """On arrival, turn in place to face the decision's ``look_at`` point, scanning at
@@ -574,6 +604,8 @@ class ExplorationRun:
                 replans = 0
                 continue
             if cmd.status == "blocked_replan":
+                if scan_world is not None:
+                    self._remember_blockers(follower.blocking_points(scan_world))
                 replans += 1
                 follower = None
                 if replans > 3:

@@ -45,14 +45,40 @@ def blocked_clearance(robot_radius_m: float, margin_m: float) -> float:
     return robot_radius_m + min(0.05, margin_m) - BLOCKED_NOISE_M
 
 
-def _any_within(pts: NDArray[np.float64], points: ArrayLike, r: float) -> bool:
-    """Whether any finite point of ``points`` (N, 2) lies closer than ``r`` to ``pts``."""
+def _within(pts: NDArray[np.float64], points: ArrayLike, r: float) -> NDArray[np.float64]:
+    """The finite points of ``points`` (N, 2) closer than ``r`` to any of ``pts``."""
     sp = np.asarray(points, dtype=np.float64).reshape(-1, 2)
     sp = sp[np.all(np.isfinite(sp), axis=1)]
-    if not len(sp):
-        return False
+    if not len(sp) or not len(pts):
+        return sp[:0]
     d2 = ((pts[:, None, :] - sp[None, :, :]) ** 2).sum(axis=2)
-    return bool((d2 < r * r).any())
+    return sp[(d2 < r * r).any(axis=0)]
+
+
+def polyline_blockers(
+    path_xy: ArrayLike,
+    done_m: float,
+    scan_points_world: ArrayLike,
+    clearance_m: float,
+    *,
+    skip_m: float = 0.2,
+    check_m: float = 1.5,
+) -> NDArray[np.float64]:
+    """The follower's blockage test for a robot ``done_m`` along a polyline ``(N, 2)``
+    (m): the scan points (same frame) closer than ``clearance_m`` to the path from
+    ``skip_m`` to ``check_m`` past that point (sampled every 5 cm), ``(M, 2)``; none when
+    less than ``skip_m`` + 5 cm of path is left. Fast mode uses it between path parts."""
+    pts = np.asarray(path_xy, dtype=np.float64).reshape(-1, 2)
+    none = np.zeros((0, 2))
+    if len(pts) < 2:
+        return none
+    cum = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(pts, axis=0).T))])
+    s0, s1 = min(done_m + skip_m, cum[-1]), min(done_m + check_m, cum[-1])
+    if cum[-1] - done_m < skip_m + 0.05 or s1 <= s0:
+        return none
+    s = np.linspace(s0, s1, max(2, math.ceil((s1 - s0) / 0.05) + 1))
+    ahead = np.column_stack([np.interp(s, cum, pts[:, 0]), np.interp(s, cum, pts[:, 1])])
+    return _within(ahead, scan_points_world, clearance_m)
 
 
 def polyline_blocked(
@@ -64,20 +90,14 @@ def polyline_blocked(
     skip_m: float = 0.2,
     check_m: float = 1.5,
 ) -> bool:
-    """The follower's blockage test for a robot ``done_m`` along a polyline ``(N, 2)``
-    (m): whether a scan point (same frame) lies closer than ``clearance_m`` to the path
-    from ``skip_m`` to ``check_m`` past that point (sampled every 5 cm). False when less
-    than ``skip_m`` + 5 cm of path is left. Fast mode uses it between path parts."""
-    pts = np.asarray(path_xy, dtype=np.float64).reshape(-1, 2)
-    if len(pts) < 2:
-        return False
-    cum = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(pts, axis=0).T))])
-    s0, s1 = min(done_m + skip_m, cum[-1]), min(done_m + check_m, cum[-1])
-    if cum[-1] - done_m < skip_m + 0.05 or s1 <= s0:
-        return False
-    s = np.linspace(s0, s1, max(2, math.ceil((s1 - s0) / 0.05) + 1))
-    ahead = np.column_stack([np.interp(s, cum, pts[:, 0]), np.interp(s, cum, pts[:, 1])])
-    return _any_within(ahead, scan_points_world, clearance_m)
+    """Whether :func:`polyline_blockers` finds any scan point blocking the path ahead."""
+    return bool(
+        len(
+            polyline_blockers(
+                path_xy, done_m, scan_points_world, clearance_m, skip_m=skip_m, check_m=check_m
+            )
+        )
+    )
 
 
 STATUSES = ("following", "arrived", "blocked_replan", "stuck_recovering", "failed", "timeout")
@@ -209,7 +229,7 @@ class Follower:
             return False
         pts = self._path_ahead()
         r = self.blocked_clearance_m
-        if scan_points_world is not None and _any_within(pts, scan_points_world, r):
+        if scan_points_world is not None and len(_within(pts, scan_points_world, r)):
             return True
         if grid is not None:
             rc = math.ceil(r / grid.resolution)
@@ -222,6 +242,13 @@ class Follower:
             if c.size and bool(grid.occupied_mask()[c[:, 1], c[:, 0]].any()):
                 return True
         return False
+
+    def blocking_points(self, scan_points_world: ArrayLike) -> NDArray[np.float64]:
+        """The scan points ``(M, 2)`` within ``blocked_clearance_m`` of the path ahead:
+        what made :meth:`step` report ``blocked_replan`` (none near the path's end)."""
+        if self.s_end - self.s_proj < 0.25:
+            return np.zeros((0, 2))
+        return _within(self._path_ahead(), scan_points_world, self.blocked_clearance_m)
 
     # ------------------------------------------------------------------ step
     def _limit(self, v: float, dt: float) -> float:

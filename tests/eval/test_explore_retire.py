@@ -124,3 +124,47 @@ def test_fast_mode_drives_on_while_the_boundary_is_unseen():
     assert run.record.outcomes == {"arrived": 1}
     assert robot.distance_m > 3.5  # the whole way, about 3.8 m
     assert len(explorer.reached) == 1
+
+
+def test_blocking_scan_points_are_planned_around_for_a_while():
+    """Scan points that blocked a path are marked occupied in the planning grid (not in
+    the map the explorer sees) until they are ``blocker_memory_s`` old."""
+    robot = _Robot()
+    run = ExplorationRun(
+        generate_office(1, target_area_m2=40, flavour="rooms"),
+        _OneTarget(),
+        robot,
+        _Slam(robot, 1e9),
+        mode="fast",
+        planner="grid",
+        blocker_memory_s=10.0,
+    )
+    run._est_scan = robot.pose.copy()
+    run._odom_scan = robot.pose.copy()
+    grid = _room(unknown_east=False)
+    assert run._planning_grid(grid) is grid  # nothing remembered
+    wall = np.array([[3.0, y] for y in np.arange(1.0, 2.2, 0.05)])  # across the middle
+    run._remember_blockers(wall)
+    pg = run._planning_grid(grid)
+    ij = grid.world_to_cell(wall)
+    assert (pg.data[ij[:, 1], ij[:, 0]] == 100).all()
+    assert (grid.data[ij[:, 1], ij[:, 0]] == 0).all()  # the map itself is untouched
+    # a plan across the room now has to go round the ends of the remembered wall
+    target, path = run._decide_and_plan()
+    seg = np.hypot(*np.diff(path, axis=0).T).sum()
+    assert seg > np.hypot(*(target - robot.pose[:2])) + 0.3
+    robot.time_ns = round(11e9)  # 11 s later: forgotten
+    assert run._planning_grid(grid) is grid
+
+
+def test_follower_blocking_points_are_the_scan_points_near_the_path_ahead():
+    from maslam.planning import Follower, Limits, smooth
+    from maslam.planning.follower import polyline_blockers
+
+    path = np.array([[0.0, 0.0], [3.0, 0.0]])
+    f = Follower(smooth(path, Limits(v_max=0.45)), blocked_clearance_m=0.2)
+    scan = np.array([[1.0, 0.1], [1.0, 0.5], [2.5, -0.15], [-0.3, 0.0]])
+    got = f.blocking_points(scan)
+    np.testing.assert_allclose(got, [[1.0, 0.1]])  # within 1.5 m ahead and 0.2 m beside
+    np.testing.assert_allclose(polyline_blockers(path, 0.0, scan, 0.2), [[1.0, 0.1]])
+    np.testing.assert_allclose(polyline_blockers(path, 1.2, scan, 0.2), [[2.5, -0.15]])
