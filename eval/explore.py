@@ -261,11 +261,14 @@ class ExplorationRun:
                 self.record.decision_ms.append((time.perf_counter() - t0) * 1e3)
                 return None
             # With the comfort margin first; through tight spots (a door narrowed by map
-            # noise) with the fallback margins.
+            # noise) with the fallback margins; around the remembered blocking scan
+            # points first, and without them when that finds no path (they must not
+            # shut the robot in).
             pgrid = self._planning_grid(grid)
-            for margin in self.margins:
+            grids = (pgrid, grid) if pgrid is not grid else (grid,)
+            for g, margin in ((g, m) for g in grids for m in self.margins):
                 res = plan(
-                    pgrid,
+                    g,
                     pose,
                     decision.target,
                     planner=self.planner,

@@ -168,3 +168,27 @@ def test_follower_blocking_points_are_the_scan_points_near_the_path_ahead():
     np.testing.assert_allclose(got, [[1.0, 0.1]])  # within 1.5 m ahead and 0.2 m beside
     np.testing.assert_allclose(polyline_blockers(path, 0.0, scan, 0.2), [[1.0, 0.1]])
     np.testing.assert_allclose(polyline_blockers(path, 1.2, scan, 0.2), [[2.5, -0.15]])
+
+
+def test_remembered_blockers_never_shut_the_robot_in():
+    """Blocking points all round the robot: the plan is made without them."""
+    robot = _Robot()
+    run = ExplorationRun(
+        generate_office(1, target_area_m2=40, flavour="rooms"),
+        _OneTarget(),
+        robot,
+        _Slam(robot, 1e9),
+        mode="fast",
+        planner="grid",
+    )
+    run._est_scan = robot.pose.copy()
+    run._odom_scan = robot.pose.copy()
+    ring = robot.pose[:2] + 0.4 * np.column_stack(
+        [np.cos(np.linspace(0, 2 * np.pi, 80)), np.sin(np.linspace(0, 2 * np.pi, 80))]
+    )
+    run._remember_blockers(ring)
+    assert run._planning_grid(run.slam.grid()) is not run.slam.grid()
+    got = run._decide_and_plan()
+    assert got is not None and run.record.unreachable == 0
+    target, path = got
+    np.testing.assert_allclose(path[-1], target, atol=0.1)
