@@ -56,6 +56,19 @@ class DecisionConfig(StrictModel):
         "paper's) or an offset of up to action_radius_m from the robot (robot; every target "
         "is then snapped onto L); a policy is used in the frame it was trained in",
     )
+    observation_window: Literal["map", "robot"] = Field(
+        "map",
+        description="what M' shows: the whole map, pooled to F x G (map, the paper's; a "
+        "cell grows with the map), or a window centred on the robot at window_scale ROIs "
+        "per cell (robot: a cell is always the same size, the robot always in the middle "
+        "cell); a policy is used with the window it was trained with",
+    )
+    window_scale: int = Field(
+        2,
+        ge=1,
+        description="robot window: ROIs per observation cell (2 with the default 0.4 m "
+        "ROIs and 32 x 64 cells: 25.6 m x 51.2 m)",
+    )
     action_radius_m: float = Field(
         10.0, gt=0, description="robot frame: the offset an action of 1 stands for (m)"
     )

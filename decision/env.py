@@ -170,8 +170,13 @@ class ExploreEnv(gym.Env):
         return float(np.count_nonzero(seen)) * self.world.grid.resolution**2
 
     def _observe(self) -> dict[str, NDArray[np.float32]]:
+        robot_window = self.cfg.observation_window == "robot"
         self.sm = StructuredMap.from_grid(
-            self.grid, self.robot.ground_truth_pose(), self.structure, self.state
+            self.grid,
+            self.robot.ground_truth_pose(),
+            self.structure,
+            self.state,
+            centre_scale=self.cfg.window_scale if robot_window else None,
         )
         return {
             "map": self.sm.tensor.copy(),

@@ -94,6 +94,14 @@ def _action_frame_of(cfg: dict[str, Any]) -> tuple[str, float]:
     return str(cfg.get("action_frame", "map")), float(cfg.get("action_radius_m", 10.0))
 
 
+def _window_of(cfg: dict[str, Any]) -> int | None:
+    """``centre_scale`` of a training run's observation window: ``None`` for the whole map
+    (also when the run predates the option), else the robot window's ROIs per cell."""
+    if str(cfg.get("observation_window", "map")) != "robot":
+        return None
+    return int(cfg.get("window_scale", 2))
+
+
 def _trained_action_frame(weights: Path) -> tuple[str, float]:
     """``(action_frame, action_radius_m)`` the policy in ``weights`` was trained with
     (:func:`_trained_sections`)."""
@@ -224,6 +232,8 @@ class MaSlamExplorer(BoundaryTargetBook):
         direct_fallback: bool = True,
         action_frame: str | None = None,
         action_radius_m: float | None = None,
+        observation_window: str | None = None,
+        window_scale: int = 2,
         **_: Any,
     ) -> None:
         self.structure = structure if structure is not None else StructureParams()
@@ -264,6 +274,16 @@ class MaSlamExplorer(BoundaryTargetBook):
         self.action_radius_m = (
             float(action_radius_m) if action_radius_m is not None else float(trained[1])
         )
+        if observation_window is None:
+            self.centre_scale = _window_of(trained_cfg)
+        elif observation_window == "robot":
+            self.centre_scale = int(window_scale)
+        elif observation_window == "map":
+            self.centre_scale = None
+        else:
+            raise DecisionError(
+                f"unknown observation window {observation_window!r}; valid: map, robot"
+            )
         self.aou = ActionOptimizationUnit(
             enabled=aou, approach_m=approach_m, snap_free=self.action_frame == "robot"
         )
@@ -299,7 +319,9 @@ class MaSlamExplorer(BoundaryTargetBook):
     ) -> Decision | None:
         state, known_m2 = self._begin(grid, context)
         pose = np.asarray(pose, dtype=np.float64).reshape(3)
-        sm = StructuredMap.from_grid(grid, pose, state.params, state)
+        sm = StructuredMap.from_grid(
+            grid, pose, state.params, state, centre_scale=self.centre_scale
+        )
         boundary = sm.boundary_points
         fallback = False
         if len(boundary) == 0 and self.direct_fallback:

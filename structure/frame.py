@@ -108,9 +108,32 @@ def make_frame(
     rows: int,
     cols: int,
     window: tuple[float, float, float, float] | None = None,
+    *,
+    centre: ArrayLike | None = None,
+    centre_scale: int = 2,
 ) -> ObservationFrame:
-    """The observation frame of ``lattice`` (whole map) or of a fixed world ``window``."""
+    """The observation frame of ``lattice`` (whole map), of a fixed world ``window``, or
+    centred on the world point ``centre`` (m) at exactly ``centre_scale`` ROIs per cell.
+
+    With ``centre`` the window is ``centre_scale * cols`` x ``centre_scale * rows`` ROIs
+    along the lattice's axes, its corner on the ROI lattice, and ``centre`` within half
+    an ROI of its middle (``window`` must then be ``None``).
+    """
     roi_m = lattice.roi_m
+    if centre is not None:
+        if window is not None:
+            raise StructureError("make_frame: give a window or a centre, not both")
+        if centre_scale < 1:
+            raise StructureError(f"centre_scale must be >= 1, got {centre_scale}")
+        p = np.asarray(centre, dtype=np.float64).reshape(-1)
+        if p.shape[0] < 2 or not np.all(np.isfinite(p[:2])):
+            raise StructureError(f"make_frame: centre must be 2 finite numbers, got {centre!r}")
+        c, s = math.cos(lattice.origin[2]), math.sin(lattice.origin[2])
+        dx, dy = p[0] - lattice.origin[0], p[1] - lattice.origin[1]
+        u, v = (c * dx + s * dy) / roi_m, (-s * dx + c * dy) / roi_m
+        p0 = round(u - 0.5 * centre_scale * cols)
+        q0 = round(v - 0.5 * centre_scale * rows)
+        return _frame(lattice, rows, cols, centre_scale, p0, q0)
     if window is None:
         r_rows, r_cols = lattice.shape
         p0 = q0 = 0
@@ -129,6 +152,14 @@ def make_frame(
         r_cols = max(1, math.ceil(u.max() - 1e-9) - p0)
         r_rows = max(1, math.ceil(v.max() - 1e-9) - q0)
     scale = max(1, math.ceil(r_rows / rows), math.ceil(r_cols / cols))
+    return _frame(lattice, rows, cols, scale, p0, q0)
+
+
+def _frame(
+    lattice: RoiLattice, rows: int, cols: int, scale: int, p0: int, q0: int
+) -> ObservationFrame:
+    """The frame of ``rows x cols`` cells of ``scale`` ROIs whose first ROI is ``(p0, q0)``."""
+    roi_m = lattice.roi_m
     c, s = math.cos(lattice.origin[2]), math.sin(lattice.origin[2])
     u0, v0 = p0 * roi_m, q0 * roi_m
     origin = np.array(

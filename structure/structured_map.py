@@ -113,14 +113,17 @@ class StructuredMap:
         state: StructureState | None = None,
         *,
         window: tuple[float, float, float, float] | None = None,
+        centre_scale: int | None = None,
     ) -> StructuredMap:
         """Build M' and L from a SLAM grid and the robot pose ``[x, y, yaw]`` (m, rad, world).
 
         ``state`` (optional) accumulates M_v over the run and holds Q; without it M_v is
         this grid's observed ROIs and Q is empty. ``window`` (or ``state.window``) fixes
-        the observation's world box. Raises :class:`StructureError` for a NaN/ill-shaped
-        pose, a pose outside the grid, or a grid resolution other than
-        ``params.resolution_m``.
+        the observation's world box; ``centre_scale`` (instead) centres it on the robot at
+        that many ROIs per observation cell, the same every decision (a robot-centred
+        observation: the robot always sits at its middle cell). Raises
+        :class:`StructureError` for a NaN/ill-shaped pose, a pose outside the grid, or a
+        grid resolution other than ``params.resolution_m``.
         """
         p = params if params is not None else (state.params if state else StructureParams())
         if not isinstance(grid, OccupancyGrid):
@@ -156,8 +159,15 @@ class StructuredMap:
         cand = lattice.roi_to_world(np.column_stack([ps, qs]), p.boundary_anchor)
         sets = process_boundary_points(cand, p, state)
 
-        win = window if window is not None else (state.window if state else None)
-        frame = make_frame(lattice, p.map_rows, p.map_cols, win)
+        if centre_scale is not None:
+            if window is not None:
+                raise StructureError("give a window or a centre_scale, not both")
+            frame = make_frame(
+                lattice, p.map_rows, p.map_cols, centre=pose_arr[:2], centre_scale=centre_scale
+            )
+        else:
+            win = window if window is not None else (state.window if state else None)
+            frame = make_frame(lattice, p.map_rows, p.map_cols, win)
         tensor = np.empty((3, p.map_rows, p.map_cols), dtype=np.float32)
         tensor[0] = pool(md, frame, -1)
         tensor[1] = pool(mv.view(np.uint8), frame, 0)

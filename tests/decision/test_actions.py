@@ -74,8 +74,49 @@ def test_the_explorer_reads_its_frame_and_warns_of_other_structure_parameters(
     with caplog.at_level("WARNING", logger="maslam.decision.masl"):
         ex = MaSlamExplorer(weights=w)
     assert (ex.action_frame, ex.action_radius_m) == ("robot", 7.5)
+    assert ex.centre_scale is None  # trained before the option: the whole map
     assert "bandwidth_quantile" in caplog.text
     caplog.clear()
     with caplog.at_level("WARNING", logger="maslam.decision.masl"):
         MaSlamExplorer(weights=w, structure=StructureParams(bandwidth_quantile=0.1))
     assert "structure parameters" not in caplog.text
+
+
+def test_the_explorer_draws_the_window_its_weights_were_trained_with(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    import shutil
+
+    from maslam.decision.masl import DEFAULT_WEIGHTS, MaSlamExplorer
+    from maslam.structure.structured_map import StructuredMap
+    from tests.decision._decision_grids import half_known_grid
+
+    w = tmp_path / "model.zip"
+    shutil.copy(DEFAULT_WEIGHTS, w)
+    side = {
+        "decision_config": {
+            "action_frame": "robot",
+            "observation_window": "robot",
+            "window_scale": 3,
+        }
+    }
+    w.with_suffix(".json").write_text(json.dumps(side))
+    ex = MaSlamExplorer(weights=w)
+    assert ex.centre_scale == 3
+    assert MaSlamExplorer(weights=w, observation_window="map").centre_scale is None
+    with pytest.raises(DecisionError, match="valid: map, robot"):
+        MaSlamExplorer(weights=w, observation_window="ego")
+    built: list[StructuredMap] = []
+    real = StructuredMap.from_grid.__func__  # type: ignore[attr-defined]
+
+    def spy(cls: type, *a: object, **k: object) -> StructuredMap:
+        sm = real(cls, *a, **k)
+        built.append(sm)
+        return sm
+
+    monkeypatch.setattr(StructuredMap, "from_grid", classmethod(spy))
+    pose = np.array([2.5, 2.0, 0.0])
+    assert ex.decide(half_known_grid(), pose) is not None
+    assert built and built[0].frame.scale == 3  # the whole 10 m map would be scale 1
+    g_r, f_r = built[0].frame.world_to_cell(pose[:2])
+    assert abs(g_r - 32) <= 1 and abs(f_r - 16) <= 1

@@ -196,6 +196,29 @@ def test_robot_frame_zero_action_goes_to_the_nearest_boundary_point(long_hall: W
     np.testing.assert_allclose(info["target"], boundary[int(np.argmin(d))])
 
 
+def test_robot_window_observation_follows_the_robot(long_hall: World) -> None:
+    env = ExploreEnv(
+        worlds=[long_hall], action_frame="robot", observation_window="robot", window_scale=2
+    )
+    whole = ExploreEnv(worlds=[long_hall], action_frame="robot")
+    obs, _ = env.reset(seed=3)
+    obs_whole, _ = whole.reset(seed=3)
+    moved = 0.0
+    for _ in range(3):
+        pose = env.robot.ground_truth_pose()
+        assert env.sm.frame.scale == 2
+        g_r, f_r = env.sm.frame.world_to_cell(pose[:2])
+        assert abs(g_r - 32) <= 1 and abs(f_r - 16) <= 1 and obs["map"][2, f_r, g_r] == 1
+        # the same map drawn in another frame: not the whole-map observation
+        assert not np.array_equal(obs["map"], obs_whole["map"])
+        obs, _, term, trunc, info = env.step(np.array([0.5, 0.0], dtype=np.float32))
+        obs_whole, *_ = whole.step(np.array([0.5, 0.0], dtype=np.float32))
+        moved += info["path_length_m"]
+        if term or trunc:
+            break
+    assert moved > 1.0  # the robot did move, and the window moved with it
+
+
 def test_warmup_starts_episodes_in_half_explored_maps() -> None:
     from maslam.decision.config import DecisionConfig
     from maslam.decision.env import ExploreEnv

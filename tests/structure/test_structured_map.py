@@ -90,6 +90,35 @@ def test_fixed_window_frame():
     assert sm.mp[robot[1], robot[0]] == 1
 
 
+@pytest.mark.parametrize("yaw", [0.0, 0.7])
+def test_robot_centred_window_keeps_the_robot_in_the_middle_at_one_scale(yaw):
+    g = room(600, 800, (2.0, -1.0, yaw))  # 150 x 200 ROIs: the whole map would be scale 5
+    whole = StructuredMap.from_grid(g, [*g.cell_to_world([[50, 50]])[0].tolist(), 0.0])
+    assert whole.frame.scale == 5
+    for ij in ([400, 300], [300, 200], [790, 590], [5, 5]):
+        xy = g.cell_to_world([ij])[0]
+        sm = StructuredMap.from_grid(g, [xy[0], xy[1], 0.0], centre_scale=2)
+        assert sm.frame.scale == 2 and sm.frame.cell_m == pytest.approx(0.8)
+        # the robot's cell is the middle one (within half an ROI), and M_p is drawn there
+        np.testing.assert_allclose(sm.frame.world_to_obs(xy), [0.0, 0.0], atol=0.4 / 25.6 + 1e-9)
+        g_r, f_r = sm.frame.world_to_cell(xy)
+        assert abs(g_r - 32) <= 1 and abs(f_r - 16) <= 1 and sm.mp[f_r, g_r] == 1
+        # cells beyond the map are unknown, cells on it are not
+        assert (sm.md == -1).any() == (ij in ([790, 590], [5, 5]))
+        np.testing.assert_allclose(
+            sm.frame.world_to_obs(sm.frame.obs_to_world([0.3, -0.6])), [0.3, -0.6], atol=1e-9
+        )
+    # a corner of the map: the wall ROI (0, 0) lies 16 cells left of the middle
+    xy = g.cell_to_world([[5, 5]])[0]
+    sm = StructuredMap.from_grid(g, [xy[0], xy[1], 0.0], centre_scale=1)
+    assert sm.frame.scale == 1
+    assert sm.frame.roi_offset[0] < 0 and np.all(sm.md[:, : -sm.frame.roi_offset[0]] == -1)
+    with pytest.raises(StructureError, match="not both"):
+        StructuredMap.from_grid(g, [xy[0], xy[1], 0.0], window=(0, 0, 5, 5), centre_scale=2)
+    with pytest.raises(StructureError, match="centre_scale"):
+        StructuredMap.from_grid(g, [xy[0], xy[1], 0.0], centre_scale=0)
+
+
 def test_visited_map_accumulates_and_survives_growth():
     state = StructureState()
     d = np.full((40, 40), U, np.int8)
