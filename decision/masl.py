@@ -237,9 +237,16 @@ class MaSlamExplorer(BoundaryTargetBook):
         **_: Any,
     ) -> None:
         self.structure = structure if structure is not None else StructureParams()
-        shape = (3, self.structure.map_rows, self.structure.map_cols)
         self.weights = Path(weights) if weights is not None else DEFAULT_WEIGHTS
         from_file = model is None
+        # what the policy was trained with (its sidecar JSON or run config): the action
+        # frame, the observation window and the structure parameters, unless given
+        trained_cfg, trained_structure = (
+            _trained_sections(self.weights) if from_file else ({}, None)
+        )
+        if trained_structure is not None:
+            self.structure = self._structure_for(structure, trained_structure)
+        shape = (3, self.structure.map_rows, self.structure.map_cols)
         if from_file:
             import torch
 
@@ -252,24 +259,7 @@ class MaSlamExplorer(BoundaryTargetBook):
         self.approach_m = approach_m
         self.explorable_area_m2 = explorable_area_m2
         self.direct_fallback = direct_fallback
-        # the frame the policy was trained in (its sidecar JSON), unless given
-        trained_cfg, trained_structure = (
-            _trained_sections(self.weights) if from_file else ({}, None)
-        )
         trained = _action_frame_of(trained_cfg)
-        if trained_structure is not None:
-            try:
-                then = StructureParams.model_validate(trained_structure).model_dump()
-            except ValueError:  # an older or foreign section: nothing to compare
-                then = {}
-            now = self.structure.model_dump()
-            diff = {k: (v, now[k]) for k, v in then.items() if now.get(k) != v}
-            if diff:
-                log.warning(
-                    "%s was trained with other structure parameters (trained, now): %s",
-                    self.weights,
-                    diff,
-                )
         self.action_frame = action_frame if action_frame is not None else trained[0]
         self.action_radius_m = (
             float(action_radius_m) if action_radius_m is not None else float(trained[1])
@@ -289,6 +279,35 @@ class MaSlamExplorer(BoundaryTargetBook):
         )
         self._own_state = StructureState(self.structure)
         self.reset()
+
+    def _structure_for(
+        self, given: StructureParams | None, trained: dict[str, Any]
+    ) -> StructureParams:
+        """The structure parameters to build M' and L with: those the weights were trained
+        with, except the fields ``given`` sets explicitly (its ``model_fields_set``: a
+        config's ``structure:`` section or ``MASLAM__STRUCTURE__*`` variables), which win
+        with a warning when they differ from the trained ones."""
+        mine = given if given is not None else StructureParams()
+        try:
+            then = StructureParams.model_validate(trained)
+        except ValueError:  # an older or foreign section: keep the given parameters
+            return mine
+        explicit = {k: getattr(mine, k) for k in mine.model_fields_set}
+        diff = {k: (getattr(then, k), v) for k, v in explicit.items() if getattr(then, k) != v}
+        if diff:
+            log.warning(
+                "%s was trained with other structure parameters (trained, now): %s",
+                self.weights,
+                diff,
+            )
+        adopted = {
+            k: v
+            for k, v in then.model_dump().items()
+            if k not in explicit and getattr(mine, k) != v
+        }
+        if adopted:
+            log.info("%s: structure parameters of its training run: %s", self.weights, adopted)
+        return then.model_copy(update=explicit)
 
     def reset(self, seed: int | None = None) -> None:
         """New run: LSTM state cleared (next decision is an episode start), own state,

@@ -81,6 +81,11 @@ def run_explore_command(
         # the structured map the explorer builds follows the config's structure section
         kwargs["structure"] = cfg.structure
     explorer = make_explorer(method, **kwargs)
+    used = getattr(explorer, "structure", None)
+    if isinstance(used, type(cfg.structure)) and used != cfg.structure:
+        # ma-slam builds its L with its weights' structure parameters (those not set
+        # explicitly): the run directory records what was used
+        cfg = cfg.model_copy(update={"structure": used})
     out = prepare_run_dir(out, cfg)
     explorer.reset(seed)
     # the sim section describes the robot (lidar, odometry noise, speed limits); the

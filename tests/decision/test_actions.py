@@ -75,10 +75,19 @@ def test_the_explorer_reads_its_frame_and_warns_of_other_structure_parameters(
         ex = MaSlamExplorer(weights=w)
     assert (ex.action_frame, ex.action_radius_m) == ("robot", 7.5)
     assert ex.centre_scale is None  # trained before the option: the whole map
-    assert "bandwidth_quantile" in caplog.text
+    # nothing set explicitly: the L of its training run, silently
+    assert ex.structure.bandwidth_quantile == 0.1 and "structure parameters" not in caplog.text
+    caplog.clear()
+    # set explicitly (a config section or MASLAM__STRUCTURE__*): the setting wins, warned
+    with caplog.at_level("WARNING", logger="maslam.decision.masl"):
+        ex = MaSlamExplorer(
+            weights=w, structure=StructureParams(bandwidth_quantile=0.3, roi_size=4)
+        )
+    assert ex.structure.bandwidth_quantile == 0.3
+    assert "bandwidth_quantile" in caplog.text and "roi_size" not in caplog.text
     caplog.clear()
     with caplog.at_level("WARNING", logger="maslam.decision.masl"):
-        MaSlamExplorer(weights=w, structure=StructureParams(bandwidth_quantile=0.1))
+        ex = MaSlamExplorer(weights=w, structure=StructureParams(bandwidth_quantile=0.1))
     assert "structure parameters" not in caplog.text
 
 

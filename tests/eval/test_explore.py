@@ -216,3 +216,38 @@ def test_structure_section_reaches_the_explorer_and_the_run(small_world, tmp_pat
         )
         assert seen[n].state.params.bandwidth_quantile == 0.1
     assert seen[0].explorer.structure.bandwidth_quantile == 0.1
+
+
+def test_ma_slam_runs_with_the_structure_of_its_weights_and_records_it(small_world, tmp_path):
+    import json
+    import shutil
+
+    import yaml
+
+    from maslam.decision.masl import DEFAULT_WEIGHTS
+    from maslam.eval.config import load_config
+    from maslam.eval.run_explore import run_explore_command
+    from maslam.structure.config import StructureParams
+
+    w = tmp_path / "w.zip"
+    shutil.copy(DEFAULT_WEIGHTS, w)
+    side = json.loads(DEFAULT_WEIGHTS.with_suffix(".json").read_text())
+    side["structure_config"] = StructureParams(bandwidth_quantile=0.1).model_dump()
+    w.with_suffix(".json").write_text(json.dumps(side))
+    cfg = load_config(None)
+    cfg = cfg.model_copy(update={"decision": cfg.decision.model_copy(update={"weights": str(w)})})
+    for name, structure in (("trained", cfg.structure), ("set", None)):
+        if structure is None:  # a config that sets the quantile explicitly wins
+            structure = cfg.structure.model_copy(update={"bandwidth_quantile": 0.3})
+        run_cfg = cfg.model_copy(update={"structure": structure})
+        run_explore_command(
+            run_cfg,
+            world=str(small_world),
+            method="ma-slam",
+            seed=0,
+            out=tmp_path / name,
+            mode="fast",
+            max_time_s=10.0,
+        )
+        used = yaml.safe_load((tmp_path / name / "config.yaml").read_text())["structure"]
+        assert used["bandwidth_quantile"] == (0.1 if name == "trained" else 0.3)
