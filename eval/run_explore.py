@@ -86,6 +86,17 @@ def run_explore_command(
         # ma-slam builds its L with its weights' structure parameters (those not set
         # explicitly): the run directory records what was used
         cfg = cfg.model_copy(update={"structure": used})
+    if method == "ma-slam":
+        # and the action frame and observation window its weights were trained with
+        scale = getattr(explorer, "centre_scale", None)
+        drawn = {
+            "action_frame": explorer.action_frame,  # type: ignore[attr-defined]
+            "action_radius_m": explorer.action_radius_m,  # type: ignore[attr-defined]
+            "observation_window": "map" if scale is None else "robot",
+        }
+        if scale is not None:
+            drawn["window_scale"] = int(scale)
+        cfg = cfg.model_copy(update={"decision": cfg.decision.model_copy(update=drawn)})
     out = prepare_run_dir(out, cfg)
     explorer.reset(seed)
     # the sim section describes the robot (lidar, odometry noise, speed limits); the

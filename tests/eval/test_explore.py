@@ -249,5 +249,9 @@ def test_ma_slam_runs_with_the_structure_of_its_weights_and_records_it(small_wor
             mode="fast",
             max_time_s=10.0,
         )
-        used = yaml.safe_load((tmp_path / name / "config.yaml").read_text())["structure"]
+        recorded = yaml.safe_load((tmp_path / name / "config.yaml").read_text())
+        used = recorded["structure"]
         assert used["bandwidth_quantile"] == (0.1 if name == "trained" else 0.3)
+        # the frame of the shipped weights' sidecar, not the config's default "map"
+        assert recorded["decision"]["action_frame"] == side["decision_config"]["action_frame"]
+        assert recorded["decision"]["action_frame"] != cfg.decision.action_frame
