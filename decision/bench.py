@@ -54,12 +54,27 @@ def run_bench_decision(
 
         model = make_model(ExploreEnv(cfg, worlds=[worlds[0]]), cfg, seed=seed)
     explorer = MaSlamExplorer(weights=weights, model=model)
+    # the maps are driven in the frame, window and L the policy was trained with
+    scale = explorer.centre_scale
+    cfg = cfg.model_copy(
+        update={
+            "action_frame": explorer.action_frame,
+            "action_radius_m": explorer.action_radius_m,
+            "observation_window": "map" if scale is None else "robot",
+            "window_scale": scale if scale is not None else cfg.window_scale,
+        }
+    )
     total: list[float] = []
     planning: list[float] = []
     per_world: dict[str, float] = {}
     with threadpool_limits(1):
         for wi, name in enumerate(worlds):
-            env = ExploreEnv(cfg, worlds=[name], episode_length=decisions_per_world)
+            env = ExploreEnv(
+                cfg,
+                worlds=[name],
+                episode_length=decisions_per_world,
+                structure=explorer.structure,
+            )
             env.reset(seed=seed + wi)
             explorer.reset(seed)
             explorer.explorable_area_m2 = env.world.explorable_area_m2 if env.world else None

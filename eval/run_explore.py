@@ -81,22 +81,7 @@ def run_explore_command(
         # the structured map the explorer builds follows the config's structure section
         kwargs["structure"] = cfg.structure
     explorer = make_explorer(method, **kwargs)
-    used = getattr(explorer, "structure", None)
-    if isinstance(used, type(cfg.structure)) and used != cfg.structure:
-        # ma-slam builds its L with its weights' structure parameters (those not set
-        # explicitly): the run directory records what was used
-        cfg = cfg.model_copy(update={"structure": used})
-    if method == "ma-slam":
-        # and the action frame and observation window its weights were trained with
-        scale = getattr(explorer, "centre_scale", None)
-        drawn = {
-            "action_frame": explorer.action_frame,  # type: ignore[attr-defined]
-            "action_radius_m": explorer.action_radius_m,  # type: ignore[attr-defined]
-            "observation_window": "map" if scale is None else "robot",
-        }
-        if scale is not None:
-            drawn["window_scale"] = int(scale)
-        cfg = cfg.model_copy(update={"decision": cfg.decision.model_copy(update=drawn)})
+    cfg = config_as_used(cfg, explorer)
     out = prepare_run_dir(out, cfg)
     explorer.reset(seed)
     # the sim section describes the robot (lidar, odometry noise, speed limits); the
@@ -150,3 +135,24 @@ def run_explore_command(
         )
     write_outputs(out, record, slam, w, metrics)
     return metrics
+
+
+def config_as_used(cfg: MaslamConfig, explorer: Any) -> MaslamConfig:
+    """``cfg`` with the choices the explorer made itself, for the run directory: the
+    ma-slam explorer builds L with its weights' structure parameters (those the config
+    does not set explicitly), and acts in the frame and observation window its weights
+    were trained with."""
+    used = getattr(explorer, "structure", None)
+    if isinstance(used, type(cfg.structure)) and used != cfg.structure:
+        cfg = cfg.model_copy(update={"structure": used})
+    if getattr(explorer, "name", None) == "ma-slam":
+        scale = getattr(explorer, "centre_scale", None)
+        drawn: dict[str, Any] = {
+            "action_frame": explorer.action_frame,
+            "action_radius_m": explorer.action_radius_m,
+            "observation_window": "map" if scale is None else "robot",
+        }
+        if scale is not None:
+            drawn["window_scale"] = int(scale)
+        cfg = cfg.model_copy(update={"decision": cfg.decision.model_copy(update=drawn)})
+    return cfg

@@ -126,13 +126,18 @@ def replay(
     cfg = load_config(config)
     shadow = None
     if decide:
-        from maslam.decision.explorer import make_explorer
+        from maslam.decision.explorer import explorer_accepts, make_explorer
+        from maslam.eval.run_explore import config_as_used
         from maslam.eval.shadow import ShadowDecider
 
         kwargs: dict = {"robot_radius_m": cfg.planning.robot_radius_m}
         if method == "ma-slam":
             kwargs["weights"] = weights or cfg.decision.weights
-        shadow = ShadowDecider(make_explorer(method, **kwargs), every_keyframes=decide_every)
+        if explorer_accepts(method, "structure"):
+            kwargs["structure"] = cfg.structure
+        explorer = make_explorer(method, **kwargs)
+        cfg = config_as_used(cfg, explorer)
+        shadow = ShadowDecider(explorer, every_keyframes=decide_every)
     out = prepare_run_dir(out, cfg)
     slam = pipeline_from_config(cfg.slam)
     with Progress(
