@@ -55,15 +55,7 @@ def run_bench_decision(
         model = make_model(ExploreEnv(cfg, worlds=[worlds[0]]), cfg, seed=seed)
     explorer = MaSlamExplorer(weights=weights, model=model)
     # the maps are driven in the frame, window and L the policy was trained with
-    scale = explorer.centre_scale
-    cfg = cfg.model_copy(
-        update={
-            "action_frame": explorer.action_frame,
-            "action_radius_m": explorer.action_radius_m,
-            "observation_window": "map" if scale is None else "robot",
-            "window_scale": scale if scale is not None else cfg.window_scale,
-        }
-    )
+    cfg = cfg.model_copy(update=explorer.decision_fields())
     total: list[float] = []
     planning: list[float] = []
     per_world: dict[str, float] = {}

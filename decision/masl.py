@@ -280,6 +280,19 @@ class MaSlamExplorer(BoundaryTargetBook):
         self._own_state = StructureState(self.structure)
         self.reset()
 
+    def decision_fields(self) -> dict[str, Any]:
+        """The ``decision:`` config fields this explorer acts with (those of its weights
+        unless given): ``action_frame``, ``action_radius_m``, ``observation_window`` and,
+        for the robot window, ``window_scale``."""
+        out: dict[str, Any] = {
+            "action_frame": self.action_frame,
+            "action_radius_m": self.action_radius_m,
+            "observation_window": "map" if self.centre_scale is None else "robot",
+        }
+        if self.centre_scale is not None:
+            out["window_scale"] = int(self.centre_scale)
+        return out
+
     def _structure_for(
         self, given: StructureParams | None, trained: dict[str, Any]
     ) -> StructureParams:

@@ -145,14 +145,7 @@ def config_as_used(cfg: MaslamConfig, explorer: Any) -> MaslamConfig:
     used = getattr(explorer, "structure", None)
     if isinstance(used, type(cfg.structure)) and used != cfg.structure:
         cfg = cfg.model_copy(update={"structure": used})
-    if getattr(explorer, "name", None) == "ma-slam":
-        scale = getattr(explorer, "centre_scale", None)
-        drawn: dict[str, Any] = {
-            "action_frame": explorer.action_frame,
-            "action_radius_m": explorer.action_radius_m,
-            "observation_window": "map" if scale is None else "robot",
-        }
-        if scale is not None:
-            drawn["window_scale"] = int(scale)
-        cfg = cfg.model_copy(update={"decision": cfg.decision.model_copy(update=drawn)})
+    fields = getattr(explorer, "decision_fields", None)
+    if callable(fields):
+        cfg = cfg.model_copy(update={"decision": cfg.decision.model_copy(update=fields())})
     return cfg
