@@ -119,7 +119,6 @@ def make_frame(
     along the lattice's axes, its corner on the ROI lattice, and ``centre`` within half
     an ROI of its middle (``window`` must then be ``None``).
     """
-    roi_m = lattice.roi_m
     if centre is not None:
         if window is not None:
             raise StructureError("make_frame: give a window or a centre, not both")
@@ -128,11 +127,9 @@ def make_frame(
         p = np.asarray(centre, dtype=np.float64).reshape(-1)
         if p.shape[0] < 2 or not np.all(np.isfinite(p[:2])):
             raise StructureError(f"make_frame: centre must be 2 finite numbers, got {centre!r}")
-        c, s = math.cos(lattice.origin[2]), math.sin(lattice.origin[2])
-        dx, dy = p[0] - lattice.origin[0], p[1] - lattice.origin[1]
-        u, v = (c * dx + s * dy) / roi_m, (-s * dx + c * dy) / roi_m
-        p0 = round(u - 0.5 * centre_scale * cols)
-        q0 = round(v - 0.5 * centre_scale * rows)
+        u, v = _lattice_uv(lattice, p[None, :2])
+        p0 = round(float(u[0]) - 0.5 * centre_scale * cols)
+        q0 = round(float(v[0]) - 0.5 * centre_scale * rows)
         return _frame(lattice, rows, cols, centre_scale, p0, q0)
     if window is None:
         r_rows, r_cols = lattice.shape
@@ -143,16 +140,20 @@ def make_frame(
             raise StructureError(
                 f"window must be finite (x_min, y_min, x_max, y_max) with max > min, got {window}"
             )
-        # window corners in the lattice's axes (yaw of the grid), in ROI units
-        c, s = math.cos(lattice.origin[2]), math.sin(lattice.origin[2])
-        corners = np.array([[w[0], w[1]], [w[2], w[3]]]) - lattice.origin[:2]
-        u = (c * corners[:, 0] + s * corners[:, 1]) / roi_m
-        v = (-s * corners[:, 0] + c * corners[:, 1]) / roi_m
+        u, v = _lattice_uv(lattice, np.array([[w[0], w[1]], [w[2], w[3]]]))
         p0, q0 = math.floor(u.min() + 1e-9), math.floor(v.min() + 1e-9)
         r_cols = max(1, math.ceil(u.max() - 1e-9) - p0)
         r_rows = max(1, math.ceil(v.max() - 1e-9) - q0)
     scale = max(1, math.ceil(r_rows / rows), math.ceil(r_cols / cols))
     return _frame(lattice, rows, cols, scale, p0, q0)
+
+
+def _lattice_uv(lattice: RoiLattice, xy: NDArray[np.float64]) -> tuple[NDArray, NDArray]:
+    """World points ``(N, 2)`` (m) in the lattice's axes (yaw of the grid), in ROI units
+    from its origin corner."""
+    c, s = math.cos(lattice.origin[2]), math.sin(lattice.origin[2])
+    d = xy - lattice.origin[:2]
+    return (c * d[:, 0] + s * d[:, 1]) / lattice.roi_m, (-s * d[:, 0] + c * d[:, 1]) / lattice.roi_m
 
 
 def _frame(

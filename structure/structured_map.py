@@ -159,15 +159,18 @@ class StructuredMap:
         cand = lattice.roi_to_world(np.column_stack([ps, qs]), p.boundary_anchor)
         sets = process_boundary_points(cand, p, state)
 
-        if centre_scale is not None:
-            if window is not None:
-                raise StructureError("give a window or a centre_scale, not both")
-            frame = make_frame(
-                lattice, p.map_rows, p.map_cols, centre=pose_arr[:2], centre_scale=centre_scale
-            )
-        else:
+        if centre_scale is None:
             win = window if window is not None else (state.window if state else None)
             frame = make_frame(lattice, p.map_rows, p.map_cols, win)
+        else:  # make_frame refuses an explicit window with it
+            frame = make_frame(
+                lattice,
+                p.map_rows,
+                p.map_cols,
+                window,
+                centre=pose_arr[:2],
+                centre_scale=centre_scale,
+            )
         tensor = np.empty((3, p.map_rows, p.map_cols), dtype=np.float32)
         tensor[0] = pool(md, frame, -1)
         tensor[1] = pool(mv.view(np.uint8), frame, 0)
