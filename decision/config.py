@@ -103,11 +103,13 @@ class DecisionConfig(StrictModel):
     env1_probability: float = Field(
         0.25, ge=0, le=1, description="chance an episode uses env1 (else a generated office)"
     )
-    demonstrator: Literal["nearest-boundary", "boundary-score"] = Field(
+    demonstrator: Literal["nearest-boundary", "boundary-score", "boundary-gain"] = Field(
         "nearest-boundary",
         description="who demonstrates (imitation, warm-up decisions): the feasible point "
-        "of L nearest by path, or the one with the best explore_lite score (3 x path cost "
-        "- size of the nearest frontier cluster; the boundary-score explorer's rule)",
+        "of L nearest by path, the one with the best explore_lite score (3 x path cost "
+        "- size of the nearest frontier cluster; the boundary-score explorer's rule), or "
+        "the one with the best path cost - 0.1 x unknown area visible from it (m, m^2; "
+        "the boundary-gain explorer's rule)",
     )
     warmup_decisions: int = Field(
         0,

@@ -58,6 +58,7 @@ from maslam.decision.config import DecisionConfig
 from maslam.decision.errors import DecisionError
 from maslam.decision.explorer import FACE_MIN_TURN_RAD, unknown_near
 from maslam.decision.teacher import (
+    BoundaryGainExplorer,
     BoundaryScoreExplorer,
     demonstration_action,
     nearest_boundary_point,
@@ -191,9 +192,10 @@ class ExploreEnv(gym.Env):
 
     def demonstrated_point(self) -> NDArray[np.float64] | None:
         """The demonstrator's choice now (:mod:`maslam.decision.teacher`: the feasible
-        point of L nearest by path, or with ``demonstrator: boundary-score`` the one with
-        the best explore_lite score), world ``[x, y]`` (m), or ``None`` when no point of L
-        is feasible."""
+        point of L nearest by path; with ``demonstrator: boundary-score`` the one with
+        the best explore_lite score; with ``boundary-gain`` the best trade of path cost
+        against the unknown area visible from it), world ``[x, y]`` (m), or ``None``
+        when no point of L is feasible."""
         if self.world is None:
             raise DecisionError("ExploreEnv: a demonstration needs reset() first")
         cm = Costmap.from_grid(
@@ -202,6 +204,8 @@ class ExploreEnv(gym.Env):
         score: dict[str, Any] = {}
         if self.cfg.demonstrator == "boundary-score":
             score = BoundaryScoreExplorer.score_arguments(self.grid, self.sm.boundary_points)
+        elif self.cfg.demonstrator == "boundary-gain":
+            score = BoundaryGainExplorer.score_arguments(self.grid)
         got = nearest_boundary_point(
             self.sm.boundary_points,
             self.grid,

@@ -16,6 +16,7 @@ Pure numpy (no torch): usable by the environment and by other stacks.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
@@ -28,6 +29,7 @@ from maslam.decision.explorer import Decision, register_explorer
 from maslam.decision.frontier import path_cost_field
 from maslam.decision.masl import BoundaryTargetBook
 from maslam.planning.costmap import Costmap
+from maslam.sim.raycast import GridRaycaster
 from maslam.slam.grid import OccupancyGrid
 from maslam.structure.boundary import direct_boundary_points, frontier_clusters
 from maslam.structure.config import StructureParams
@@ -49,6 +51,7 @@ def nearest_boundary_point(
     gain_m: NDArray[np.float64] | None = None,
     potential_scale: float = 1.0,
     gain_scale: float = 0.0,
+    gain_at_goals: Callable[[NDArray[np.float64]], NDArray[np.float64]] | None = None,
 ) -> tuple[int, NDArray[np.float64]] | None:
     """Index into ``boundary`` (K, 2) (world m) of the feasible point cheapest to reach,
     and its approach cell (world m); ``None`` when no point is feasible.
@@ -57,7 +60,9 @@ def nearest_boundary_point(
     ``cm``: the costmap the path costs are measured on; ``reachable``: the robot's
     reachable cells (default: the component of ``cm`` the robot is in). With ``gain_m``
     (K,) the cost is explore_lite's ``potential_scale * path_cost_m - gain_scale *
-    gain_m`` (see :func:`frontier_size_near`); without it, the path cost alone.
+    gain_m`` (see :func:`frontier_size_near`); ``gain_at_goals`` instead computes the
+    gain of the feasible points from their approach cells ``(n, 2)`` (world m; see
+    :func:`visible_unknown_m2`); without either, the path cost alone.
     """
     pts = np.asarray(boundary, dtype=np.float64).reshape(-1, 2)
     if len(pts) == 0:
@@ -79,7 +84,10 @@ def nearest_boundary_point(
             c[n] = cost[int(ij[1]), int(ij[0])]
     if not np.isfinite(c).any():  # no path field (robot boxed in): straight-line nearness
         c = np.hypot(*(goals - pose[:2]).T)
-    if gain_m is not None:
+    if gain_at_goals is not None:
+        gain = np.asarray(gain_at_goals(goals), dtype=np.float64).reshape(len(idx))
+        c = potential_scale * c - gain_scale * gain
+    elif gain_m is not None:
         c = potential_scale * c - gain_scale * np.asarray(gain_m, dtype=np.float64)[idx]
     far = np.hypot(*(goals - pose[:2]).T) >= min_distance_m
     if far.any():
@@ -110,6 +118,40 @@ def frontier_size_near(
         m = int(np.argmin(d2))
         if d2[m] <= near_m**2:
             out[k] = float(sizes[labels[fj[m], fi[m]] - 1])
+    return out
+
+
+def visible_unknown_m2(
+    grid: OccupancyGrid,
+    points: NDArray[np.float64],
+    *,
+    range_m: float = 8.0,
+    rays: int = 120,
+) -> NDArray[np.float64]:
+    """Per point (K, 2) (world m): the unknown area (m^2) a 360-degree lidar of
+    ``range_m`` would see from it on ``grid``, unknown cells transparent and occupied
+    cells blocking (the classic next-best-view information gain, without the truth).
+
+    Beams are sampled every half cell; a cell counts once however many beams cross it.
+    """
+    pts = np.asarray(points, dtype=np.float64).reshape(-1, 2)
+    out = np.zeros(len(pts))
+    if len(pts) == 0:
+        return out
+    rc = GridRaycaster(grid, pad_m=range_m + 0.5)
+    angles = np.linspace(-np.pi, np.pi, rays, endpoint=False)
+    steps = np.arange(0.5 * grid.resolution, range_m, 0.5 * grid.resolution)
+    dirs = np.stack([np.cos(angles), np.sin(angles)], axis=-1)
+    unknown = grid.unknown_mask().ravel()
+    for k, p in enumerate(pts):
+        r = rc.cast([p[0], p[1], 0.0], angles, range_m)
+        r = np.where(np.isfinite(r), r, range_m)
+        seen = steps[None, :] < r[:, None]  # (rays, steps): before the first wall
+        xy = p + steps[None, :, None] * dirs[:, None, :]
+        ij = grid.world_to_cell(xy[seen])
+        ij = ij[grid.in_bounds(ij)]
+        cells = np.unique(ij[:, 1] * grid.width + ij[:, 0])
+        out[k] = float(np.count_nonzero(unknown[cells])) * grid.cell_area_m2
     return out
 
 
@@ -251,4 +293,56 @@ class BoundaryScoreExplorer(NearestBoundaryExplorer):
             potential_scale=self.potential_scale,
             gain_scale=self.gain_scale,
             near_m=self.near_m,
+        )
+
+
+@register_explorer("boundary-gain")
+class BoundaryGainExplorer(NearestBoundaryExplorer):
+    """Path cost against the unknown area visible from the target, on the points of L.
+
+    Same candidates as ``nearest-boundary`` (and as the AOU); a point's cost is
+    ``path_cost_m - gain_scale * visible_m2``, with ``visible_m2`` the unknown area a
+    360-degree lidar of ``range_m`` would see from the point's approach cell
+    (:func:`visible_unknown_m2`; unknown space transparent). ``gain_scale`` is metres of
+    path per m^2 of view: 0.1 trades a 10 m^2 larger view for 1 m more driving. The
+    demonstrator the shipped weights imitate (``docs/decision.md``).
+    """
+
+    name = "boundary-gain"
+
+    def __init__(
+        self,
+        *,
+        gain_scale: float = 0.1,
+        range_m: float = 8.0,
+        rays: int = 120,
+        structure: StructureParams | None = None,
+        **kwargs: Any,
+    ) -> None:
+        self.gain_scale = gain_scale
+        self.range_m = range_m
+        self.rays = rays
+        super().__init__(structure=structure, **kwargs)
+
+    @staticmethod
+    def score_arguments(
+        grid: OccupancyGrid,
+        *,
+        gain_scale: float = 0.1,
+        range_m: float = 8.0,
+        rays: int = 120,
+    ) -> dict[str, Any]:
+        """The keyword arguments of :func:`nearest_boundary_point` that make it this rule
+        (the demonstrator ``boundary-gain`` of the training env uses them too)."""
+        return {
+            "gain_at_goals": lambda goals: visible_unknown_m2(
+                grid, goals, range_m=range_m, rays=rays
+            ),
+            "potential_scale": 1.0,
+            "gain_scale": gain_scale,
+        }
+
+    def _score(self, grid: OccupancyGrid, points: NDArray[np.float64]) -> dict[str, Any]:
+        return self.score_arguments(
+            grid, gain_scale=self.gain_scale, range_m=self.range_m, rays=self.rays
         )

@@ -168,3 +168,66 @@ def test_boundary_score_trades_path_cost_for_frontier_size() -> None:
     )
     assert scored is not None and scored[0] == 0  # the big frontier is worth the detour
     assert isinstance(make_explorer("boundary-score"), BoundaryScoreExplorer)
+
+
+def test_visible_unknown_area_counts_what_a_lidar_would_see_and_walls_block_it() -> None:
+    from maslam.decision.teacher import visible_unknown_m2
+
+    g = half_known_grid(50)  # x >= 5 m unknown, 4 m high
+    pts = np.array([[4.5, 2.0], [1.0, 2.0], [4.5, 2.0]])
+    got = visible_unknown_m2(g, pts, range_m=3.0, rays=180)
+    # from x = 4.5 m the unknown beyond x = 5 m within 3 m: the disc part right of the
+    # edge, inside the 4 m tall grid (about 8.4 m^2); from x = 1 m nothing is in range
+    assert 6.0 < got[0] < 10.0
+    assert got[1] == 0.0
+    assert got[2] == got[0]
+    d = g.data.copy()
+    d[:, 48] = 100  # a wall between the robot's side and the unknown
+    blocked = visible_unknown_m2(OccupancyGrid(d, 0.1, g.origin), pts[:1], range_m=3.0)
+    assert blocked[0] == 0.0
+    assert visible_unknown_m2(g, np.zeros((0, 2))).shape == (0,)
+
+
+def test_boundary_gain_trades_path_cost_for_visible_unknown_area() -> None:
+    from maslam.decision.teacher import BoundaryGainExplorer, visible_unknown_m2
+
+    d = _walled_grid().data.copy()
+    d[5:35, 35:65] = -1  # the pocket behind the wall: 3 m x 3 m
+    g = OccupancyGrid(d, 0.1, np.array([0.0, 0.0, 0.0]))
+    cm = Costmap.from_grid(g, robot_radius_m=0.25, margin_m=0.0)
+    pts = np.array([BEHIND_WALL, IN_ROOM])
+    near = nearest_boundary_point(pts, g, ROBOT, None, cm)
+    assert near is not None and near[0] == 1  # by path alone: the room's small pocket
+    args = BoundaryGainExplorer.score_arguments(g, gain_scale=1.0)
+    scored = nearest_boundary_point(pts, g, ROBOT, None, cm, **args)
+    assert scored is not None and scored[0] == 0  # 9 m^2 of view beat 0.6 m^2 and ~7 m
+    view = visible_unknown_m2(g, pts)
+    assert view[0] > 5 * view[1] > 0
+    small = BoundaryGainExplorer.score_arguments(g, gain_scale=0.01)
+    assert nearest_boundary_point(pts, g, ROBOT, None, cm, **small)[0] == 1
+    assert isinstance(make_explorer("boundary-gain"), BoundaryGainExplorer)
+
+
+def test_env_boundary_gain_demonstrator_follows_the_explorers_rule() -> None:
+    from maslam.decision.teacher import BoundaryGainExplorer
+
+    cfg = DecisionConfig(
+        generated_worlds=2,
+        generated_area_m2=120.0,
+        env1_probability=0.0,
+        demonstrator="boundary-gain",
+    )
+    env = ExploreEnv(cfg)
+    env.reset(seed=5)
+    for _ in range(4):
+        got = env.demonstrated_point()
+        if got is None:
+            break
+        pts, pose = env.sm.boundary_points, env.robot.ground_truth_pose()
+        cm = Costmap.from_grid(env.grid, robot_radius_m=cfg.robot_radius_m, margin_m=cfg.margin_m)
+        score = BoundaryGainExplorer.score_arguments(env.grid)
+        k, _ = nearest_boundary_point(pts, env.grid, pose, env.state, cm, **score)
+        np.testing.assert_allclose(got, pts[k])
+        *_, terminated, truncated, _ = env.step(env.demonstration())
+        if terminated or truncated:
+            break
