@@ -12,7 +12,7 @@ from typing import Annotated
 
 import typer
 
-from maslam.eval import bench_planning, bench_slam, bench_structure
+from maslam.eval import bench_explore, bench_planning, bench_slam, bench_structure
 
 
 def explore(
@@ -157,5 +157,5 @@ def register(app: typer.Typer, bench_app: typer.Typer) -> None:
     """Add this module's commands to the ``maslam`` app (and its ``bench`` group)."""
     app.command("explore")(explore)
     app.command("train")(train)
-    for mod in (bench_slam, bench_structure, bench_planning):
+    for mod in (bench_slam, bench_structure, bench_planning, bench_explore):
         mod.register(app, bench_app)

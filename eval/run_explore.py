@@ -51,7 +51,12 @@ def run_explore_command(
     max_time_s: float | None,
     resolution: float | None = None,
     gif: bool = False,
+    live_progress: bool = True,
 ) -> dict[str, Any]:
+    """Run one exploration as ``maslam explore`` does and write its outputs to ``out``;
+    returns the metrics dict (``metrics.json``). ``max_time_s``: robot-time limit (s;
+    None: ``eval.max_time_s``). ``live_progress``: show the coverage / robot time line
+    while it runs (off for benchmark workers, whose parent reports finished runs)."""
     from maslam.decision.explorer import explorer_accepts, make_explorer
     from maslam.eval.explore import ExplorationRun, summarise, write_outputs
     from maslam.eval.rundir import prepare_run_dir
@@ -89,7 +94,7 @@ def run_explore_command(
     robot = robot_from_config(cfg.sim.model_copy(update={"seed": seed, "mode": mode}), w)
     slam = pipeline_from_config(cfg.slam)
     p = cfg.planning
-    progress = _Progress()
+    progress = _Progress() if live_progress else None
     run = ExplorationRun(
         w,
         explorer,
@@ -120,7 +125,8 @@ def run_explore_command(
     try:
         record = run.run()
     finally:
-        progress.close()
+        if progress is not None:
+            progress.close()
         close = getattr(robot, "close", None)
         if close is not None:
             close()

@@ -1,0 +1,738 @@
+"""``maslam bench explore``: exploration methods side by side on worlds x seeds.
+
+Every (world, seed, method) combination is one ``maslam explore`` run
+(:func:`maslam.eval.run_explore.run_explore_command`), written to
+``OUT/<method>/<world>-<seed>/`` with the usual outputs (``metrics.json``, maps,
+trajectories, ``config.yaml``) plus ``bench.json`` (the mode and robot-time limit it
+ran with, so that a resumed benchmark does not mix runs of different settings).
+
+Runs are queued interleaved -- for each world, for each seed, for each method -- so that
+machine noise (other tenants, thermal throttling) hits every method alike, and executed
+in ``--workers`` fresh processes (multiprocessing, 'spawn' context, one process per run).
+A worker sets ``MASLAM__SIM__RAY_THREADS=1`` unless the user set it (the pybullet lidar
+otherwise casts its rays on all cores, and side-by-side simulations fight over them),
+and limits torch to one thread. With ``resume`` a run whose ``metrics.json`` already
+exists (and is not a partial, interrupted run) is read instead of run again.
+
+Afterwards :func:`aggregate` summarises per world and method: runs, failures (runs that
+never reached 93 % of the explorable area), mean and population standard deviation of
+the time (s, robot time) and path length (m) to 93 % over the runs that reached it,
+collisions summed over all runs, and for every method but the first (the baseline) the
+ratio of its mean to the baseline's mean on the same world. ``OUT/summary.json`` holds
+everything (arguments, per-run values, the aggregate), ``OUT/results.md`` the table.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import math
+import os
+import signal
+import sys
+import time
+from collections.abc import Mapping, Sequence
+from concurrent.futures import Future, ProcessPoolExecutor, as_completed
+from dataclasses import dataclass
+from pathlib import Path
+from typing import TYPE_CHECKING, Annotated, Any
+
+import numpy as np
+import typer
+
+from maslam.eval.errors import EvalError
+from maslam.slam.errors import MaslamError
+
+if TYPE_CHECKING:
+    from maslam.eval.config import MaslamConfig
+
+log = logging.getLogger(__name__)
+
+DEFAULT_WORLDS = ("env2", "env3", "env4")
+DEFAULT_SEEDS = "0-4"
+DEFAULT_METHODS = ("frontier", "ma-slam")
+DEFAULT_OUT = Path("runs/bench-explore")
+MODES = ("physics", "fast")
+#: the variable a worker sets to 1 unless the user set it (pybullet lidar threads)
+RAY_THREADS_ENV = "MASLAM__SIM__RAY_THREADS"
+#: the per-run keys kept in ``summary.json`` (the full record stays in metrics.json)
+RUN_KEYS = (
+    "world",
+    "method",
+    "seed",
+    "mode",
+    "time_to_75_s",
+    "length_to_75_m",
+    "time_to_93_s",
+    "length_to_93_m",
+    "stop_completeness",
+    "stop_time_s",
+    "stop_length_m",
+    "stop_reason",
+    "failure",
+    "collisions",
+    "decisions",
+    "ate_rmse_m",
+    "wall_s",
+)
+
+
+@dataclass(frozen=True)
+class RunSpec:
+    """One exploration of the benchmark.
+
+    ``world`` is what :func:`maslam.sim.worlds.load_world` gets (a built-in name or a
+    file), ``label`` its name in the output folders and the tables.
+    """
+
+    world: str
+    label: str
+    method: str
+    seed: int
+    out: Path
+
+
+# ---------------------------------------------------------------------- parsing
+def parse_seeds(text: str) -> list[int]:
+    """Seeds from ``"0-4"`` (inclusive range), ``"1,3"`` or a mix (``"0-2,7"``).
+
+    Seeds are non-negative integers, each at most once; anything else raises
+    :class:`EvalError`.
+    """
+    seeds: list[int] = []
+    items = [s.strip() for s in str(text).split(",")]
+    if not text.strip() or any(not s for s in items):
+        raise EvalError(f"bad --seeds {text!r}: expected e.g. '0-4' or '0,1,2'")
+    for item in items:
+        lo, sep, hi = item.partition("-")
+        try:
+            a = int(lo)
+            b = int(hi) if sep else a
+        except ValueError:
+            raise EvalError(
+                f"bad --seeds {text!r}: {item!r} is not a seed or a range 'A-B' "
+                "(non-negative integers)"
+            ) from None
+        if a < 0 or b < 0:
+            raise EvalError(f"bad --seeds {text!r}: seeds must be >= 0")
+        if b < a:
+            raise EvalError(f"bad --seeds {text!r}: range {item!r} runs backwards")
+        for s in range(a, b + 1):
+            if s in seeds:
+                raise EvalError(f"bad --seeds {text!r}: seed {s} is given twice")
+            seeds.append(s)
+    return seeds
+
+
+def parse_names(text: str, what: str) -> list[str]:
+    """A comma-separated list (``"env2,env3"``) of non-empty, distinct names."""
+    names = [s.strip() for s in str(text).split(",")]
+    if not text.strip() or any(not n for n in names):
+        raise EvalError(f"bad --{what} {text!r}: expected a comma-separated list")
+    for n in names:
+        if names.count(n) > 1:
+            raise EvalError(f"bad --{what} {text!r}: {n!r} is given twice")
+    return names
+
+
+def world_labels(worlds: Sequence[str]) -> list[str]:
+    """The label of each world (built-in name, or a file's stem); unknown ones raise
+    :class:`EvalError` listing the built-in worlds."""
+    from maslam.sim.worlds import BUILTIN_WORLDS
+
+    labels: list[str] = []
+    for w in worlds:
+        if w in BUILTIN_WORLDS:
+            labels.append(w)
+        elif Path(w).is_file():
+            labels.append(Path(w).stem)
+        else:
+            raise EvalError(
+                f"unknown world {w!r}; valid worlds: {', '.join(BUILTIN_WORLDS)} "
+                "(or a world / floor-plan file)"
+            )
+    for lab in labels:
+        if labels.count(lab) > 1:
+            raise EvalError(f"two worlds would share the output name {lab!r}")
+    return labels
+
+
+def check_methods(methods: Sequence[str]) -> None:
+    """Raise :class:`EvalError` (listing the valid ones) on an unknown method."""
+    from maslam.decision.explorer import explorer_names
+
+    valid = explorer_names()
+    for m in methods:
+        if m not in valid:
+            raise EvalError(f"unknown method {m!r}; valid methods: {', '.join(valid)}")
+
+
+def plan_runs(
+    worlds: Sequence[str],
+    labels: Sequence[str],
+    seeds: Sequence[int],
+    methods: Sequence[str],
+    out: Path,
+) -> list[RunSpec]:
+    """All runs, interleaved: for each world, for each seed, for each method."""
+    return [
+        RunSpec(w, lab, m, s, out / m / f"{lab}-{s}")
+        for w, lab in zip(worlds, labels, strict=True)
+        for s in seeds
+        for m in methods
+    ]
+
+
+# ---------------------------------------------------------------------- aggregation
+def _stats(values: Sequence[float]) -> tuple[float | None, float | None]:
+    """(mean, population std) of ``values``, (None, None) when empty."""
+    if not values:
+        return None, None
+    a = np.asarray(values, dtype=np.float64)
+    return float(a.mean()), float(a.std())
+
+
+def _ratio(num: float | None, den: float | None) -> float | None:
+    if num is None or den is None or den == 0:
+        return None
+    return num / den
+
+
+def _row(runs: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
+    """The aggregate of one (world, method) cell; see :func:`aggregate`."""
+    reached = [r for r in runs if r.get("time_to_93_s") is not None]
+    t_mean, t_std = _stats([float(r["time_to_93_s"]) for r in reached])
+    lengths = [float(r["length_to_93_m"]) for r in reached if r.get("length_to_93_m") is not None]
+    l_mean, l_std = _stats(lengths)
+    ate = [
+        float(r["ate_rmse_m"])
+        for r in runs
+        if r.get("ate_rmse_m") is not None and math.isfinite(float(r["ate_rmse_m"]))
+    ]
+    wall = [float(r["wall_s"]) for r in runs if r.get("wall_s") is not None]
+    return {
+        "n": len(runs),
+        "failures": len(runs) - len(reached),
+        "time_to_93_s_mean": t_mean,
+        "time_to_93_s_std": t_std,
+        "length_to_93_m_mean": l_mean,
+        "length_to_93_m_std": l_std,
+        "time_ratio": None,
+        "length_ratio": None,
+        "collisions": int(sum(int(r.get("collisions") or 0) for r in runs)),
+        "ate_rmse_m_mean": float(np.mean(ate)) if ate else None,
+        "ate_rmse_m_max": float(np.max(ate)) if ate else None,
+        "wall_s_mean": float(np.mean(wall)) if wall else None,
+    }
+
+
+def _add_ratios(rows: dict[str, dict[str, Any]], baseline: str) -> None:
+    base = rows.get(baseline)
+    for method, row in rows.items():
+        if method == baseline or base is None:
+            continue
+        row["time_ratio"] = _ratio(row["time_to_93_s_mean"], base["time_to_93_s_mean"])
+        row["length_ratio"] = _ratio(row["length_to_93_m_mean"], base["length_to_93_m_mean"])
+
+
+def aggregate(
+    runs: Sequence[Mapping[str, Any]],
+    *,
+    methods: Sequence[str] | None = None,
+    worlds: Sequence[str] | None = None,
+) -> dict[str, Any]:
+    """Summarise ``metrics.json`` records (keys ``world``, ``method``, ``time_to_93_s``,
+    ``length_to_93_m``, ``collisions``; ``ate_rmse_m`` and ``wall_s`` when present).
+
+    Per world and method: ``n`` runs, ``failures`` (``time_to_93_s`` None: never reached
+    93 %), ``time_to_93_s_mean`` / ``_std`` (s) and ``length_to_93_m_mean`` / ``_std``
+    (m) over the runs that reached 93 % (population std, None when no run did),
+    ``collisions`` summed over all runs, ``ate_rmse_m_mean`` / ``_max`` (m, finite values)
+    and ``wall_s_mean`` (s), and ``time_ratio`` / ``length_ratio``: the method's mean
+    over the baseline's mean on the same world (None for the baseline itself, and where
+    either mean is None). The baseline is the first of ``methods`` (default: the order in
+    which methods first appear in ``runs``; ``worlds`` likewise orders the worlds).
+    ``overall`` pools all worlds' runs per method the same way (only with several
+    worlds). Pure: reads nothing but its arguments.
+    """
+    method_order = list(methods) if methods else list(dict.fromkeys(r["method"] for r in runs))
+    world_order = list(worlds) if worlds else list(dict.fromkeys(r["world"] for r in runs))
+    if not method_order:
+        raise EvalError("aggregate: no runs and no methods")
+    baseline = method_order[0]
+    table: dict[str, dict[str, dict[str, Any]]] = {}
+    for w in world_order:
+        rows = {
+            m: _row([r for r in runs if r["world"] == w and r["method"] == m]) for m in method_order
+        }
+        _add_ratios(rows, baseline)
+        table[w] = rows
+    overall: dict[str, dict[str, Any]] = {}
+    if len(world_order) > 1:
+        overall = {
+            m: _row([r for r in runs if r["method"] == m and r["world"] in world_order])
+            for m in method_order
+        }
+        _add_ratios(overall, baseline)
+    return {
+        "baseline": baseline,
+        "methods": method_order,
+        "worlds": world_order,
+        "runs": len(runs),
+        "failures": int(sum(row["failures"] for rows in table.values() for row in rows.values())),
+        "table": table,
+        "overall": overall,
+    }
+
+
+def _fmt_mean(mean: float | None, std: float | None, digits: int) -> str:
+    if mean is None:
+        return "—"
+    return f"{mean:.{digits}f} ± {0.0 if std is None else std:.{digits}f}"
+
+
+def _fmt_ratio(row: Mapping[str, Any], key: str, is_baseline: bool) -> str:
+    if is_baseline:
+        return "baseline"
+    v = row[key]
+    return "—" if v is None else f"{v:.2f}"
+
+
+def results_table(agg: Mapping[str, Any]) -> str:
+    """The markdown table of an :func:`aggregate` result (``all`` rows: pooled worlds)."""
+    lines = [
+        "| world | method | n | failures | time to 93 % (s) mean ± std "
+        "| length to 93 % (m) mean ± std | time ratio | length ratio | collisions |",
+        "|---|---|---|---|---|---|---|---|---|",
+    ]
+    blocks = list(agg["table"].items())
+    if agg.get("overall"):
+        blocks.append(("all", agg["overall"]))
+    for world, rows in blocks:
+        for method, row in rows.items():
+            base = method == agg["baseline"]
+            lines.append(
+                f"| {world} | {method} | {row['n']} | {row['failures']} "
+                f"| {_fmt_mean(row['time_to_93_s_mean'], row['time_to_93_s_std'], 0)} "
+                f"| {_fmt_mean(row['length_to_93_m_mean'], row['length_to_93_m_std'], 1)} "
+                f"| {_fmt_ratio(row, 'time_ratio', base)} "
+                f"| {_fmt_ratio(row, 'length_ratio', base)} | {row['collisions']} |"
+            )
+    return "\n".join(lines) + "\n"
+
+
+def compact_aggregate(agg: Mapping[str, Any], *, mode: str) -> dict[str, Any]:
+    """The one-line JSON of the command: per world per method n, failures, mean/std of
+    time (s) and length (m) to 93 %, the ratios against the baseline and collisions."""
+    keys = (
+        "n",
+        "failures",
+        "time_to_93_s_mean",
+        "time_to_93_s_std",
+        "length_to_93_m_mean",
+        "length_to_93_m_std",
+        "time_ratio",
+        "length_ratio",
+        "collisions",
+    )
+
+    def cut(rows: Mapping[str, Mapping[str, Any]]) -> dict[str, Any]:
+        return {m: {k: _round(row[k]) for k in keys} for m, row in rows.items()}
+
+    return {
+        "bench": "explore",
+        "mode": mode,
+        "baseline": agg["baseline"],
+        "runs": agg["runs"],
+        "failures": agg["failures"],
+        "worlds": {w: cut(rows) for w, rows in agg["table"].items()},
+        "overall": cut(agg["overall"]) if agg.get("overall") else {},
+    }
+
+
+def _round(v: Any) -> Any:
+    return round(v, 4) if isinstance(v, float) else v
+
+
+def _json_safe(obj: Any) -> Any:
+    """``obj`` with non-finite floats as None (strict JSON)."""
+    if isinstance(obj, float):
+        return obj if math.isfinite(obj) else None
+    if isinstance(obj, Mapping):
+        return {str(k): _json_safe(v) for k, v in obj.items()}
+    if isinstance(obj, list | tuple):
+        return [_json_safe(v) for v in obj]
+    if isinstance(obj, Path):
+        return str(obj)
+    return obj
+
+
+def dumps(obj: Any, **kwargs: Any) -> str:
+    """Strict JSON (NaN and infinities become null)."""
+    return json.dumps(_json_safe(obj), allow_nan=False, **kwargs)
+
+
+# ---------------------------------------------------------------------- running
+def _read_done(spec: RunSpec, mode: str, max_time_s: float) -> dict[str, Any] | None:
+    """The finished run's metrics, or None when it has to run (no metrics.json, or a
+    partial one). A finished run with other settings raises :class:`EvalError`."""
+    path = spec.out / "metrics.json"
+    if not path.is_file():
+        return None
+    try:
+        metrics = json.loads(path.read_text())
+    except (OSError, ValueError) as e:
+        log.warning("%s: unreadable (%s); running it again", path, e)
+        return None
+    if not isinstance(metrics, dict) or metrics.get("partial", False):
+        return None
+    found = {k: metrics.get(k) for k in ("method", "seed", "mode")}
+    want = {"method": spec.method, "seed": spec.seed, "mode": mode}
+    marker = spec.out / "bench.json"
+    if marker.is_file():
+        try:
+            found["max_time_s"] = json.loads(marker.read_text()).get("max_time_s")
+        except (OSError, ValueError):
+            found["max_time_s"] = None
+        want["max_time_s"] = max_time_s
+    if found != want:
+        diff = ", ".join(
+            f"{k} {found[k]!r} (wanted {want[k]!r})" for k in want if found[k] != want[k]
+        )
+        raise EvalError(
+            f"{path}: an earlier run with other settings: {diff}; use another --out or --no-resume"
+        )
+    return metrics
+
+
+def _worker_logging(spec: RunSpec, level: int) -> None:
+    """A spawned worker logs to stderr like the CLI, tagged with its run, warnings only
+    unless the parent logs debug messages (the parent reports each finished run)."""
+    logging.basicConfig(
+        level=level,
+        format=f"%(levelname)s [{spec.method} {spec.label}-{spec.seed}] %(name)s: %(message)s",
+        stream=sys.stderr,
+        force=True,
+    )
+
+
+#: set in a worker by :func:`_init_worker`: the parent's "stop the queue" event
+_STOP: Any = None
+
+
+def _run_one(
+    cfg: MaslamConfig, spec: RunSpec, mode: str, max_time_s: float, log_level: int
+) -> dict[str, Any] | None:
+    """Worker entry point: one exploration; returns its metrics dict, or None without
+    running when the parent has stopped the queue (Ctrl-C, a failed run)."""
+    if _STOP is not None and _STOP.is_set():
+        return None
+    os.environ.setdefault(RAY_THREADS_ENV, "1")
+    # Ctrl-C: the exploration loop stops gracefully (partial outputs); before it starts
+    # (imports) it raises here and comes back to the parent as the future's exception
+    signal.signal(signal.SIGINT, signal.default_int_handler)
+    _worker_logging(spec, logging.DEBUG if log_level <= logging.DEBUG else logging.WARNING)
+    from maslam.eval.run_explore import run_explore_command
+
+    if "torch" in sys.modules:
+        sys.modules["torch"].set_num_threads(1)
+    try:
+        return run_explore_command(
+            cfg,
+            world=spec.world,
+            method=spec.method,
+            seed=spec.seed,
+            out=spec.out,
+            mode=mode,
+            max_time_s=max_time_s,
+            live_progress=False,
+        )
+    finally:
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+def _init_worker(stop: Any) -> None:
+    """An idle worker ignores Ctrl-C (the run it is given handles it); ``stop`` is the
+    parent's event that tells queued runs not to start."""
+    global _STOP
+    _STOP = stop
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    os.environ.setdefault(RAY_THREADS_ENV, "1")
+
+
+def _record(spec: RunSpec, metrics: Mapping[str, Any], resumed: bool) -> dict[str, Any]:
+    rec = {k: metrics.get(k) for k in RUN_KEYS}
+    rec.update(world=spec.label, method=spec.method, seed=spec.seed)
+    rec["resumed"] = resumed
+    rec["dir"] = str(spec.out)
+    return rec
+
+
+def _progress_line(k: int, n: int, rec: Mapping[str, Any]) -> str:
+    t93, l93 = rec.get("time_to_93_s"), rec.get("length_to_93_m")
+    if t93 is None:
+        cov = rec.get("stop_completeness") or 0.0
+        reach = f"93 % never (stopped at {100 * cov:.1f} %, {rec.get('stop_time_s') or 0:.0f} s)"
+    else:
+        reach = f"93 % at {t93:.0f} s, {0.0 if l93 is None else l93:.1f} m"
+    wall = rec.get("wall_s")
+    return (
+        f"[{k}/{n}] {rec['method']} {rec['world']} seed {rec['seed']}: {reach}; "
+        f"wall {'?' if wall is None else f'{wall:.1f}'} s{' (resumed)' if rec['resumed'] else ''}"
+    )
+
+
+def run_bench_explore(
+    *,
+    worlds: Sequence[str] = DEFAULT_WORLDS,
+    seeds: Sequence[int] = (0, 1, 2, 3, 4),
+    methods: Sequence[str] = DEFAULT_METHODS,
+    mode: str = "physics",
+    workers: int = 1,
+    out: str | Path = DEFAULT_OUT,
+    max_time_s: float | None = None,
+    resume: bool = True,
+    config: str | Path | None = None,
+) -> dict[str, Any]:
+    """Run (or resume) the benchmark; write ``OUT/summary.json`` and ``OUT/results.md``
+    and return the summary (``aggregate`` is :func:`aggregate`'s result).
+
+    ``max_time_s``: robot-time limit of each run (s; default ``eval.max_time_s`` of the
+    config). ``config``: the YAML file (then the ``MASLAM__*`` environment) every run
+    starts from, as ``maslam explore --config``.
+    """
+    from maslam.eval.config import load_config
+    from maslam.eval.rundir import prepare_run_dir
+    from maslam.slam.writers import write_summary
+
+    if mode not in MODES:
+        raise EvalError(f"unknown mode {mode!r}; valid modes: {', '.join(MODES)}")
+    if not isinstance(workers, int) or workers < 1:
+        raise EvalError(f"--workers must be at least 1, got {workers}")
+    if max_time_s is not None and not max_time_s > 0:
+        raise EvalError(f"--max-time must be > 0 s, got {max_time_s}")
+    if not worlds or not seeds or not methods:
+        raise EvalError("need at least one world, one seed and one method")
+    worlds, seeds, methods = list(worlds), [int(s) for s in seeds], list(methods)
+    labels = world_labels(worlds)
+    check_methods(methods)
+    env = dict(os.environ)
+    env.setdefault(RAY_THREADS_ENV, "1")
+    cfg = load_config(config, env=env)
+    limit_s = float(max_time_s or cfg.eval.max_time_s)
+    out = Path(out)
+    old_cfg = out / "config.yaml"
+    if resume and old_cfg.is_file() and old_cfg.read_text() != cfg.to_yaml():
+        log.warning(
+            "%s: the config differs from this benchmark's; resumed runs keep theirs", old_cfg
+        )
+    specs = plan_runs(worlds, labels, seeds, methods, out)
+    n = len(specs)
+    records: list[dict[str, Any] | None] = [None] * n
+    done = 0
+    t0 = time.perf_counter()
+    log.info(
+        "bench explore: %d runs (%d worlds x %d seeds x %d methods), %s mode, out %s",
+        n,
+        len(worlds),
+        len(seeds),
+        len(methods),
+        mode,
+        out,
+    )
+    if resume:  # read everything first: a run with other settings stops us here
+        for i, spec in enumerate(specs):
+            metrics = _read_done(spec, mode, limit_s)
+            if metrics is not None:
+                records[i] = _record(spec, metrics, resumed=True)
+                done += 1
+                log.info("%s", _progress_line(done, n, records[i]))
+    out = prepare_run_dir(out, cfg)
+    todo = [i for i in range(n) if records[i] is None]
+    if todo:
+        log.info(
+            "bench explore: %d of %d runs to run, %d side by side",
+            len(todo),
+            n,
+            min(workers, len(todo)),
+        )
+        done = _execute(specs, todo, records, cfg, mode, limit_s, workers, done)
+    runs = [r for r in records if r is not None]
+    agg = aggregate(runs, methods=methods, worlds=labels)
+    summary = {
+        "bench": "explore",
+        "args": {
+            "worlds": worlds,
+            "seeds": seeds,
+            "methods": methods,
+            "mode": mode,
+            "workers": workers,
+            "out": str(out),
+            "max_time_s": limit_s,
+            "resume": resume,
+            "config": None if config is None else str(config),
+            "ray_threads": cfg.sim.ray_threads,
+        },
+        "wall_s": time.perf_counter() - t0,
+        "runs": runs,
+        "aggregate": agg,
+    }
+    write_summary(out / "summary.json", _json_safe(summary))
+    (out / "results.md").write_text(results_markdown(summary))
+    return summary
+
+
+def _execute(
+    specs: Sequence[RunSpec],
+    todo: Sequence[int],
+    records: list[dict[str, Any] | None],
+    cfg: MaslamConfig,
+    mode: str,
+    limit_s: float,
+    workers: int,
+    done: int,
+) -> int:
+    """Run ``specs[i]`` for ``i`` in ``todo`` in worker processes, filling ``records``.
+
+    A failed run stops the queue (the runs under way finish, so a resumed benchmark
+    keeps them) and raises :class:`EvalError`; Ctrl-C (or an interrupted run) likewise
+    ends in KeyboardInterrupt. Returns the count of finished runs.
+    """
+    import multiprocessing
+    from concurrent.futures.process import BrokenProcessPool
+
+    n = len(specs)
+    level = logging.getLogger().getEffectiveLevel()
+    error: BaseException | None = None
+    interrupted = False
+    ctx = multiprocessing.get_context("spawn")
+    stop = ctx.Event()
+    pool = ProcessPoolExecutor(
+        max_workers=min(workers, len(todo)),
+        mp_context=ctx,
+        initializer=_init_worker,
+        initargs=(stop,),
+        max_tasks_per_child=1,
+    )
+    futures: dict[Future[dict[str, Any] | None], int] = {}
+    try:
+        for i in todo:
+            futures[pool.submit(_run_one, cfg, specs[i], mode, limit_s, level)] = i
+        for fut in as_completed(futures):
+            i = futures[fut]
+            spec = specs[i]
+            if fut.cancelled():
+                continue
+            try:
+                metrics = fut.result()
+            except KeyboardInterrupt:
+                interrupted = True
+            except BrokenProcessPool as e:
+                error = error or EvalError(
+                    f"a worker process died (killed? out of memory?) while {spec.method} on "
+                    f"{spec.label} seed {spec.seed} was queued or running: {e}"
+                )
+            except Exception as e:
+                log.error("%s on %s seed %d failed: %s", spec.method, spec.label, spec.seed, e)
+                if error is None and isinstance(e, MaslamError):  # a known error: one line
+                    error = EvalError(f"{spec.method} on {spec.label} seed {spec.seed}: {e}")
+                    error.__cause__ = e
+                elif error is None:  # a bug: its traceback (the worker's) comes along
+                    error = e
+            else:
+                if metrics is None:  # queued when the queue stopped: not run
+                    continue
+                if not metrics.get("partial"):
+                    (spec.out / "bench.json").write_text(
+                        dumps({"mode": mode, "max_time_s": limit_s, "world": spec.world}) + "\n"
+                    )
+                    done += 1
+                    records[i] = _record(spec, metrics, resumed=False)
+                    log.info("%s", _progress_line(done, n, records[i]))
+                    continue
+                interrupted = True  # a run stopped by Ctrl-C: partial outputs
+            stop.set()  # stop the queue; the runs under way finish
+            for f in futures:
+                f.cancel()
+    except KeyboardInterrupt:
+        interrupted = True
+        stop.set()
+        for f in futures:
+            f.cancel()
+        log.warning("interrupted: waiting for the runs under way to write partial outputs")
+    finally:
+        pool.shutdown(wait=True, cancel_futures=True)
+    if interrupted:  # wins over errors: a worker hit by Ctrl-C as it started dies
+        log.warning("bench explore interrupted after %d of %d runs (resume to go on)", done, n)
+        raise KeyboardInterrupt
+    if error is not None:
+        raise error
+    return done
+
+
+def results_markdown(summary: Mapping[str, Any]) -> str:
+    """``results.md``: what ran, then :func:`results_table`."""
+    a = summary["args"]
+    agg = summary["aggregate"]
+    seeds = a["seeds"]
+    return (
+        "# maslam bench explore\n\n"
+        f"Mode {a['mode']}, worlds {', '.join(a['worlds'])}, seeds {', '.join(map(str, seeds))}, "
+        f"methods {', '.join(a['methods'])}, robot-time limit {a['max_time_s']:.0f} s, "
+        f"{a['workers']} worker(s), sim.ray_threads {a['ray_threads']}.\n\n"
+        + results_table(agg)
+        + f"\nMeans and population stds over the runs that reached 93 %; failures: runs that "
+        f"did not; ratios: the method's mean over {agg['baseline']}'s on the same world"
+        + (" (all: the worlds' runs pooled)" if agg.get("overall") else "")
+        + "; collisions: all runs.\n"
+    )
+
+
+# ---------------------------------------------------------------------- CLI
+def register(app: typer.Typer, bench_app: typer.Typer) -> None:
+    """Add ``maslam bench explore`` to the app."""
+
+    @bench_app.command("explore")
+    def bench_explore(
+        worlds: Annotated[
+            str, typer.Option(help="comma-separated built-in world names (or world files)")
+        ] = ",".join(DEFAULT_WORLDS),
+        seeds: Annotated[str, typer.Option(help="seeds: a range '0-4' or a list '0,1,2'")] = (
+            DEFAULT_SEEDS
+        ),
+        methods: Annotated[
+            str, typer.Option(help="comma-separated explorers; the first is the baseline")
+        ] = ",".join(DEFAULT_METHODS),
+        mode: Annotated[str, typer.Option(help="physics or fast")] = "physics",
+        workers: Annotated[int, typer.Option(help="runs side by side (processes)")] = 1,
+        out: Annotated[Path, typer.Option(help="output folder")] = DEFAULT_OUT,
+        max_time: Annotated[
+            float | None, typer.Option(help="robot-time limit of each run (s)")
+        ] = None,
+        resume: Annotated[
+            bool,
+            typer.Option(
+                "--resume/--no-resume",
+                help="read the runs whose metrics.json exists instead of running them again",
+            ),
+        ] = True,
+        config: Annotated[Path | None, typer.Option("--config", "-c", help="YAML config")] = None,
+    ) -> None:
+        """Exploration methods x worlds x seeds: time and length to 93 %, ratios to the first.
+
+        Each run goes to OUT/<method>/<world>-<seed>/; OUT/summary.json and OUT/results.md
+        get the aggregate. Prints the markdown table, then one JSON object as the last line.
+        """
+        summary = run_bench_explore(
+            worlds=parse_names(worlds, "worlds"),
+            seeds=parse_seeds(seeds),
+            methods=parse_names(methods, "methods"),
+            mode=mode,
+            workers=workers,
+            out=out,
+            max_time_s=max_time,
+            resume=resume,
+            config=config,
+        )
+        typer.echo(results_table(summary["aggregate"]), nl=False)
+        typer.echo(dumps(compact_aggregate(summary["aggregate"], mode=mode)))

@@ -1,0 +1,191 @@
+"""``maslam bench explore``: aggregation, argument parsing, one tiny real run, resume."""
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from maslam.eval.bench_explore import (
+    RunSpec,
+    _read_done,
+    aggregate,
+    parse_names,
+    parse_seeds,
+    plan_runs,
+    results_table,
+)
+from maslam.eval.errors import EvalError
+
+MASLAM = [sys.executable, "-m", "maslam.eval.cli"]
+
+
+def m(world, method, seed, t93, l93, collisions=0, ate=0.05):
+    """A metrics.json-like record; ``t93`` None: the run never reached 93 %."""
+    return {
+        "world": world,
+        "method": method,
+        "seed": seed,
+        "time_to_93_s": t93,
+        "length_to_93_m": l93,
+        "failure": t93 is None,
+        "collisions": collisions,
+        "ate_rmse_m": ate,
+        "wall_s": 10.0,
+    }
+
+
+@pytest.fixture
+def runs():
+    return [
+        # env2: frontier 100/200/300 s (one failure besides), ma-slam 150/250 s
+        m("env2", "frontier", 0, 100.0, 20.0, collisions=1),
+        m("env2", "frontier", 1, 200.0, 40.0),
+        m("env2", "frontier", 2, 300.0, 60.0, collisions=2),
+        m("env2", "frontier", 3, None, None, ate=float("nan")),
+        m("env2", "ma-slam", 0, 150.0, 30.0),
+        m("env2", "ma-slam", 1, 250.0, 50.0),
+        # env3: the baseline fails every run
+        m("env3", "frontier", 0, None, None),
+        m("env3", "frontier", 1, None, None),
+        m("env3", "ma-slam", 0, 400.0, 80.0),
+    ]
+
+
+def test_aggregate_means_stds_failures_and_ratios(runs):
+    agg = aggregate(runs, methods=["frontier", "ma-slam"], worlds=["env2", "env3"])
+    assert agg["baseline"] == "frontier" and agg["runs"] == 9 and agg["failures"] == 3
+    f = agg["table"]["env2"]["frontier"]
+    assert f["n"] == 4 and f["failures"] == 1  # the failed run counts ...
+    assert f["time_to_93_s_mean"] == pytest.approx(200.0)  # ... but not in the mean
+    assert f["time_to_93_s_std"] == pytest.approx(np.std([100.0, 200.0, 300.0]))
+    assert f["length_to_93_m_mean"] == pytest.approx(40.0)
+    assert f["length_to_93_m_std"] == pytest.approx(np.std([20.0, 40.0, 60.0]))
+    assert f["collisions"] == 3
+    assert f["time_ratio"] is None and f["length_ratio"] is None  # the baseline itself
+    assert f["ate_rmse_m_mean"] == pytest.approx(0.05)  # the NaN is left out
+    s = agg["table"]["env2"]["ma-slam"]
+    assert s["n"] == 2 and s["failures"] == 0
+    assert s["time_to_93_s_mean"] == pytest.approx(200.0)
+    assert s["time_to_93_s_std"] == pytest.approx(50.0)  # population std
+    assert s["time_ratio"] == pytest.approx(1.0)
+    assert s["length_ratio"] == pytest.approx(40.0 / 40.0)
+
+
+def test_aggregate_baseline_failed_everywhere_gives_no_ratio(runs):
+    agg = aggregate(runs, methods=["frontier", "ma-slam"])
+    f3, s3 = agg["table"]["env3"]["frontier"], agg["table"]["env3"]["ma-slam"]
+    assert f3["n"] == 2 and f3["failures"] == 2
+    assert f3["time_to_93_s_mean"] is None and f3["time_to_93_s_std"] is None
+    assert s3["time_to_93_s_mean"] == pytest.approx(400.0) and s3["time_to_93_s_std"] == 0.0
+    assert s3["time_ratio"] is None and s3["length_ratio"] is None
+    # pooled over both worlds: frontier 100/200/300, ma-slam 150/250/400
+    o = agg["overall"]["ma-slam"]
+    assert o["n"] == 3 and o["time_ratio"] == pytest.approx((800.0 / 3) / 200.0)
+    table = results_table(agg)
+    assert "| env3 | frontier | 2 | 2 | — | — | baseline | baseline | 0 |" in table
+    assert "| env2 | frontier | 4 | 1 | 200 ± 82 | 40.0 ± 16.3 | baseline |" in table
+    assert "| all | ma-slam | 3 |" in table
+    json.dumps(agg, allow_nan=False)  # strict JSON
+
+
+def test_aggregate_orders_by_first_appearance():
+    agg = aggregate([m("env4", "ma-slam", 0, 10.0, 1.0), m("env4", "frontier", 0, 20.0, 2.0)])
+    assert agg["baseline"] == "ma-slam" and agg["worlds"] == ["env4"] and agg["overall"] == {}
+    assert agg["table"]["env4"]["frontier"]["time_ratio"] == pytest.approx(2.0)
+
+
+def test_parse_seeds():
+    assert parse_seeds("0-4") == [0, 1, 2, 3, 4]
+    assert parse_seeds("1,3") == [1, 3]
+    assert parse_seeds(" 0-1, 7 ") == [0, 1, 7]
+    assert parse_seeds("5") == [5]
+    for bad in ("", "a", "1-", "3-1", "1,,2", "-1", "0-2,1", "1.5"):
+        with pytest.raises(EvalError, match="--seeds"):
+            parse_seeds(bad)
+
+
+def test_parse_names():
+    assert parse_names("env2, env3", "worlds") == ["env2", "env3"]
+    for bad in ("", "env2,", "env2,env2"):
+        with pytest.raises(EvalError, match="--worlds"):
+            parse_names(bad, "worlds")
+
+
+def test_runs_are_interleaved(tmp_path):
+    specs = plan_runs(["env2", "env3"], ["env2", "env3"], [0, 1], ["a", "b"], tmp_path)
+    assert [(s.label, s.seed, s.method) for s in specs[:4]] == [
+        ("env2", 0, "a"),
+        ("env2", 0, "b"),
+        ("env2", 1, "a"),
+        ("env2", 1, "b"),
+    ]
+    assert specs[0].out == tmp_path / "a" / "env2-0"
+
+
+def test_resume_skips_partial_and_refuses_other_settings(tmp_path):
+    spec = RunSpec("env4", "env4", "frontier", 0, tmp_path)
+    assert _read_done(spec, "fast", 5.0) is None  # nothing there yet
+    rec = {"method": "frontier", "seed": 0, "mode": "fast", "partial": True}
+    (tmp_path / "metrics.json").write_text(json.dumps(rec))
+    assert _read_done(spec, "fast", 5.0) is None  # interrupted: run again
+    rec["partial"] = False
+    (tmp_path / "metrics.json").write_text(json.dumps(rec))
+    assert _read_done(spec, "fast", 5.0)["seed"] == 0
+    with pytest.raises(EvalError, match="mode 'fast'"):
+        _read_done(spec, "physics", 5.0)
+    (tmp_path / "bench.json").write_text(json.dumps({"mode": "fast", "max_time_s": 5.0}))
+    with pytest.raises(EvalError, match="max_time_s"):
+        _read_done(spec, "fast", 1800.0)
+
+
+def bench(out: Path, *extra: str) -> subprocess.CompletedProcess:
+    cmd = [*MASLAM, "bench", "explore", "--out", str(out), *extra]
+    return subprocess.run(cmd, capture_output=True, text=True, timeout=300)
+
+
+def test_tiny_run_end_to_end_and_resume(tmp_path):
+    # env4: the smallest built-in world; 5 s of robot time is a fraction of a second
+    args = ("--worlds", "env4", "--seeds", "0", "--methods", "frontier", "--mode", "fast")
+    out = tmp_path / "bench"
+    r = bench(out, *args, "--max-time", "5")
+    assert r.returncode == 0, r.stderr[-2000:]
+    last = json.loads(r.stdout.strip().splitlines()[-1])
+    assert last["bench"] == "explore" and last["mode"] == "fast"
+    cell = last["worlds"]["env4"]["frontier"]
+    assert cell["n"] == 1 and cell["failures"] == 1  # 5 s cannot reach 93 %
+    assert "| env4 | frontier | 1 | 1 |" in r.stdout
+    assert "[1/1] frontier env4 seed 0" in r.stderr
+    run_dir = out / "frontier" / "env4-0"
+    metrics = run_dir / "metrics.json"
+    assert json.loads(metrics.read_text())["mode"] == "fast"
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["args"]["max_time_s"] == 5.0 and summary["args"]["seeds"] == [0]
+    assert summary["runs"][0]["resumed"] is False
+    assert summary["args"]["ray_threads"] == 1  # benchmark default unless the user sets it
+    assert "| env4 | frontier |" in (out / "results.md").read_text()
+    mtime = metrics.stat().st_mtime_ns
+    again = bench(out, *args, "--max-time", "5")
+    assert again.returncode == 0, again.stderr[-2000:]
+    assert metrics.stat().st_mtime_ns == mtime  # read, not run again
+    assert json.loads((out / "summary.json").read_text())["runs"][0]["resumed"] is True
+    assert "(resumed)" in again.stderr
+    assert json.loads(again.stdout.strip().splitlines()[-1]) == last
+
+
+@pytest.mark.parametrize(
+    "args,needle",
+    [
+        (["--worlds", "env2,env9"], "env1, env2, env3, env4"),
+        (["--methods", "frontier,nope"], "frontier"),
+        (["--workers", "0"], "--workers"),
+    ],
+)
+def test_bad_input_is_one_line(tmp_path, args, needle):
+    r = bench(tmp_path / "o", *args)
+    assert r.returncode != 0 and "Traceback" not in r.stderr
+    err = [ln for ln in r.stderr.splitlines() if ln.startswith("maslam: error")]
+    assert len(err) == 1 and needle in err[0], r.stderr
+    assert not (tmp_path / "o").exists()
