@@ -32,6 +32,13 @@ class DecisionConfig(StrictModel):
     learning_rate: float = Field(2.5e-4, gt=0, description="Adam learning rate")
     lstm_hidden: int = Field(32, ge=1, description="LSTM units of the recurrent policy")
     aou: bool = Field(True, description="apply the Action Optimization Unit")
+    aou_refine_m: float = Field(
+        0.0,
+        ge=0,
+        description="ours, session 10: after the AOU, take among the feasible points of L "
+        "within this radius (m) of its point the one with the best boundary-gain score "
+        "(path cost - 0.1 x visible unknown area); 0 keeps the paper's nearest point",
+    )
     weights: str | None = Field(
         None, description="ma-slam policy file (.zip); null: decision/weights/ma-slam.zip"
     )

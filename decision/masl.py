@@ -234,8 +234,13 @@ class MaSlamExplorer(BoundaryTargetBook):
         action_radius_m: float | None = None,
         observation_window: str | None = None,
         window_scale: int = 2,
+        aou_refine_m: float = 0.0,
         **_: Any,
     ) -> None:
+        if not aou_refine_m >= 0:
+            raise DecisionError(f"aou_refine_m must be >= 0 m, got {aou_refine_m}")
+        self.aou_refine_m = float(aou_refine_m)
+        self.refined = 0  # decisions whose AOU point the refinement replaced
         self.structure = structure if structure is not None else StructureParams()
         self.weights = Path(weights) if weights is not None else DEFAULT_WEIGHTS
         from_file = model is None
@@ -331,10 +336,44 @@ class MaSlamExplorer(BoundaryTargetBook):
         self.prev_action = np.zeros(2, dtype=np.float32)
         self.aou.reset_counters()
         self.fallbacks = 0  # decisions that used the direct-extraction L
+        self.refined = 0
         if seed is not None:
             import torch
 
             torch.manual_seed(seed)
+
+    def _refine(
+        self,
+        point: NDArray[np.float64],
+        boundary: NDArray[np.float64],
+        grid: OccupancyGrid,
+        pose: NDArray[np.float64],
+        state: StructureState,
+        cm: Costmap,
+        reach: NDArray[np.bool_],
+    ) -> NDArray[np.float64]:
+        """The feasible point of ``boundary`` within ``aou_refine_m`` of the AOU's
+        ``point`` (world m) with the best boundary-gain score; ``point`` when none."""
+        from maslam.decision.teacher import BoundaryGainExplorer, nearest_boundary_point
+
+        near = boundary[np.hypot(*(boundary - point).T) <= self.aou_refine_m]
+        if len(near) < 2:
+            return point
+        got = nearest_boundary_point(
+            near,
+            grid,
+            pose,
+            state,
+            cm,
+            reachable=reach,
+            approach_m=self.approach_m,
+            **BoundaryGainExplorer.score_arguments(grid),
+        )
+        if got is None:
+            return point
+        best = near[got[0]].copy()
+        self.refined += not np.array_equal(best, point)
+        return best
 
     def observation(self, sm: StructuredMap, grid: OccupancyGrid) -> dict[str, NDArray[np.float32]]:
         """The policy input for one decision."""
@@ -402,12 +441,17 @@ class MaSlamExplorer(BoundaryTargetBook):
                     self.fallbacks += 1
         if res.target is None:
             return None
-        goal = approach_point(grid, reach, res.target, self.approach_m)
-        self._chose(res.target, known_m2)
+        target = res.target
+        if self.aou_refine_m > 0:
+            target = self._refine(target, boundary, grid, pose, state, cm, reach)
+        goal = approach_point(grid, reach, target, self.approach_m)
+        self._chose(target, known_m2)
         return Decision(
-            target=goal if goal is not None else res.target,
-            look_at=res.target,
+            target=goal if goal is not None else target,
+            look_at=target,
             info={
+                "aou_point": res.target.tolist(),
+                "refined": bool(not np.array_equal(target, res.target)),
                 "action": a.tolist(),
                 "raw_target": raw.tolist(),
                 "aou_reason": res.reason,

@@ -81,6 +81,7 @@ def run_explore_command(
             weights=cfg.decision.weights,
             explorable_area_m2=w.explorable_area_m2,
             aou=cfg.decision.aou,
+            aou_refine_m=cfg.decision.aou_refine_m,
         )
     if explorer_accepts(method, "structure"):
         # the structured map the explorer builds follows the config's structure section
@@ -138,6 +139,7 @@ def run_explore_command(
             aou_fired=int(aou.fired),
             aou_by_reason=dict(aou.by_reason),
             direct_fallbacks=int(getattr(explorer, "fallbacks", 0)),
+            aou_refined=int(getattr(explorer, "refined", 0)),
         )
     write_outputs(out, record, slam, w, metrics)
     return metrics

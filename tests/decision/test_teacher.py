@@ -231,3 +231,37 @@ def test_env_boundary_gain_demonstrator_follows_the_explorers_rule() -> None:
         *_, terminated, truncated, _ = env.step(env.demonstration())
         if terminated or truncated:
             break
+
+
+def test_aou_refinement_takes_the_better_viewpoint_near_the_aou_point() -> None:
+    from maslam.decision.masl import MaSlamExplorer
+    from maslam.decision.teacher import visible_unknown_m2
+    from maslam.structure.state import StructureState
+
+    d = half_known_grid(50).data.copy()  # known free x < 5 m, unknown beyond, 4 m tall
+    d[0:15, 52:54] = 100  # a wall just beyond the edge hides the unknown from low points
+    g = OccupancyGrid(d, 0.1, np.array([0.0, 0.0, 0.0]))
+    pose = np.array([2.0, 0.7, 0.0])
+    low, high = np.array([4.8, 0.7]), np.array([4.8, 3.0])
+    view = visible_unknown_m2(g, np.array([low, high]))
+    assert view[1] > view[0] + 10.0
+    cm = Costmap.from_grid(g, robot_radius_m=0.25, margin_m=0.0)
+    from maslam.decision.aou import reachable_mask
+
+    reach = reachable_mask(cm, pose)
+    boundary = np.array([low, high])
+
+    class Fixed:
+        def predict(self, obs, state=None, episode_start=None, deterministic=True):
+            return np.zeros(2, dtype=np.float32), state
+
+    state = StructureState(None)
+    wide = MaSlamExplorer(model=Fixed(), action_frame="robot", aou_refine_m=3.0)
+    got = wide._refine(low, boundary, g, pose, state, cm, reach)
+    np.testing.assert_allclose(got, high)
+    assert wide.refined == 1
+    narrow = MaSlamExplorer(model=Fixed(), action_frame="robot", aou_refine_m=1.0)
+    np.testing.assert_allclose(narrow._refine(low, boundary, g, pose, state, cm, reach), low)
+    assert narrow.refined == 0
+    with pytest.raises(DecisionError, match="aou_refine_m"):
+        MaSlamExplorer(model=Fixed(), action_frame="robot", aou_refine_m=-1.0)
