@@ -304,8 +304,8 @@ class BoundaryGainExplorer(NearestBoundaryExplorer):
     ``path_cost_m - gain_scale * visible_m2``, with ``visible_m2`` the unknown area a
     360-degree lidar of ``range_m`` would see from the point's approach cell
     (:func:`visible_unknown_m2`; unknown space transparent). ``gain_scale`` is metres of
-    path per m^2 of view: 0.1 trades a 10 m^2 larger view for 1 m more driving. The
-    demonstrator the shipped weights imitate (``docs/decision.md``).
+    path per m^2 of view: 0.1 trades a 10 m^2 larger view for 1 m more driving. The best
+    rule measured so far; its clones are not shipped (``docs/decision.md``, session 10).
     """
 
     name = "boundary-gain"
