@@ -354,6 +354,7 @@ class MaSlamExplorer(BoundaryTargetBook):
     ) -> NDArray[np.float64]:
         """The feasible point of ``boundary`` within ``aou_refine_m`` of the AOU's
         ``point`` (world m) with the best boundary-gain score; ``point`` when none."""
+        # imported here: the teacher module imports this one (BoundaryTargetBook)
         from maslam.decision.teacher import BoundaryGainExplorer, nearest_boundary_point
 
         near = boundary[np.hypot(*(boundary - point).T) <= self.aou_refine_m]

@@ -218,8 +218,9 @@ def test_env_boundary_gain_demonstrator_follows_the_explorers_rule() -> None:
         demonstrator="boundary-gain",
     )
     env = ExploreEnv(cfg)
-    env.reset(seed=5)
-    for _ in range(4):
+    env.reset(seed=1)  # a start where the view changes 3 of the first 8 choices
+    differs = 0
+    for _ in range(8):
         got = env.demonstrated_point()
         if got is None:
             break
@@ -228,9 +229,12 @@ def test_env_boundary_gain_demonstrator_follows_the_explorers_rule() -> None:
         score = BoundaryGainExplorer.score_arguments(env.grid)
         k, _ = nearest_boundary_point(pts, env.grid, pose, env.state, cm, **score)
         np.testing.assert_allclose(got, pts[k])
+        near, _ = nearest_boundary_point(pts, env.grid, pose, env.state, cm)
+        differs += near != k
         *_, terminated, truncated, _ = env.step(env.demonstration())
         if terminated or truncated:
             break
+    assert differs >= 1  # the view chose otherwise than the path cost alone
 
 
 def test_aou_refinement_takes_the_better_viewpoint_near_the_aou_point() -> None:
