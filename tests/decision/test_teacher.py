@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 import pytest
 from _decision_grids import half_known_grid
@@ -102,32 +104,41 @@ def test_env_demonstration_is_the_point_the_aou_then_takes() -> None:
             break
 
 
-def test_env_boundary_score_demonstrator_follows_the_explorers_rule() -> None:
-    from maslam.decision.teacher import BoundaryScoreExplorer
-
+def _differs_from_nearest(demonstrator: str, score: Any, *, seed: int, steps: int) -> int:
+    """Drive a small training env with ``demonstrator``: every choice must be the one
+    ``nearest_boundary_point`` makes with ``score(grid, points)``'s arguments; returns how
+    many choices differ from the nearest point by path alone."""
     cfg = DecisionConfig(
         generated_worlds=2,
         generated_area_m2=120.0,
         env1_probability=0.0,
-        demonstrator="boundary-score",
+        demonstrator=demonstrator,
     )
     env = ExploreEnv(cfg)
-    env.reset(seed=5)
+    env.reset(seed=seed)
     differs = 0
-    for _ in range(10):
+    for _ in range(steps):
         got = env.demonstrated_point()
         if got is None:
             break
         pts, pose = env.sm.boundary_points, env.robot.ground_truth_pose()
         cm = Costmap.from_grid(env.grid, robot_radius_m=cfg.robot_radius_m, margin_m=cfg.margin_m)
-        score = BoundaryScoreExplorer.score_arguments(env.grid, pts)
-        k, _ = nearest_boundary_point(pts, env.grid, pose, env.state, cm, **score)
+        k, _ = nearest_boundary_point(pts, env.grid, pose, env.state, cm, **score(env.grid, pts))
         np.testing.assert_allclose(got, pts[k])
         near, _ = nearest_boundary_point(pts, env.grid, pose, env.state, cm)
         differs += near != k
         *_, terminated, truncated, _ = env.step(env.demonstration())
         if terminated or truncated:
             break
+    return differs
+
+
+def test_env_boundary_score_demonstrator_follows_the_explorers_rule() -> None:
+    from maslam.decision.teacher import BoundaryScoreExplorer
+
+    differs = _differs_from_nearest(
+        "boundary-score", BoundaryScoreExplorer.score_arguments, seed=5, steps=10
+    )
     assert differs >= 1  # the score chose otherwise than the path cost alone
 
 
@@ -211,29 +222,10 @@ def test_boundary_gain_trades_path_cost_for_visible_unknown_area() -> None:
 def test_env_boundary_gain_demonstrator_follows_the_explorers_rule() -> None:
     from maslam.decision.teacher import BoundaryGainExplorer
 
-    cfg = DecisionConfig(
-        generated_worlds=2,
-        generated_area_m2=120.0,
-        env1_probability=0.0,
-        demonstrator="boundary-gain",
+    # seed 1: a start where the view changes 3 of the first 8 choices
+    differs = _differs_from_nearest(
+        "boundary-gain", lambda g, _: BoundaryGainExplorer.score_arguments(g), seed=1, steps=8
     )
-    env = ExploreEnv(cfg)
-    env.reset(seed=1)  # a start where the view changes 3 of the first 8 choices
-    differs = 0
-    for _ in range(8):
-        got = env.demonstrated_point()
-        if got is None:
-            break
-        pts, pose = env.sm.boundary_points, env.robot.ground_truth_pose()
-        cm = Costmap.from_grid(env.grid, robot_radius_m=cfg.robot_radius_m, margin_m=cfg.margin_m)
-        score = BoundaryGainExplorer.score_arguments(env.grid)
-        k, _ = nearest_boundary_point(pts, env.grid, pose, env.state, cm, **score)
-        np.testing.assert_allclose(got, pts[k])
-        near, _ = nearest_boundary_point(pts, env.grid, pose, env.state, cm)
-        differs += near != k
-        *_, terminated, truncated, _ = env.step(env.demonstration())
-        if terminated or truncated:
-            break
     assert differs >= 1  # the view chose otherwise than the path cost alone
 
 
