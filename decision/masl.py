@@ -240,7 +240,6 @@ class MaSlamExplorer(BoundaryTargetBook):
         if not aou_refine_m >= 0:
             raise DecisionError(f"aou_refine_m must be >= 0 m, got {aou_refine_m}")
         self.aou_refine_m = float(aou_refine_m)
-        self.refined = 0  # decisions whose AOU point the refinement replaced
         self.structure = structure if structure is not None else StructureParams()
         self.weights = Path(weights) if weights is not None else DEFAULT_WEIGHTS
         from_file = model is None
@@ -336,7 +335,7 @@ class MaSlamExplorer(BoundaryTargetBook):
         self.prev_action = np.zeros(2, dtype=np.float32)
         self.aou.reset_counters()
         self.fallbacks = 0  # decisions that used the direct-extraction L
-        self.refined = 0
+        self.refined = 0  # decisions whose AOU point the refinement replaced
         if seed is not None:
             import torch
 
