@@ -125,6 +125,19 @@ class DecisionConfig(StrictModel):
         "demonstrator, so that episodes also start in half-explored maps "
         "(a 40-decision episode from the start never reaches the end of a large world)",
     )
+    bc_loss: Literal["mse", "snap"] = Field(
+        "mse",
+        description="behaviour cloning's action loss: squared error of the action towards "
+        "the demonstrated point (mse), or the cross-entropy of the AOU's snap among the "
+        "feasible points of L (snap, ours, session 11; robot action frame only): what "
+        "counts is that the action lands nearer the demonstrated point than any other",
+    )
+    bc_snap_scale_m: float = Field(
+        1.0,
+        gt=0,
+        description="snap loss: the softness of the snap, sigma in p_k ~ exp(-d_k^2 / "
+        "sigma^2) with d_k the distance (m) of the action's point to candidate k",
+    )
     scan_every_m: float = Field(0.5, gt=0, description="fast-mode scan spacing along a path (m)")
     follow_checks: bool = Field(
         True,
@@ -156,5 +169,10 @@ class DecisionConfig(StrictModel):
             raise ValueError(
                 "action_head 'point' chooses a cell of the structured map's window: it needs "
                 f"action_frame 'map' (got {self.action_frame!r})"
+            )
+        if self.bc_loss == "snap" and self.action_frame != "robot":
+            raise ValueError(
+                "bc_loss 'snap' compares distances in action units, which are metres / "
+                f"action_radius_m only in action_frame 'robot' (got {self.action_frame!r})"
             )
         return self

@@ -51,6 +51,8 @@ from maslam.decision.actions import action_to_world
 from maslam.decision.aou import (
     ActionOptimizationUnit,
     AouResult,
+    _excluded_fn,
+    _near_reachable,
     approach_point,
     reachable_mask,
 )
@@ -217,12 +219,56 @@ class ExploreEnv(gym.Env):
         )
         return None if got is None else self.sm.boundary_points[got[0]].copy()
 
+    def feasible_points(self) -> NDArray[np.float64]:
+        """The points of L the AOU can snap to now (world ``(K, 2)`` m): not in Q, with a
+        reachable cell within ``approach_m`` (the demonstrator's candidates, and what
+        the snap loss of :func:`maslam.decision.imitation.behaviour_clone` ranks)."""
+        if self.world is None:
+            raise DecisionError("ExploreEnv: feasible points need reset() first")
+        pts = np.asarray(self.sm.boundary_points, dtype=np.float64).reshape(-1, 2)
+        if len(pts) == 0:
+            return pts
+        cm = Costmap.from_grid(  # the demonstrator's costmap (never squeezed)
+            self.grid, robot_radius_m=self.cfg.robot_radius_m, margin_m=self.cfg.margin_m
+        )
+        reach = reachable_mask(cm, self.robot.ground_truth_pose())
+        ok = ~_excluded_fn(self.state)(pts) & _near_reachable(
+            self.grid, reach, pts, self.cfg.approach_m
+        )
+        return pts[ok]
+
+    def candidate_actions(self, points: NDArray[np.float64] | None = None) -> NDArray[np.float32]:
+        """``points`` (world ``(K, 2)`` m, default :meth:`feasible_points`) as actions
+        ``(K, 2)`` in the configured frame, *not* clipped to the action box (a point
+        beyond it is still where the AOU snaps a clipped action to when it is the
+        nearest)."""
+        pts = self.feasible_points() if points is None else np.asarray(points).reshape(-1, 2)
+        if len(pts) == 0:
+            return np.zeros((0, 2), dtype=np.float32)
+        return np.stack(
+            [
+                demonstration_action(
+                    p,
+                    self.sm.frame,
+                    self.robot.ground_truth_pose(),
+                    action_frame=self.cfg.action_frame,
+                    radius_m=self.cfg.action_radius_m,
+                    clip=False,
+                )
+                for p in pts
+            ]
+        ).reshape(-1, 2)
+
     def demonstration(self) -> NDArray[np.float32] | None:
         """The demonstrator's action now: :meth:`demonstrated_point` as an action in the
         configured frame, or ``None`` when no point of L is feasible."""
         point = self.demonstrated_point()
         if point is None:
             return None
+        return self.action_for(point)
+
+    def action_for(self, point: NDArray[np.float64]) -> NDArray[np.float32]:
+        """The action (clipped to the box) that points at world ``point`` (m) now."""
         return demonstration_action(
             point,
             self.sm.frame,

@@ -51,7 +51,10 @@ class Demonstrations:
 
     ``obs``: ``{"map": (T, 3, F, G), "prev_action": (T, 2), "completeness": (T, 1)}``
     float32; ``actions``: ``(T, 2)`` float32 in [-1, 1]; ``rewards``: ``(T,)`` float64
-    (the environment's reward, unnormalised).
+    (the environment's reward, unnormalised). Optional, for the snap loss:
+    ``candidates`` ``(T, K, 2)`` float32, the feasible points of L at each step as
+    unclipped actions (NaN-padded to the step with most points), and ``choice``
+    ``(T,)`` int64, the index of the demonstrator's point among them.
     """
 
     episodes: list[dict[str, Any]]
@@ -70,6 +73,9 @@ class Demonstrations:
                 arrays[f"{i}/{k}"] = np.asarray(e["obs"][k], dtype=np.float32)
             arrays[f"{i}/actions"] = np.asarray(e["actions"], dtype=np.float32)
             arrays[f"{i}/rewards"] = np.asarray(e["rewards"], dtype=np.float64)
+            if "candidates" in e:
+                arrays[f"{i}/candidates"] = np.asarray(e["candidates"], dtype=np.float32)
+                arrays[f"{i}/choice"] = np.asarray(e["choice"], dtype=np.int64)
         np.savez_compressed(p, **arrays)
         return p
 
@@ -83,9 +89,11 @@ class Demonstrations:
                 for i in range(int(z["n"])):
                     obs = {"map": z[f"{i}/map"].astype(np.float32)}
                     obs.update({k: z[f"{i}/{k}"] for k in OBS_KEYS[1:]})
-                    eps.append(
-                        {"obs": obs, "actions": z[f"{i}/actions"], "rewards": z[f"{i}/rewards"]}
-                    )
+                    e = {"obs": obs, "actions": z[f"{i}/actions"], "rewards": z[f"{i}/rewards"]}
+                    if f"{i}/candidates" in z:
+                        e["candidates"] = z[f"{i}/candidates"]
+                        e["choice"] = z[f"{i}/choice"]
+                    eps.append(e)
         except (OSError, KeyError, ValueError) as e:
             raise DecisionError(f"{p}: not a demonstrations file ({e})") from e
         return cls(eps)
@@ -102,6 +110,15 @@ class Demonstrations:
                 g[t] = acc
             out.append(g)
         return out
+
+
+def _pad_candidates(per_step: list[NDArray[np.float32]]) -> NDArray[np.float32]:
+    """Stack ``(K_t, 2)`` arrays into ``(T, max K_t, 2)``, NaN where a step has fewer."""
+    k = max(1, max(len(c) for c in per_step))
+    out = np.full((len(per_step), k, 2), np.nan, dtype=np.float32)
+    for t, c in enumerate(per_step):
+        out[t, : len(c)] = c
+    return out
 
 
 def _collect(
@@ -124,14 +141,23 @@ def _collect(
     obs, _ = env.reset(seed=seed)
     for _ in range(episodes):
         lstm_state = None
-        steps: dict[str, list[Any]] = {k: [] for k in (*OBS_KEYS, "actions", "rewards")}
+        steps: dict[str, list[Any]] = {
+            k: [] for k in (*OBS_KEYS, "actions", "rewards", "candidates", "choice")
+        }
         while True:
-            a = env.demonstration()
-            if a is None:
+            point = env.demonstrated_point()
+            if point is None:
                 break
+            a = env.action_for(point)
+            feasible = env.feasible_points()
             for k in OBS_KEYS:
                 steps[k].append(obs[k])
             steps["actions"].append(a)
+            # the demonstrator's point is one of the feasible points (the same test)
+            steps["candidates"].append(env.candidate_actions(feasible))
+            steps["choice"].append(
+                int(np.argmin(((feasible - point) ** 2).sum(axis=1))) if len(feasible) else -1
+            )
             act = a
             if model is not None:  # DAgger: the learner drives, the demonstrator labels
                 act, lstm_state = model.predict(
@@ -150,6 +176,8 @@ def _collect(
                     "obs": {k: np.stack(steps[k]).astype(np.float32) for k in OBS_KEYS},
                     "actions": np.stack(steps["actions"]).astype(np.float32),
                     "rewards": np.asarray(steps["rewards"], dtype=np.float64),
+                    "candidates": _pad_candidates(steps["candidates"]),
+                    "choice": np.asarray(steps["choice"], dtype=np.int64),
                 }
             )
         obs, _ = env.reset()
@@ -236,6 +264,51 @@ def _batch(
     )
 
 
+def _batch_candidates(eps: list[dict[str, Any]], th: Any) -> tuple[Any, Any] | None:
+    """Candidates ``(n * T, K, 2)`` (NaN-padded) and choices ``(n * T,)`` (-1 where a
+    step has none) of a batch, laid out like :func:`_batch`; None when an episode of
+    the batch was recorded without them."""
+    if any("candidates" not in e for e in eps):
+        return None
+    n = len(eps)
+    t_max = max(len(e["actions"]) for e in eps)
+    k = max(e["candidates"].shape[1] for e in eps)
+    cand = np.full((n, t_max, k, 2), np.nan, dtype=np.float32)
+    choice = np.full((n, t_max), -1, dtype=np.int64)
+    for i, e in enumerate(eps):
+        t, ke = e["candidates"].shape[:2]
+        cand[i, :t, :ke] = e["candidates"]
+        choice[i, :t] = e["choice"]
+    return th.as_tensor(cand.reshape(n * t_max, k, 2)), th.as_tensor(choice.reshape(-1))
+
+
+def snap_loss(action: Any, candidates: Any, choice: Any, *, scale: float) -> tuple[Any, Any]:
+    """Cross-entropy of the AOU's snap (torch; per step).
+
+    The AOU sends an action to the *nearest* feasible point of L, so what matters is in
+    whose Voronoi cell the action lands, not how far it is from the demonstrated point.
+    With ``d_k`` the distance of ``action`` ``(B, 2)`` to candidate ``k`` of
+    ``candidates`` ``(B, K, 2)`` (NaN = no candidate) and ``scale`` in action units,
+    ``p_k = softmax(-d_k^2 / scale^2)`` is a soft version of that snap; the loss is
+    ``-log p_choice``. Regressing the mean (squared error) instead averages two
+    distant good choices into a point between them that snaps to neither.
+
+    Returns ``(loss (B,), hit (B,) bool)``: ``hit`` is the hard snap landing on the
+    choice. Steps with ``choice < 0`` give 0 and no hit.
+    """
+    import torch as th
+
+    valid = ~th.isnan(candidates[..., 0])
+    c = th.nan_to_num(candidates)
+    d2 = ((action[:, None, :] - c) ** 2).sum(dim=-1)
+    logits = th.where(valid, -d2 / scale**2, th.full_like(d2, -1e9))
+    ok = choice >= 0
+    idx = th.clamp(choice, min=0)
+    loss = th.nn.functional.cross_entropy(logits, idx, reduction="none") * ok
+    hit = (logits.argmax(dim=1) == idx) & ok
+    return loss, hit
+
+
 def _geodesic(maps: NDArray[np.float32], th: Any, chunk: int = 256) -> NDArray[np.float16]:
     """:func:`maslam.decision.policy.geodesic_channels` of ``maps`` ``(T, 3, F, G)``."""
     from maslam.decision.policy import geodesic_channels
@@ -266,13 +339,20 @@ def behaviour_clone(
     value_coef: float = 0.5,
     gamma: float = 0.99,
     seed: int = 0,
+    loss: str = "mse",
+    snap_scale: float = 0.1,
+    snap_mse_weight: float = 0.1,
     on_epoch: Callable[[int, float, float], None] | None = None,
 ) -> list[dict[str, float]]:
     """Fit ``model.policy`` (a RecurrentPPO policy) to ``demos``; returns per epoch the
     mean ``action_mse`` (squared error of the deterministic action, action units) and
     ``value_mse`` (of the normalised return).
 
-    The MLP head is fitted by squared error of ``tanh(mean)``; the point head
+    The MLP head is fitted by squared error of ``tanh(mean)`` (``loss="mse"``), or
+    (``loss="snap"``) by :func:`snap_loss` over the recorded feasible points with
+    ``snap_scale`` (action units) plus ``snap_mse_weight`` times the squared error; the
+    snap loss also reports ``snap_hit`` (fraction of steps whose hard snap lands on the
+    demonstrated point). The point head
     (:class:`~maslam.decision.policy.PointLstmPolicy`, map-frame actions) by the
     cross-entropy of its cell logits against the demonstrated action's cell (also
     reported, as ``cell_cross_entropy``).
@@ -284,6 +364,16 @@ def behaviour_clone(
 
     if not demos.episodes:
         raise DecisionError("behaviour cloning: no demonstrated episodes")
+    kind = loss  # the name "loss" is reused for the training loss below
+    if kind not in ("mse", "snap"):
+        raise DecisionError(f"behaviour cloning: unknown loss {loss!r}; valid: mse, snap")
+    if kind == "snap" and any("candidates" not in e for e in demos.episodes):
+        raise DecisionError(
+            "behaviour cloning: the snap loss needs demonstrations recorded with their "
+            "feasible points (collect them again with this version)"
+        )
+    if kind == "snap" and not snap_scale > 0:
+        raise DecisionError(f"behaviour cloning: snap_scale must be > 0, got {snap_scale}")
     policy = model.policy
     policy.set_training_mode(True)
     rets = demos.returns(gamma)
@@ -314,11 +404,13 @@ def behaviour_clone(
         batches = [order[b : b + batch_episodes] for b in range(0, len(order), batch_episodes)]
         sums = np.zeros(3)
         ce_sum = 0.0
+        hit_sum = 0.0
         for bi in rng.permutation(len(batches)):
             idx = batches[bi]
             obs, act, ret, mask, starts = _batch(
                 [episodes[i] for i in idx], [rets[i] for i in idx], th
             )
+            snap = _batch_candidates([episodes[i] for i in idx], th) if kind == "snap" else None
             n = len(idx)
             zeros = (th.zeros(1, n, hidden), th.zeros(1, n, hidden))
             if point:
@@ -338,9 +430,13 @@ def behaviour_clone(
                     hard = policy.cell_xy[logits.argmax(dim=1)]
                     a_err = (((hard - act) ** 2).sum(dim=1) * mask).sum() / mask.sum()
             else:
-                mean = policy.action_net(latent_pi)
-                a_loss = (((th.tanh(mean) - act) ** 2).sum(dim=1) * mask).sum() / mask.sum()
+                mean = th.tanh(policy.action_net(latent_pi))
+                a_loss = (((mean - act) ** 2).sum(dim=1) * mask).sum() / mask.sum()
                 a_err = a_loss.detach()
+                if snap is not None:
+                    ce, hit = snap_loss(mean, snap[0], snap[1], scale=snap_scale)
+                    a_loss = (ce * mask).sum() / mask.sum() + snap_mse_weight * a_loss
+                    hit_sum += float((hit.float() * mask).sum())
             vfeats = (
                 feats
                 if shared
@@ -364,6 +460,11 @@ def behaviour_clone(
             "action_mse": float(sums[0] / sums[2]),
             "value_mse": float(sums[1] / sums[2]),
             **({"cell_cross_entropy": ce_sum / sums[2]} if point else {}),
+            **(
+                {"snap_loss": ce_sum / sums[2], "snap_hit": hit_sum / sums[2]}
+                if kind == "snap"
+                else {}
+            ),
         }
         history.append(rec)
         if on_epoch is not None:
@@ -375,6 +476,8 @@ def behaviour_clone(
             rec["value_mse"],
             f", cell cross-entropy {rec['cell_cross_entropy']:.3f}" if point else "",
         )
+        if kind == "snap":
+            log.info("  snap loss %.3f, snap hit %.3f", rec["snap_loss"], rec["snap_hit"])
     policy.set_training_mode(False)
     return history
 

@@ -162,9 +162,11 @@ def demonstration_action(
     *,
     action_frame: str = "map",
     radius_m: float = 10.0,
+    clip: bool = True,
 ) -> NDArray[np.float32]:
     """The action ``[-1, 1]^2`` that points at world ``point`` (m): the inverse of
-    :func:`maslam.decision.actions.action_to_world` (clipped to the action bound)."""
+    :func:`maslam.decision.actions.action_to_world` (clipped to the action bound unless
+    ``clip=False``)."""
     p = np.asarray(point, dtype=np.float64).reshape(2)
     if action_frame == "map":
         a = frame.world_to_obs(p)
@@ -174,7 +176,7 @@ def demonstration_action(
         raise DecisionError(
             f"unknown action frame {action_frame!r}; valid: {', '.join(ACTION_FRAMES)}"
         )
-    return np.clip(a, -1.0, 1.0).astype(np.float32)
+    return (np.clip(a, -1.0, 1.0) if clip else np.asarray(a)).astype(np.float32)
 
 
 @register_explorer("nearest-boundary")

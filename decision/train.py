@@ -301,11 +301,20 @@ def _warm_start(
         )
         data = Demonstrations(data.episodes + new.episodes)
         t1 = time.perf_counter()
-        hist = behaviour_clone(model, data, epochs=epochs, gamma=cfg.gamma, seed=seed + r)
+        hist = behaviour_clone(
+            model,
+            data,
+            epochs=epochs,
+            gamma=cfg.gamma,
+            seed=seed + r,
+            loss=cfg.bc_loss,
+            snap_scale=cfg.bc_snap_scale_m / cfg.action_radius_m,
+        )
         t_collect += t1 - t0
         t_clone += time.perf_counter() - t1
         rows += [{**h, "epoch": int(h["epoch"]), "round": r} for h in hist]
     model.save(str(out_dir / "bc_model.zip"))
+    data.save(out_dir / "demos.npz")
     fields = ["round", "epoch", "action_mse", "value_mse"]
     fields += [k for k in (rows[0] if rows else {}) if k not in fields]
     with (out_dir / "bc.csv").open("w", newline="") as f:
@@ -314,6 +323,7 @@ def _warm_start(
         wr.writerows(rows)
     return {
         "demonstrator": cfg.demonstrator,
+        "bc_loss": cfg.bc_loss,
         "episodes": len(data.episodes),
         "decisions": data.steps,
         "epochs": epochs,

@@ -227,5 +227,73 @@ def test_demonstrations_round_trip_through_a_file(demos: Demonstrations, tmp_pat
             np.testing.assert_array_equal(a["obs"][k], b["obs"][k])
         np.testing.assert_array_equal(a["actions"], b["actions"])
         np.testing.assert_array_equal(a["rewards"], b["rewards"])
+        np.testing.assert_array_equal(a["candidates"], b["candidates"])
+        np.testing.assert_array_equal(a["choice"], b["choice"])
     with pytest.raises(DecisionError, match="not a demonstrations file"):
         Demonstrations.load(tmp_path / "missing.npz")
+
+
+def test_demonstrations_record_the_feasible_points_and_the_choice(
+    demos: Demonstrations,
+) -> None:
+    for e in demos.episodes:
+        t = len(e["actions"])
+        cands, choice = e["candidates"], e["choice"]
+        assert cands.shape[0] == t and cands.shape[2] == 2 and choice.shape == (t,)
+        assert np.all(choice >= 0)
+        for s in range(t):
+            valid = ~np.isnan(cands[s, :, 0])
+            assert valid[choice[s]]
+            # NaN padding only after the valid points
+            assert np.all(valid[: valid.sum()])
+            # the chosen point is the demonstrated action (before the clip to the box)
+            np.testing.assert_allclose(
+                np.clip(cands[s, choice[s]], -1, 1), e["actions"][s], atol=1e-6
+            )
+
+
+def test_snap_loss_ranks_by_the_nearest_candidate() -> None:
+    import torch as th
+
+    from maslam.decision.imitation import snap_loss
+
+    cands = th.tensor([[[0.0, 0.0], [1.0, 0.0], [np.nan, np.nan]]] * 4, dtype=th.float32)
+    choice = th.tensor([1, 1, 1, -1])
+    act = th.tensor([[0.9, 0.0], [0.5, 0.0], [0.1, 0.0], [0.9, 0.0]])
+    loss, hit = snap_loss(act, cands, choice, scale=0.5)
+    assert loss[0] < loss[1] < loss[2]
+    # halfway between two points: either snap as likely, -log 1/2 (the NaN point ignored)
+    assert float(loss[1]) == pytest.approx(np.log(2.0), rel=1e-5)
+    assert hit.tolist() == [True, False, False, False]
+    assert float(loss[3]) == 0.0  # a step without a recorded choice
+
+
+def test_snap_cloning_lands_actions_on_the_demonstrated_points(tmp_path: Path) -> None:
+    from stable_baselines3.common.vec_env import DummyVecEnv
+
+    from maslam.decision.env import ExploreEnv
+    from maslam.decision.policy import make_model
+
+    cfg = small_training_config(action_frame="robot", bc_loss="snap")
+    d = collect_demonstrations(cfg, 4, seed=2)
+    model = make_model(DummyVecEnv([lambda: ExploreEnv(cfg)]), cfg, seed=0)
+    hist = behaviour_clone(
+        model, d, epochs=40, batch_episodes=4, learning_rate=3e-3, loss="snap", snap_scale=0.1
+    )
+    assert hist[-1]["snap_loss"] < 0.5 * hist[0]["snap_loss"]
+    assert hist[-1]["snap_hit"] > hist[0]["snap_hit"]
+    assert hist[-1]["snap_hit"] >= 0.7
+    old = Demonstrations(
+        [{k: v for k, v in e.items() if k not in ("candidates", "choice")} for e in d.episodes]
+    )
+    with pytest.raises(DecisionError, match="feasible points"):
+        behaviour_clone(model, old, epochs=1, loss="snap")
+    with pytest.raises(DecisionError, match="unknown loss"):
+        behaviour_clone(model, d, epochs=1, loss="huber")
+
+
+def test_the_snap_loss_needs_the_robot_action_frame() -> None:
+    from pydantic import ValidationError
+
+    with pytest.raises(ValidationError, match="action_frame 'robot'"):
+        small_training_config(bc_loss="snap")
