@@ -28,6 +28,7 @@ import json
 import logging
 import math
 import os
+import re
 import signal
 import sys
 import time
@@ -157,14 +158,40 @@ def world_labels(worlds: Sequence[str]) -> list[str]:
     return labels
 
 
+def split_method(method: str) -> tuple[str, str | None]:
+    """``"ma-slam@runs/x/model.zip"`` -> ``("ma-slam", "runs/x/model.zip")``: an
+    explorer with its own weights file (``decision.weights`` for its runs only), so that
+    two sets of weights can run side by side; a plain name -> ``(name, None)``."""
+    name, sep, weights = method.partition("@")
+    return name, (weights if sep else None)
+
+
+def method_dirname(method: str) -> str:
+    """The folder of a method's runs: its name, with anything but letters, digits and
+    ``._-@`` of a weights path replaced by ``_`` (``ma-slam@runs_x_model.zip``)."""
+    return re.sub(r"[^A-Za-z0-9._@-]+", "_", method)
+
+
 def check_methods(methods: Sequence[str]) -> None:
-    """Raise :class:`EvalError` (listing the valid ones) on an unknown method."""
-    from maslam.decision.explorer import explorer_names
+    """Raise :class:`EvalError` (listing the valid ones) on an unknown method, or a
+    ``NAME@WEIGHTS`` whose explorer takes no weights or whose file does not exist."""
+    from maslam.decision.explorer import explorer_accepts, explorer_names
 
     valid = explorer_names()
+    dirs: dict[str, str] = {}
     for m in methods:
-        if m not in valid:
-            raise EvalError(f"unknown method {m!r}; valid methods: {', '.join(valid)}")
+        name, weights = split_method(m)
+        if name not in valid:
+            raise EvalError(f"unknown method {name!r}; valid methods: {', '.join(valid)}")
+        if weights is not None:
+            if not explorer_accepts(name, "weights"):
+                raise EvalError(f"method {m!r}: the {name} explorer takes no weights file")
+            if not Path(weights).is_file():
+                raise EvalError(f"method {m!r}: no weights file {weights}")
+        d = method_dirname(m)
+        if d in dirs:
+            raise EvalError(f"methods {dirs[d]!r} and {m!r} would share the folder {d!r}")
+        dirs[d] = m
 
 
 def plan_runs(
@@ -176,7 +203,7 @@ def plan_runs(
 ) -> list[RunSpec]:
     """All runs, interleaved: for each world, for each seed, for each method."""
     return [
-        RunSpec(w, lab, m, s, out / m / f"{lab}-{s}")
+        RunSpec(w, lab, m, s, out / method_dirname(m) / f"{lab}-{s}")
         for w, lab in zip(worlds, labels, strict=True)
         for s in seeds
         for m in methods
@@ -387,7 +414,7 @@ def _read_done(spec: RunSpec, mode: str, max_time_s: float) -> dict[str, Any] | 
     if not isinstance(metrics, dict) or metrics.get("partial", False):
         return None
     found = {k: metrics.get(k) for k in ("method", "seed", "mode")}
-    want = {"method": spec.method, "seed": spec.seed, "mode": mode}
+    want = {"method": split_method(spec.method)[0], "seed": spec.seed, "mode": mode}
     marker = spec.out / "bench.json"
     if marker.is_file():
         try:
@@ -436,11 +463,16 @@ def _run_one(
 
     if "torch" in sys.modules:
         sys.modules["torch"].set_num_threads(1)
+    method, weights = split_method(spec.method)
+    if weights is not None:
+        cfg = cfg.model_copy(
+            update={"decision": cfg.decision.model_copy(update={"weights": weights})}
+        )
     try:
         return run_explore_command(
             cfg,
             world=spec.world,
-            method=spec.method,
+            method=method,
             seed=spec.seed,
             out=spec.out,
             mode=mode,
@@ -701,7 +733,11 @@ def register(app: typer.Typer, bench_app: typer.Typer) -> None:
             DEFAULT_SEEDS
         ),
         methods: Annotated[
-            str, typer.Option(help="comma-separated explorers; the first is the baseline")
+            str,
+            typer.Option(
+                help="comma-separated explorers; the first is the baseline; "
+                "NAME@WEIGHTS runs an explorer with its own weights file (ma-slam@runs/x/model.zip)"
+            ),
         ] = ",".join(DEFAULT_METHODS),
         mode: Annotated[str, typer.Option(help="physics or fast")] = "physics",
         workers: Annotated[int, typer.Option(help="runs side by side (processes)")] = 1,

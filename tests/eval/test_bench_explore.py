@@ -11,7 +11,9 @@ import pytest
 from maslam.eval.bench_explore import (
     RunSpec,
     _read_done,
+    _run_one,
     aggregate,
+    check_methods,
     parse_names,
     parse_seeds,
     plan_runs,
@@ -123,6 +125,44 @@ def test_runs_are_interleaved(tmp_path):
         ("env2", 1, "b"),
     ]
     assert specs[0].out == tmp_path / "a" / "env2-0"
+
+
+def test_a_method_can_bring_its_own_weights(tmp_path, monkeypatch):
+    weights = tmp_path / "w" / "model.zip"
+    weights.parent.mkdir()
+    weights.write_bytes(b"")
+    spec_name = f"ma-slam@{weights}"
+    check_methods(["frontier", "ma-slam", spec_name])  # two ma-slam variants side by side
+    with pytest.raises(EvalError, match="no weights file"):
+        check_methods([f"ma-slam@{tmp_path / 'missing.zip'}"])
+    with pytest.raises(EvalError, match="takes no weights"):
+        check_methods([f"frontier@{weights}"])
+    for name in ("a b.zip", "a_b.zip"):
+        (tmp_path / name).write_bytes(b"")
+    with pytest.raises(EvalError, match="share the folder"):
+        check_methods([f"ma-slam@{tmp_path / 'a b.zip'}", f"ma-slam@{tmp_path / 'a_b.zip'}"])
+    spec = plan_runs(["env4"], ["env4"], [0], [spec_name], tmp_path)[0]
+    assert spec.out.parent.parent == tmp_path and "/" not in spec.out.parent.name
+    assert spec.out.parent.name.startswith("ma-slam@")
+    # the worker runs the explorer by its name, with decision.weights set for this run
+    seen = {}
+
+    def fake_run(cfg, **kw):
+        seen.update(kw, weights=cfg.decision.weights)
+        return {"method": kw["method"]}
+
+    import maslam.eval.run_explore as run_explore
+    from maslam.eval.config import MaslamConfig
+
+    monkeypatch.setattr(run_explore, "run_explore_command", fake_run)
+    _run_one(MaslamConfig(), spec, "fast", 5.0, 30)
+    assert seen["method"] == "ma-slam" and seen["weights"] == str(weights)
+    # a finished run of the variant resumes under its own name
+    spec.out.mkdir(parents=True)
+    (spec.out / "metrics.json").write_text(
+        json.dumps({"method": "ma-slam", "seed": 0, "mode": "fast"})
+    )
+    assert _read_done(spec, "fast", 5.0)["method"] == "ma-slam"
 
 
 def test_resume_skips_partial_and_refuses_other_settings(tmp_path):
