@@ -138,6 +138,11 @@ class DecisionConfig(StrictModel):
         description="snap loss: the softness of the snap, sigma in p_k ~ exp(-d_k^2 / "
         "sigma^2) with d_k the distance (m) of the action's point to candidate k",
     )
+    bc_flips: bool = Field(
+        False,
+        description="behaviour cloning mirrors each episode at random along x and / or y "
+        "every epoch (ours, session 11; the robot-centred window makes it a symmetry)",
+    )
     scan_every_m: float = Field(0.5, gt=0, description="fast-mode scan spacing along a path (m)")
     follow_checks: bool = Field(
         True,

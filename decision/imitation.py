@@ -282,6 +282,25 @@ def _batch_candidates(eps: list[dict[str, Any]], th: Any) -> tuple[Any, Any] | N
     return th.as_tensor(cand.reshape(n * t_max, k, 2)), th.as_tensor(choice.reshape(-1))
 
 
+def mirror_episode(e: dict[str, Any], flip_x: bool, flip_y: bool) -> dict[str, Any]:
+    """Episode ``e`` mirrored along x (the observation's columns and the actions' first
+    component) and / or y (rows, second component): the map window is centred on the
+    robot (within half an ROI) and actions are offsets in the window's axes, so a
+    mirrored episode is as valid a demonstration as the original. Returns new arrays
+    (``e`` itself when neither flip)."""
+    if not (flip_x or flip_y):
+        return e
+    sign = np.array([-1.0 if flip_x else 1.0, -1.0 if flip_y else 1.0], dtype=np.float32)
+    axes = tuple(a for a, f in ((-1, flip_x), (-2, flip_y)) if f)
+    out = dict(e)
+    out["obs"] = {**e["obs"], "map": np.ascontiguousarray(np.flip(e["obs"]["map"], axis=axes))}
+    out["obs"]["prev_action"] = e["obs"]["prev_action"] * sign
+    out["actions"] = e["actions"] * sign
+    if "candidates" in e:
+        out["candidates"] = e["candidates"] * sign
+    return out
+
+
 def snap_loss(action: Any, candidates: Any, choice: Any, *, scale: float) -> tuple[Any, Any]:
     """Cross-entropy of the AOU's snap (torch; per step).
 
@@ -342,6 +361,7 @@ def behaviour_clone(
     loss: str = "mse",
     snap_scale: float = 0.1,
     snap_mse_weight: float = 0.1,
+    flips: bool = False,
     on_epoch: Callable[[int, float, float], None] | None = None,
 ) -> list[dict[str, float]]:
     """Fit ``model.policy`` (a RecurrentPPO policy) to ``demos``; returns per epoch the
@@ -352,7 +372,9 @@ def behaviour_clone(
     (``loss="snap"``) by :func:`snap_loss` over the recorded feasible points with
     ``snap_scale`` (action units) plus ``snap_mse_weight`` times the squared error; the
     snap loss also reports ``snap_hit`` (fraction of steps whose hard snap lands on the
-    demonstrated point). The point head
+    demonstrated point). ``flips``: each epoch mirrors every episode at random along x
+    and / or y (:func:`mirror_episode`: four times the data from one symmetry of the
+    task). The point head
     (:class:`~maslam.decision.policy.PointLstmPolicy`, map-frame actions) by the
     cross-entropy of its cell logits against the demonstrated action's cell (also
     reported, as ``cell_cross_entropy``).
@@ -372,6 +394,8 @@ def behaviour_clone(
             "behaviour cloning: the snap loss needs demonstrations recorded with their "
             "feasible points (collect them again with this version)"
         )
+    if flips and isinstance(model.policy, PointLstmPolicy):
+        raise DecisionError("behaviour cloning: mirrored episodes need the MLP action head")
     if kind == "snap" and not snap_scale > 0:
         raise DecisionError(f"behaviour cloning: snap_scale must be > 0, got {snap_scale}")
     policy = model.policy
@@ -407,10 +431,11 @@ def behaviour_clone(
         hit_sum = 0.0
         for bi in rng.permutation(len(batches)):
             idx = batches[bi]
-            obs, act, ret, mask, starts = _batch(
-                [episodes[i] for i in idx], [rets[i] for i in idx], th
-            )
-            snap = _batch_candidates([episodes[i] for i in idx], th) if kind == "snap" else None
+            eps = [episodes[i] for i in idx]
+            if flips:
+                eps = [mirror_episode(e, *rng.integers(0, 2, size=2).astype(bool)) for e in eps]
+            obs, act, ret, mask, starts = _batch(eps, [rets[i] for i in idx], th)
+            snap = _batch_candidates(eps, th) if kind == "snap" else None
             n = len(idx)
             zeros = (th.zeros(1, n, hidden), th.zeros(1, n, hidden))
             if point:

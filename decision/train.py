@@ -309,6 +309,7 @@ def _warm_start(
             seed=seed + r,
             loss=cfg.bc_loss,
             snap_scale=cfg.bc_snap_scale_m / cfg.action_radius_m,
+            flips=cfg.bc_flips,
         )
         t_collect += t1 - t0
         t_clone += time.perf_counter() - t1
@@ -324,6 +325,7 @@ def _warm_start(
     return {
         "demonstrator": cfg.demonstrator,
         "bc_loss": cfg.bc_loss,
+        "bc_flips": cfg.bc_flips,
         "episodes": len(data.episodes),
         "decisions": data.steps,
         "epochs": epochs,

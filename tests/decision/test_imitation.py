@@ -283,6 +283,12 @@ def test_snap_cloning_lands_actions_on_the_demonstrated_points(tmp_path: Path) -
     assert hist[-1]["snap_loss"] < 0.5 * hist[0]["snap_loss"]
     assert hist[-1]["snap_hit"] > hist[0]["snap_hit"]
     assert hist[-1]["snap_hit"] >= 0.7
+    # with mirrored episodes the fit still improves, more slowly (each state 4 ways)
+    model = make_model(DummyVecEnv([lambda: ExploreEnv(cfg)]), cfg, seed=0)
+    hist = behaviour_clone(
+        model, d, epochs=30, batch_episodes=4, learning_rate=3e-3, loss="snap", flips=True
+    )
+    assert hist[-1]["snap_loss"] < 0.9 * hist[0]["snap_loss"]
     old = Demonstrations(
         [{k: v for k, v in e.items() if k not in ("candidates", "choice")} for e in d.episodes]
     )
@@ -297,3 +303,32 @@ def test_the_snap_loss_needs_the_robot_action_frame() -> None:
 
     with pytest.raises(ValidationError, match="action_frame 'robot'"):
         small_training_config(bc_loss="snap")
+
+
+def test_a_mirrored_episode_is_the_mirrored_task() -> None:
+    from maslam.decision.env import ExploreEnv
+    from maslam.decision.imitation import mirror_episode
+
+    cfg = small_training_config(action_frame="robot", observation_window="robot")
+    d = collect_demonstrations(cfg, 1, seed=3)
+    e = d.episodes[0]
+    assert mirror_episode(e, False, False) is e
+    m = mirror_episode(e, True, False)
+    np.testing.assert_array_equal(m["obs"]["map"], e["obs"]["map"][..., ::-1])
+    np.testing.assert_array_equal(m["actions"][:, 0], -e["actions"][:, 0])
+    np.testing.assert_array_equal(m["actions"][:, 1], e["actions"][:, 1])
+    np.testing.assert_array_equal(m["obs"]["prev_action"][:, 0], -e["obs"]["prev_action"][:, 0])
+    np.testing.assert_array_equal(m["candidates"][..., 1], e["candidates"][..., 1])
+    both = mirror_episode(e, True, True)
+    np.testing.assert_array_equal(both["obs"]["map"], e["obs"]["map"][:, :, ::-1, ::-1])
+    np.testing.assert_array_equal(both["actions"], -e["actions"])
+    np.testing.assert_array_equal(e["obs"]["map"], d.episodes[0]["obs"]["map"])  # untouched
+    # the symmetry holds: the robot's cell (M_p) mirrors onto the robot's cell, because
+    # the window is centred on the robot
+    env = ExploreEnv(cfg)
+    obs, _ = env.reset(seed=5)
+    robot = obs["map"][2]
+    assert robot.any()
+    rows, cols = np.nonzero(robot)
+    f, g = robot.shape
+    assert abs(rows.mean() - (f - 1) / 2) <= 0.5 and abs(cols.mean() - (g - 1) / 2) <= 0.5
