@@ -86,6 +86,12 @@ class DecisionConfig(StrictModel):
         description="spatial-softmax keypoints on the first convolution (expected positions "
         "as features; 0: none, the shape of policies trained before the option)",
     )
+    geodesic_features: bool = Field(
+        False,
+        description="the map encoder also reads three channels computed from M' without "
+        "parameters: the cells the robot reaches over free space, their path distance, "
+        "the frontier cells (ours, session 11; mlp head)",
+    )
     action_head: Literal["mlp", "point"] = Field(
         "mlp",
         description="how the actor outputs its target: mlp (a linear layer on the LSTM "

@@ -294,6 +294,8 @@ def mirror_episode(e: dict[str, Any], flip_x: bool, flip_y: bool) -> dict[str, A
     axes = tuple(a for a, f in ((-1, flip_x), (-2, flip_y)) if f)
     out = dict(e)
     out["obs"] = {**e["obs"], "map": np.ascontiguousarray(np.flip(e["obs"]["map"], axis=axes))}
+    if "geo" in e["obs"]:  # the geodesic channels of a mirrored map are mirrored
+        out["obs"]["geo"] = np.ascontiguousarray(np.flip(e["obs"]["geo"], axis=axes))
     out["obs"]["prev_action"] = e["obs"]["prev_action"] * sign
     out["actions"] = e["actions"] * sign
     if "candidates" in e:
@@ -409,9 +411,11 @@ def behaviour_clone(
     point = isinstance(policy, PointLstmPolicy)
     rows, cols = policy.map_shape if point else (0, 0)
     episodes = demos.episodes
-    if point:
-        # the point head's parameter-free channels, once per demonstrated state
-        # (float16: 3 x F x G per state) instead of once per epoch
+    extractors = {id(fe): fe for fe in (policy.pi_features_extractor, policy.vf_features_extractor)}
+    geo = point or any(getattr(fe, "geodesic", False) for fe in extractors.values())
+    if geo:
+        # the parameter-free channels (point head, geodesic features), once per
+        # demonstrated state (float16: 3 x F x G per state) instead of once per epoch
         episodes = [
             {**e, "obs": {**e["obs"], "geo": _geodesic(e["obs"]["map"], th)}} for e in episodes
         ]
@@ -438,8 +442,10 @@ def behaviour_clone(
             snap = _batch_candidates(eps, th) if kind == "snap" else None
             n = len(idx)
             zeros = (th.zeros(1, n, hidden), th.zeros(1, n, hidden))
-            if point:
-                policy.features_extractor.precomputed_geo = obs.pop("geo")
+            if geo:
+                g = obs.pop("geo")
+                for fe in extractors.values():
+                    fe.precomputed_geo = g
             feats = BasePolicy.extract_features(policy, obs, policy.pi_features_extractor)
             latent_pi, _ = policy._process_sequence(feats, zeros, starts, policy.lstm_actor)
             latent_pi = policy.mlp_extractor.forward_actor(latent_pi)
@@ -470,8 +476,9 @@ def behaviour_clone(
             latent_vf, _ = policy._process_sequence(vfeats, zeros, starts, policy.lstm_critic)
             value = policy.value_net(policy.mlp_extractor.forward_critic(latent_vf)).flatten()
             v_loss = (((value - ret) ** 2) * mask).sum() / mask.sum()
-            if point:
-                policy.features_extractor.precomputed_geo = None
+            if geo:
+                for fe in extractors.values():
+                    fe.precomputed_geo = None
             loss = a_loss + value_coef * v_loss
             opt.zero_grad()
             loss.backward()

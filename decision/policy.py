@@ -47,6 +47,11 @@ class MapFeatures(BaseFeaturesExtractor):
     Output size ``cnn_features + 3`` (+ ``2 * keypoints``). The map is read as is
     (float32 in [-1, 1]); no image normalisation.
 
+    ``geodesic=True`` (``decision.geodesic_features``, ours) feeds the CNN M' and
+    :func:`geodesic_channels` of it (which cells the robot reaches over free space, their
+    path distance, the frontier cells): no new information, but the path costs that a
+    demonstrator's choice turns on, which three stride-2 convolutions cannot compute.
+
     ``keypoints > 0`` adds a spatial-softmax branch (Levine et al. 2016) on the first
     convolution's output: ``keypoints`` 1x1-conv score maps, each turned into the
     expected (column, row) position under its softmax, in [-1, 1] like the map-frame
@@ -55,7 +60,11 @@ class MapFeatures(BaseFeaturesExtractor):
     """
 
     def __init__(
-        self, observation_space: spaces.Dict, cnn_features: int = 128, keypoints: int = 0
+        self,
+        observation_space: spaces.Dict,
+        cnn_features: int = 128,
+        keypoints: int = 0,
+        geodesic: bool = False,
     ) -> None:
         if not isinstance(observation_space, spaces.Dict) or (
             MAP_KEY not in observation_space.spaces
@@ -63,7 +72,11 @@ class MapFeatures(BaseFeaturesExtractor):
             raise DecisionError("MapFeatures needs a Dict observation space with a 'map' entry")
         extra = sum(int(observation_space[k].shape[0]) for k in EXTRA_KEYS)
         super().__init__(observation_space, features_dim=cnn_features + extra + 2 * keypoints)
-        c = int(observation_space[MAP_KEY].shape[0])
+        self.geodesic = bool(geodesic)
+        #: :func:`geodesic_channels` of the next batch, when a caller computed them once
+        #: (behaviour cloning); used only when its batch size matches
+        self.precomputed_geo: torch.Tensor | None = None
+        c = int(observation_space[MAP_KEY].shape[0]) + (3 if self.geodesic else 0)
         self.cnn = nn.Sequential(
             nn.Conv2d(c, 16, kernel_size=3, stride=2, padding=1),
             nn.ReLU(),
@@ -75,6 +88,8 @@ class MapFeatures(BaseFeaturesExtractor):
         )
         with torch.no_grad():
             sample = torch.as_tensor(observation_space[MAP_KEY].sample()[None]).float()
+            if self.geodesic:
+                sample = torch.cat([sample, geodesic_channels(sample)], dim=1)
             n_flat = int(self.cnn(sample).shape[1])
         self.project = nn.Sequential(nn.Linear(n_flat, cnn_features), nn.ReLU())
         self.keypoints = int(keypoints)
@@ -86,8 +101,21 @@ class MapFeatures(BaseFeaturesExtractor):
             )
             self.register_buffer("kp_xy", torch.stack([xs.reshape(-1), ys.reshape(-1)], dim=1))
 
+    def map_input(self, x: torch.Tensor) -> torch.Tensor:
+        """The CNN's input: M' ``(B, 3, F, G)``, with ``geodesic`` its
+        :func:`geodesic_channels` appended (``(B, 6, F, G)``)."""
+        if not self.geodesic:
+            return x
+        geo = self.precomputed_geo
+        if geo is not None and geo.shape[0] == x.shape[0]:
+            geo = geo.float()
+        else:
+            with torch.no_grad():
+                geo = geodesic_channels(x)
+        return torch.cat([x, geo], dim=1)
+
     def forward(self, obs: dict[str, torch.Tensor]) -> torch.Tensor:
-        x = obs[MAP_KEY].float()
+        x = self.map_input(obs[MAP_KEY].float())
         h1 = self.cnn[1](self.cnn[0](x))
         z = self.project(self.cnn[2:](h1))
         parts = [z]
@@ -267,8 +295,9 @@ def policy_kwargs(cfg: DecisionConfig | None = None) -> dict[str, Any]:
         "features_extractor_class": MapFeatures,
         "features_extractor_kwargs": {
             "cnn_features": cfg.cnn_features,
-            # only when used, so that policies saved before the option still load
+            # only when used, so that policies saved before the options still load
             **({"keypoints": cfg.keypoints} if cfg.keypoints > 0 else {}),
+            **({"geodesic": True} if cfg.geodesic_features else {}),
         },
         "lstm_hidden_size": cfg.lstm_hidden,
         "n_lstm_layers": 1,

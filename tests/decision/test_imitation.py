@@ -298,6 +298,22 @@ def test_snap_cloning_lands_actions_on_the_demonstrated_points(tmp_path: Path) -
         behaviour_clone(model, d, epochs=1, loss="huber")
 
 
+def test_cloning_with_geodesic_features_precomputes_them(demos: Demonstrations) -> None:
+    from stable_baselines3.common.vec_env import DummyVecEnv
+
+    from maslam.decision.env import ExploreEnv
+    from maslam.decision.policy import make_model
+
+    cfg = small_training_config(geodesic_features=True)
+    model = make_model(DummyVecEnv([lambda: ExploreEnv(cfg)]), cfg, seed=0)
+    before = _policy_error(model, demos)
+    hist = behaviour_clone(model, demos, epochs=30, batch_episodes=4, learning_rate=3e-3)
+    assert hist[-1]["action_mse"] < 0.5 * hist[0]["action_mse"]
+    assert model.policy.features_extractor.precomputed_geo is None  # cleared after use
+    # inference computes the channels itself and agrees with the fit
+    assert _policy_error(model, demos) < 0.5 * before
+
+
 def test_the_snap_loss_needs_the_robot_action_frame() -> None:
     from pydantic import ValidationError
 

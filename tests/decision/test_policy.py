@@ -281,3 +281,35 @@ def test_keypoint_features_find_a_marked_cell() -> None:
     assert kp[0, 0].item() == pytest.approx(-1 + 2 * 24 / 31, abs=0.02)
     assert kp[0, 1].item() == pytest.approx(-1 + 2 * 12 / 15, abs=0.02)
     assert np.allclose(kp[1:].numpy(), 0.0, atol=1e-6)  # flat scores: the centre
+
+
+def test_geodesic_features_feed_the_path_distances_and_save_with_the_policy(
+    tmp_path: Path,
+) -> None:
+    import torch
+
+    from maslam.decision.masl import load_policy
+    from maslam.decision.policy import MapFeatures, geodesic_channels, make_model
+
+    env = ExploreEnv(SMOKE_CFG)
+    f = MapFeatures(env.observation_space, 128, geodesic=True)
+    assert f.cnn[0].in_channels == 6
+    obs, _ = env.reset(seed=4)
+    m = torch.as_tensor(obs["map"][None])
+    x = f.map_input(m)
+    assert torch.equal(x[:, :3], m) and torch.equal(x[:, 3:], geodesic_channels(m))
+    # a precomputed batch is used when its size matches, ignored otherwise
+    f.precomputed_geo = torch.zeros(1, 3, 32, 64)
+    assert torch.equal(f.map_input(m)[:, 3:], torch.zeros(1, 3, 32, 64))
+    assert torch.equal(f.map_input(m.repeat(2, 1, 1, 1))[:1, 3:], geodesic_channels(m))
+    # the option travels with the weights file
+    cfg = SMOKE_CFG.model_copy(update={"geodesic_features": True})
+    from stable_baselines3.common.vec_env import DummyVecEnv
+
+    model = make_model(DummyVecEnv([lambda: ExploreEnv(cfg)]), cfg, seed=0)
+    model.save(tmp_path / "geo.zip")
+    back = load_policy(tmp_path / "geo.zip", env.observation_space["map"].shape)
+    assert back.policy.features_extractor.geodesic
+    a1, _ = model.predict(obs, deterministic=True)
+    a2, _ = back.predict(obs, deterministic=True)
+    np.testing.assert_allclose(a1, a2, atol=1e-6)
