@@ -101,18 +101,19 @@ class MapFeatures(BaseFeaturesExtractor):
             )
             self.register_buffer("kp_xy", torch.stack([xs.reshape(-1), ys.reshape(-1)], dim=1))
 
-    def map_input(self, x: torch.Tensor) -> torch.Tensor:
-        """The CNN's input: M' ``(B, 3, F, G)``, with ``geodesic`` its
-        :func:`geodesic_channels` appended (``(B, 6, F, G)``)."""
-        if not self.geodesic:
-            return x
+    def geo_channels(self, x: torch.Tensor) -> torch.Tensor:
+        """:func:`geodesic_channels` of M' ``x`` (``precomputed_geo`` when its batch size
+        matches), without gradients (they have no parameters)."""
         geo = self.precomputed_geo
         if geo is not None and geo.shape[0] == x.shape[0]:
-            geo = geo.float()
-        else:
-            with torch.no_grad():
-                geo = geodesic_channels(x)
-        return torch.cat([x, geo], dim=1)
+            return geo.float()
+        with torch.no_grad():
+            return geodesic_channels(x)
+
+    def map_input(self, x: torch.Tensor) -> torch.Tensor:
+        """The CNN's input: M' ``(B, 3, F, G)``, with ``geodesic`` its
+        :meth:`geo_channels` appended (``(B, 6, F, G)``)."""
+        return torch.cat([x, self.geo_channels(x)], dim=1) if self.geodesic else x
 
     def forward(self, obs: dict[str, torch.Tensor]) -> torch.Tensor:
         x = self.map_input(obs[MAP_KEY].float())
@@ -189,18 +190,11 @@ class PointMapFeatures(MapFeatures):
         self.point_logit = nn.Conv2d(k, 1, 1)
         self.point_channels = k
         self.cells: tuple[torch.Tensor, torch.Tensor] | None = None
-        self.precomputed_geo: torch.Tensor | None = None
 
     def forward(self, obs: dict[str, torch.Tensor]) -> torch.Tensor:
         flat = super().forward(obs)
         x = obs[MAP_KEY].float()
-        geo = self.precomputed_geo
-        if geo is not None and geo.shape[0] == x.shape[0]:
-            geo = geo.float()
-        else:
-            with torch.no_grad():
-                geo = geodesic_channels(x)
-        h = self.point_cnn(torch.cat([x, geo], dim=1))
+        h = self.point_cnn(torch.cat([x, self.geo_channels(x)], dim=1))
         self.cells = (h.flatten(start_dim=2), self.point_logit(h).flatten(start_dim=1))
         return flat
 
