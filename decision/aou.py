@@ -101,6 +101,25 @@ def _near_reachable(
     return out
 
 
+def feasible_mask(
+    points: ArrayLike,
+    grid: OccupancyGrid,
+    exclusion: Any = None,
+    *,
+    reachable: NDArray[np.bool_] | None = None,
+    approach_m: float = 1.0,
+) -> NDArray[np.bool_]:
+    """Per point of L ``(K, 2)`` (world m): feasible, i.e. not in Q (``exclusion``, as
+    :func:`optimize_action` takes it) and, with a ``reachable`` mask, a reachable cell
+    within ``approach_m`` (m). The one test of the AOU, the demonstrators and the
+    candidates that demonstrations record."""
+    pts = np.asarray(points, dtype=np.float64).reshape(-1, 2)
+    ok = ~_excluded_fn(exclusion)(pts)
+    if reachable is not None:
+        ok &= _near_reachable(grid, reachable, pts, approach_m)
+    return ok
+
+
 def optimize_action(
     raw_xy: ArrayLike,
     boundary_points: ArrayLike,
@@ -154,9 +173,7 @@ def optimize_action(
             reason = "free"
         else:
             return AouResult(raw.copy(), raw, False, "kept")
-    ok = ~excluded(pts)
-    if reachable is not None:
-        ok &= _near_reachable(grid, reachable, pts, approach_m)
+    ok = feasible_mask(pts, grid, exclusion, reachable=reachable, approach_m=approach_m)
     if not ok.any():
         log.debug("AOU: raw target %s is %s and no point of L is feasible", raw, reason)
         return AouResult(None, raw, True, reason)

@@ -51,9 +51,8 @@ from maslam.decision.actions import action_to_world
 from maslam.decision.aou import (
     ActionOptimizationUnit,
     AouResult,
-    _excluded_fn,
-    _near_reachable,
     approach_point,
+    feasible_mask,
     reachable_mask,
 )
 from maslam.decision.config import DecisionConfig
@@ -200,9 +199,7 @@ class ExploreEnv(gym.Env):
         when no point of L is feasible."""
         if self.world is None:
             raise DecisionError("ExploreEnv: a demonstration needs reset() first")
-        cm = Costmap.from_grid(
-            self.grid, robot_radius_m=self.cfg.robot_radius_m, margin_m=self.cfg.margin_m
-        )
+        cm = self._demonstrator_costmap()
         score: dict[str, Any] = {}
         if self.cfg.demonstrator == "boundary-score":
             score = BoundaryScoreExplorer.score_arguments(self.grid, self.sm.boundary_points)
@@ -228,14 +225,19 @@ class ExploreEnv(gym.Env):
         pts = np.asarray(self.sm.boundary_points, dtype=np.float64).reshape(-1, 2)
         if len(pts) == 0:
             return pts
-        cm = Costmap.from_grid(  # the demonstrator's costmap (never squeezed)
+        reach = reachable_mask(self._demonstrator_costmap(), self.robot.ground_truth_pose())
+        return pts[
+            feasible_mask(
+                pts, self.grid, self.state, reachable=reach, approach_m=self.cfg.approach_m
+            )
+        ]
+
+    def _demonstrator_costmap(self) -> Costmap:
+        """The map inflated with the full footprint (never squeezed): what the
+        demonstrator and its recorded candidates are judged on."""
+        return Costmap.from_grid(
             self.grid, robot_radius_m=self.cfg.robot_radius_m, margin_m=self.cfg.margin_m
         )
-        reach = reachable_mask(cm, self.robot.ground_truth_pose())
-        ok = ~_excluded_fn(self.state)(pts) & _near_reachable(
-            self.grid, reach, pts, self.cfg.approach_m
-        )
-        return pts[ok]
 
     def candidate_actions(self, points: NDArray[np.float64] | None = None) -> NDArray[np.float32]:
         """``points`` (world ``(K, 2)`` m, default :meth:`feasible_points`) as actions

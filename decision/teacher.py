@@ -23,7 +23,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from maslam.decision.actions import ACTION_FRAMES
-from maslam.decision.aou import _excluded_fn, _near_reachable, approach_point, reachable_mask
+from maslam.decision.aou import approach_point, feasible_mask, reachable_mask
 from maslam.decision.errors import DecisionError
 from maslam.decision.explorer import Decision, register_explorer
 from maslam.decision.frontier import path_cost_field
@@ -69,7 +69,7 @@ def nearest_boundary_point(
         return None
     pose = np.asarray(pose, dtype=np.float64).reshape(3)
     reach = reachable if reachable is not None else reachable_mask(cm, pose)
-    ok = ~_excluded_fn(exclusion)(pts) & _near_reachable(grid, reach, pts, approach_m)
+    ok = feasible_mask(pts, grid, exclusion, reachable=reach, approach_m=approach_m)
     idx = np.flatnonzero(ok)
     if len(idx) == 0:
         return None
