@@ -15,7 +15,7 @@ Two frames (``decision.action_frame``):
 
 from __future__ import annotations
 
-from typing import Literal
+from typing import Any, Literal
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -51,3 +51,89 @@ def action_to_world(
         p = np.asarray(pose, dtype=np.float64).reshape(-1)
         return p[:2] + radius_m * a
     raise DecisionError(f"unknown action frame {action_frame!r}; valid: {', '.join(ACTION_FRAMES)}")
+
+
+#: columns of the candidate table (:func:`candidate_table`)
+CANDIDATE_COLUMNS = ("ax", "ay", "cell", "inside", "valid")
+#: bound of the candidate actions in the observation space (action units; a point 50
+#: action radii away is far outside any window)
+CANDIDATE_ACTION_BOUND = 50.0
+
+
+def world_to_actions(
+    points: ArrayLike,
+    frame: ObservationFrame,
+    pose: ArrayLike,
+    *,
+    action_frame: str = "map",
+    radius_m: float = 10.0,
+) -> NDArray[np.float64]:
+    """World points ``(K, 2)`` (m) as actions ``(K, 2)`` in ``action_frame``, not clipped:
+    the inverse of :func:`action_to_world` for many points at once."""
+    p = np.asarray(points, dtype=np.float64).reshape(-1, 2)
+    if action_frame == "map":
+        return np.asarray(frame.world_to_obs(p), dtype=np.float64).reshape(-1, 2)
+    if action_frame == "robot":
+        if not radius_m > 0:
+            raise DecisionError(f"action radius must be > 0 m, got {radius_m}")
+        return (p - np.asarray(pose, dtype=np.float64).reshape(-1)[:2]) / radius_m
+    raise DecisionError(f"unknown action frame {action_frame!r}; valid: {', '.join(ACTION_FRAMES)}")
+
+
+def candidate_table(
+    points: ArrayLike,
+    frame: ObservationFrame,
+    pose: ArrayLike,
+    *,
+    max_candidates: int,
+    rows: int,
+    cols: int,
+    action_frame: str = "map",
+    radius_m: float = 10.0,
+) -> tuple[NDArray[np.float32], NDArray[np.int64]]:
+    """The candidate head's observation of the feasible points of L.
+
+    ``points``: world ``(K, 2)`` (m), the points the AOU can snap to now. They are taken
+    nearest first (Euclidean distance from ``pose``), at most ``max_candidates``, into a
+    float32 table ``(max_candidates, 5)`` whose columns are :data:`CANDIDATE_COLUMNS`:
+
+    * ``ax, ay``: the point as an action in ``action_frame``, not clipped (bounded by
+      :data:`CANDIDATE_ACTION_BOUND`);
+    * ``cell``: the observation cell the point lies in, ``row * cols + col`` (clamped
+      into the window);
+    * ``inside``: 1 when the point lies inside the observation window, else 0;
+    * ``valid``: 1 on a row that holds a point, 0 on the zero padding after them.
+
+    Returns ``(table, order)``: ``order[i]`` is the index in ``points`` of row ``i``.
+    """
+    if max_candidates < 1:
+        raise DecisionError(f"max_candidates must be >= 1, got {max_candidates}")
+    p = np.asarray(points, dtype=np.float64).reshape(-1, 2)
+    xy = np.asarray(pose, dtype=np.float64).reshape(-1)[:2]
+    order = np.argsort(np.hypot(*(p - xy).T), kind="stable")[:max_candidates]
+    table = np.zeros((max_candidates, len(CANDIDATE_COLUMNS)), dtype=np.float32)
+    if len(order) == 0:
+        return table, order.astype(np.int64)
+    q = p[order]
+    a = world_to_actions(q, frame, xy, action_frame=action_frame, radius_m=radius_m)
+    gf = np.asarray(frame.world_to_cell(q), dtype=np.int64).reshape(-1, 2)
+    col, row = gf[:, 0], gf[:, 1]
+    inside = (col >= 0) & (col < cols) & (row >= 0) & (row < rows)
+    cell = np.clip(row, 0, rows - 1) * cols + np.clip(col, 0, cols - 1)
+    n = len(order)
+    table[:n, 0:2] = np.clip(a, -CANDIDATE_ACTION_BOUND, CANDIDATE_ACTION_BOUND)
+    table[:n, 2] = cell
+    table[:n, 3] = inside
+    table[:n, 4] = 1.0
+    return table, order.astype(np.int64)
+
+
+def candidate_space(max_candidates: int, rows: int, cols: int) -> Any:
+    """The gymnasium ``Box`` of :func:`candidate_table`'s table."""
+    from gymnasium import spaces
+
+    b = CANDIDATE_ACTION_BOUND
+    low = np.array([-b, -b, 0.0, 0.0, 0.0], dtype=np.float32)
+    high = np.array([b, b, float(rows * cols - 1), 1.0, 1.0], dtype=np.float32)
+    n = int(max_candidates)
+    return spaces.Box(np.tile(low, (n, 1)), np.tile(high, (n, 1)), dtype=np.float32)

@@ -92,11 +92,23 @@ class DecisionConfig(StrictModel):
         "parameters: the cells the robot reaches over free space, their path distance, "
         "the frontier cells (ours, session 11; mlp head)",
     )
-    action_head: Literal["mlp", "point"] = Field(
+    action_head: Literal["mlp", "point", "candidate"] = Field(
         "mlp",
         description="how the actor outputs its target: mlp (a linear layer on the LSTM "
-        "output, the paper's) or point (a heatmap over the observation cells, read out as "
-        "its expected position, argmax when deterministic; see maslam.decision.policy)",
+        "output, the paper's), point (a heatmap over the observation cells, read out as "
+        "its expected position, argmax when deterministic) or candidate (a score for each "
+        "feasible point of L, which the observation then lists, read at its cell of a "
+        "full-resolution CNN; the action is the chosen point's; ours, session 12; see "
+        "maslam.decision.policy)",
+    )
+    max_candidates: int = Field(
+        64,
+        ge=1,
+        description="candidate head: the observation lists at most this many feasible points "
+        "of L, nearest first (the rest are never chosen)",
+    )
+    candidate_channels: int = Field(
+        16, ge=4, description="candidate head: per-cell feature width of its CNN"
     )
     point_channels: int = Field(8, ge=4, description="point head: per-cell embedding width")
     point_log_std: float = Field(

@@ -47,7 +47,7 @@ import numpy as np
 from gymnasium import spaces
 from numpy.typing import NDArray
 
-from maslam.decision.actions import action_to_world
+from maslam.decision.actions import action_to_world, candidate_space, candidate_table
 from maslam.decision.aou import (
     ActionOptimizationUnit,
     AouResult,
@@ -135,13 +135,14 @@ class ExploreEnv(gym.Env):
         if self._worlds is None and cfg.generated_worlds == 0 and cfg.env1_probability < 1:
             raise DecisionError("ExploreEnv: generated_worlds=0 needs env1_probability=1")
         f, g = self.structure.map_rows, self.structure.map_cols
-        self.observation_space = spaces.Dict(
-            {
-                "map": spaces.Box(-1.0, 1.0, (3, f, g), dtype=np.float32),
-                "prev_action": spaces.Box(-1.0, 1.0, (2,), dtype=np.float32),
-                "completeness": spaces.Box(0.0, 1.0, (1,), dtype=np.float32),
-            }
-        )
+        obs_spaces: dict[str, spaces.Space[Any]] = {
+            "map": spaces.Box(-1.0, 1.0, (3, f, g), dtype=np.float32),
+            "prev_action": spaces.Box(-1.0, 1.0, (2,), dtype=np.float32),
+            "completeness": spaces.Box(0.0, 1.0, (1,), dtype=np.float32),
+        }
+        if cfg.action_head == "candidate":
+            obs_spaces["candidates"] = candidate_space(cfg.max_candidates, f, g)
+        self.observation_space = spaces.Dict(obs_spaces)
         self.action_space = spaces.Box(-1.0, 1.0, (2,), dtype=np.float32)
         self.aou = ActionOptimizationUnit(
             enabled=cfg.aou, approach_m=cfg.approach_m, snap_free=cfg.action_frame == "robot"
@@ -180,11 +181,23 @@ class ExploreEnv(gym.Env):
             self.state,
             centre_scale=self.cfg.window_scale if robot_window else None,
         )
-        return {
+        obs = {
             "map": self.sm.tensor.copy(),
             "prev_action": self.prev_action.copy(),
             "completeness": np.array([self.completeness], dtype=np.float32),
         }
+        if self.cfg.action_head == "candidate":
+            obs["candidates"] = candidate_table(
+                self.feasible_points(),
+                self.sm.frame,
+                self.robot.ground_truth_pose(),
+                max_candidates=self.cfg.max_candidates,
+                rows=self.structure.map_rows,
+                cols=self.structure.map_cols,
+                action_frame=self.cfg.action_frame,
+                radius_m=self.cfg.action_radius_m,
+            )[0]
+        return obs
 
     @property
     def completeness(self) -> float:
@@ -217,20 +230,24 @@ class ExploreEnv(gym.Env):
         return None if got is None else self.sm.boundary_points[got[0]].copy()
 
     def feasible_points(self) -> NDArray[np.float64]:
-        """The points of L the AOU can snap to now (world ``(K, 2)`` m): not in Q, with a
-        reachable cell within ``approach_m`` (the demonstrator's candidates, and what
-        the snap loss of :func:`maslam.decision.imitation.behaviour_clone` ranks)."""
+        """The points of L the AOU can snap to now (world ``(K, 2)`` m), nearest first
+        (Euclidean): not in Q, with a reachable cell within ``approach_m`` (the
+        demonstrator's candidates, what the snap loss of
+        :func:`maslam.decision.imitation.behaviour_clone` ranks, and, the first
+        ``max_candidates`` of them, the candidate head's ``candidates`` table)."""
         if self.world is None:
             raise DecisionError("ExploreEnv: feasible points need reset() first")
         pts = np.asarray(self.sm.boundary_points, dtype=np.float64).reshape(-1, 2)
         if len(pts) == 0:
             return pts
-        reach = reachable_mask(self._demonstrator_costmap(), self.robot.ground_truth_pose())
-        return pts[
+        pose = self.robot.ground_truth_pose()
+        reach = reachable_mask(self._demonstrator_costmap(), pose)
+        pts = pts[
             feasible_mask(
                 pts, self.grid, self.state, reachable=reach, approach_m=self.cfg.approach_m
             )
         ]
+        return pts[np.argsort(np.hypot(*(pts - pose[:2]).T), kind="stable")]
 
     def _demonstrator_costmap(self) -> Costmap:
         """The map inflated with the full footprint (never squeezed): what the

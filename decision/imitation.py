@@ -39,8 +39,9 @@ from maslam.structure.config import StructureParams
 
 log = logging.getLogger(__name__)
 
-#: the keys of the environment's Dict observation
+#: the keys of the environment's Dict observation (the candidate head adds one)
 OBS_KEYS = ("map", "prev_action", "completeness")
+CANDIDATES_OBS = "candidates"
 #: targets of tanh regression are kept inside (-1, 1) so the pre-tanh mean stays finite
 _ACTION_LIMIT = 0.98
 
@@ -50,7 +51,8 @@ class Demonstrations:
     """Demonstrated episodes, each a dict of arrays over its steps.
 
     ``obs``: ``{"map": (T, 3, F, G), "prev_action": (T, 2), "completeness": (T, 1)}``
-    float32; ``actions``: ``(T, 2)`` float32 in [-1, 1]; ``rewards``: ``(T,)`` float64
+    float32 (with the candidate head also ``"candidates": (T, max_candidates, 5)``,
+    its table); ``actions``: ``(T, 2)`` float32 in [-1, 1]; ``rewards``: ``(T,)`` float64
     (the environment's reward, unnormalised). Optional, for the snap loss:
     ``candidates`` ``(T, K, 2)`` float32, the feasible points of L at each step as
     unclipped actions (NaN-padded to the step with most points), and ``choice``
@@ -71,6 +73,10 @@ class Demonstrations:
             arrays[f"{i}/map"] = np.asarray(e["obs"]["map"]).astype(np.int8)
             for k in OBS_KEYS[1:]:
                 arrays[f"{i}/{k}"] = np.asarray(e["obs"][k], dtype=np.float32)
+            if CANDIDATES_OBS in e["obs"]:  # the candidate head's table
+                arrays[f"{i}/obs_{CANDIDATES_OBS}"] = np.asarray(
+                    e["obs"][CANDIDATES_OBS], dtype=np.float32
+                )
             arrays[f"{i}/actions"] = np.asarray(e["actions"], dtype=np.float32)
             arrays[f"{i}/rewards"] = np.asarray(e["rewards"], dtype=np.float64)
             if "candidates" in e:
@@ -89,6 +95,8 @@ class Demonstrations:
                 for i in range(int(z["n"])):
                     obs = {"map": z[f"{i}/map"].astype(np.float32)}
                     obs.update({k: z[f"{i}/{k}"] for k in OBS_KEYS[1:]})
+                    if f"{i}/obs_{CANDIDATES_OBS}" in z:
+                        obs[CANDIDATES_OBS] = z[f"{i}/obs_{CANDIDATES_OBS}"]
                     e = {"obs": obs, "actions": z[f"{i}/actions"], "rewards": z[f"{i}/rewards"]}
                     if f"{i}/candidates" in z:
                         e["candidates"] = z[f"{i}/candidates"]
@@ -142,16 +150,17 @@ def _collect(
     for _ in range(episodes):
         lstm_state = None
         steps: dict[str, list[Any]] = {
-            k: [] for k in (*OBS_KEYS, "actions", "rewards", "candidates", "choice")
+            k: [] for k in ("actions", "rewards", "candidates", "choice")
         }
+        seen: dict[str, list[Any]] = {k: [] for k in obs}
         while True:
             point = env.demonstrated_point()
             if point is None:
                 break
             a = env.action_for(point)
             feasible = env.feasible_points()
-            for k in OBS_KEYS:
-                steps[k].append(obs[k])
+            for k in seen:
+                seen[k].append(obs[k])
             steps["actions"].append(a)
             # the demonstrator's point is one of the feasible points (the same test)
             steps["candidates"].append(env.candidate_actions(feasible))
@@ -173,7 +182,7 @@ def _collect(
         if steps["actions"]:
             out.append(
                 {
-                    "obs": {k: np.stack(steps[k]).astype(np.float32) for k in OBS_KEYS},
+                    "obs": {k: np.stack(v).astype(np.float32) for k, v in seen.items()},
                     "actions": np.stack(steps["actions"]).astype(np.float32),
                     "rewards": np.asarray(steps["rewards"], dtype=np.float64),
                     "candidates": _pad_candidates(steps["candidates"]),
@@ -240,7 +249,7 @@ def _batch(
     t_max = max(len(e["actions"]) for e in eps)
 
     obs = {}
-    for k in (*OBS_KEYS, *(("geo",) if "geo" in eps[0]["obs"] else ())):
+    for k in eps[0]["obs"]:
         arr = np.zeros((n, t_max, *eps[0]["obs"][k].shape[1:]), dtype=np.float32)
         for i, e in enumerate(eps):
             arr[i, : len(e["actions"])] = e["obs"][k]
@@ -280,6 +289,16 @@ def _batch_candidates(eps: list[dict[str, Any]], th: Any) -> tuple[Any, Any] | N
         cand[i, :t, :ke] = e["candidates"]
         choice[i, :t] = e["choice"]
     return th.as_tensor(cand.reshape(n * t_max, k, 2)), th.as_tensor(choice.reshape(-1))
+
+
+def _batch_choice(eps: list[dict[str, Any]], th: Any) -> Any:
+    """The demonstrator's choices ``(n * T,)`` of a batch laid out like :func:`_batch`
+    (-1 on padding and where a step had no feasible point)."""
+    t_max = max(len(e["actions"]) for e in eps)
+    choice = np.full((len(eps), t_max), -1, dtype=np.int64)
+    for i, e in enumerate(eps):
+        choice[i, : len(e["choice"])] = e["choice"]
+    return th.as_tensor(choice.reshape(-1))
 
 
 def mirror_episode(e: dict[str, Any], flip_x: bool, flip_y: bool) -> dict[str, Any]:
@@ -364,6 +383,7 @@ def behaviour_clone(
     snap_scale: float = 0.1,
     snap_mse_weight: float = 0.1,
     flips: bool = False,
+    threads: int | None = None,
     on_epoch: Callable[[int, float, float], None] | None = None,
 ) -> list[dict[str, float]]:
     """Fit ``model.policy`` (a RecurrentPPO policy) to ``demos``; returns per epoch the
@@ -379,12 +399,17 @@ def behaviour_clone(
     task). The point head
     (:class:`~maslam.decision.policy.PointLstmPolicy`, map-frame actions) by the
     cross-entropy of its cell logits against the demonstrated action's cell (also
-    reported, as ``cell_cross_entropy``).
+    reported, as ``cell_cross_entropy``). The candidate head
+    (:class:`~maslam.decision.policy.CandidateLstmPolicy`) by the cross-entropy of its
+    logits over the listed feasible points against the demonstrator's choice (reported as
+    ``candidate_cross_entropy`` and ``candidate_hit``, the fraction of steps whose argmax
+    is the choice). ``threads``: torch threads while cloning (then restored); cloning
+    runs big batches, unlike inference, so it gains from the cores collection used.
     """
     import torch as th
     from stable_baselines3.common.policies import BasePolicy
 
-    from maslam.decision.policy import PointLstmPolicy
+    from maslam.decision.policy import CandidateLstmPolicy, PointLstmPolicy
 
     if not demos.episodes:
         raise DecisionError("behaviour cloning: no demonstrated episodes")
@@ -396,10 +421,63 @@ def behaviour_clone(
             "behaviour cloning: the snap loss needs demonstrations recorded with their "
             "feasible points (collect them again with this version)"
         )
-    if flips and isinstance(model.policy, PointLstmPolicy):
+    if flips and isinstance(model.policy, PointLstmPolicy | CandidateLstmPolicy):
         raise DecisionError("behaviour cloning: mirrored episodes need the MLP action head")
+    cand = isinstance(model.policy, CandidateLstmPolicy)
+    if cand and any("choice" not in e or CANDIDATES_OBS not in e["obs"] for e in demos.episodes):
+        raise DecisionError(
+            "behaviour cloning: the candidate head needs demonstrations recorded with its "
+            "observation (decision.action_head: candidate) and the demonstrator's choice"
+        )
     if kind == "snap" and not snap_scale > 0:
         raise DecisionError(f"behaviour cloning: snap_scale must be > 0, got {snap_scale}")
+    threads_before = th.get_num_threads()
+    if threads is not None:
+        th.set_num_threads(max(1, int(threads)))
+    try:
+        return _clone(
+            model,
+            demos,
+            th,
+            BasePolicy,
+            kind,
+            cand,
+            epochs,
+            batch_episodes,
+            learning_rate,
+            value_coef,
+            gamma,
+            seed,
+            snap_scale,
+            snap_mse_weight,
+            flips,
+            on_epoch,
+        )
+    finally:
+        th.set_num_threads(threads_before)
+
+
+def _clone(
+    model: Any,
+    demos: Demonstrations,
+    th: Any,
+    BasePolicy: Any,
+    kind: str,
+    cand: bool,
+    epochs: int,
+    batch_episodes: int,
+    learning_rate: float,
+    value_coef: float,
+    gamma: float,
+    seed: int,
+    snap_scale: float,
+    snap_mse_weight: float,
+    flips: bool,
+    on_epoch: Callable[[int, float, float], None] | None,
+) -> list[dict[str, float]]:
+    """The epochs of :func:`behaviour_clone` (its checks done)."""
+    from maslam.decision.policy import PointLstmPolicy
+
     policy = model.policy
     policy.set_training_mode(True)
     rets = demos.returns(gamma)
@@ -412,7 +490,7 @@ def behaviour_clone(
     rows, cols = policy.map_shape if point else (0, 0)
     episodes = demos.episodes
     extractors = {id(fe): fe for fe in (policy.pi_features_extractor, policy.vf_features_extractor)}
-    geo = point or any(getattr(fe, "geodesic", False) for fe in extractors.values())
+    geo = point or cand or any(getattr(fe, "geodesic", False) for fe in extractors.values())
     if geo:
         # the parameter-free channels (point head, geodesic features), once per
         # demonstrated state (float16: 3 x F x G per state) instead of once per epoch
@@ -433,13 +511,14 @@ def behaviour_clone(
         sums = np.zeros(3)
         ce_sum = 0.0
         hit_sum = 0.0
+        w_sum = 0.0
         for bi in rng.permutation(len(batches)):
             idx = batches[bi]
             eps = [episodes[i] for i in idx]
             if flips:
                 eps = [mirror_episode(e, *rng.integers(0, 2, size=2).astype(bool)) for e in eps]
             obs, act, ret, mask, starts = _batch(eps, [rets[i] for i in idx], th)
-            snap = _batch_candidates(eps, th) if kind == "snap" else None
+            snap = _batch_candidates(eps, th) if kind == "snap" and not cand else None
             n = len(idx)
             zeros = (th.zeros(1, n, hidden), th.zeros(1, n, hidden))
             if geo:
@@ -449,7 +528,26 @@ def behaviour_clone(
             feats = BasePolicy.extract_features(policy, obs, policy.pi_features_extractor)
             latent_pi, _ = policy._process_sequence(feats, zeros, starts, policy.lstm_actor)
             latent_pi = policy.mlp_extractor.forward_actor(latent_pi)
-            if point:
+            if cand:
+                # the candidate head: cross-entropy of its logits against the
+                # demonstrator's choice among the listed points (a choice beyond the
+                # table's max_candidates rows is not scored)
+                logits = policy.candidate_logits(latent_pi)
+                target = _batch_choice(eps, th)
+                w = mask * ((target >= 0) & (target < logits.shape[1])).float()
+                ce = th.nn.functional.cross_entropy(
+                    logits, target.clamp(0, logits.shape[1] - 1), reduction="none"
+                )
+                a_loss = (ce * w).sum() / w.sum().clamp(min=1.0)
+                with th.no_grad():
+                    _, xy = policy.choices(latent_pi)
+                    pick = logits.argmax(dim=1)
+                    hard = xy[th.arange(len(pick)), pick]
+                    a_err = (((hard - act) ** 2).sum(dim=1) * mask).sum() / mask.sum()
+                    hit_sum += float(((pick == target).float() * w).sum())
+                    ce_sum += float((ce * w).sum())
+                    w_sum += float(w.sum())
+            elif point:
                 # the point head: cross-entropy of the cell logits against the
                 # demonstrated action's cell; the reported error is the argmax cell's
                 logits = policy.cell_logits(latent_pi)
@@ -486,15 +584,24 @@ def behaviour_clone(
             opt.step()
             m = float(mask.sum())
             sums += (a_err.item() * m, v_loss.item() * m, m)
-            ce_sum += a_loss.item() * m
+            if not cand:
+                ce_sum += a_loss.item() * m
         rec = {
             "epoch": float(epoch),
             "action_mse": float(sums[0] / sums[2]),
             "value_mse": float(sums[1] / sums[2]),
             **({"cell_cross_entropy": ce_sum / sums[2]} if point else {}),
             **(
+                {
+                    "candidate_cross_entropy": ce_sum / max(w_sum, 1.0),
+                    "candidate_hit": hit_sum / max(w_sum, 1.0),
+                }
+                if cand
+                else {}
+            ),
+            **(
                 {"snap_loss": ce_sum / sums[2], "snap_hit": hit_sum / sums[2]}
-                if kind == "snap"
+                if kind == "snap" and not cand
                 else {}
             ),
         }
@@ -508,8 +615,14 @@ def behaviour_clone(
             rec["value_mse"],
             f", cell cross-entropy {rec['cell_cross_entropy']:.3f}" if point else "",
         )
-        if kind == "snap":
+        if kind == "snap" and not cand:
             log.info("  snap loss %.3f, snap hit %.3f", rec["snap_loss"], rec["snap_hit"])
+        if cand:
+            log.info(
+                "  candidate cross-entropy %.3f, hit %.3f",
+                rec["candidate_cross_entropy"],
+                rec["candidate_hit"],
+            )
     policy.set_training_mode(False)
     return history
 

@@ -33,10 +33,11 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from maslam.decision.actions import action_to_world
+from maslam.decision.actions import action_to_world, candidate_table
 from maslam.decision.aou import (
     ActionOptimizationUnit,
     approach_point,
+    feasible_mask,
     optimize_action,
     reachable_mask,
 )
@@ -106,6 +107,14 @@ def _trained_action_frame(weights: Path) -> tuple[str, float]:
     """``(action_frame, action_radius_m)`` the policy in ``weights`` was trained with
     (:func:`_trained_sections`)."""
     return _action_frame_of(_trained_sections(weights)[0])
+
+
+def _candidate_rows(model: Any) -> int:
+    """Rows of the ``candidates`` table ``model`` reads (its observation space), 0 when it
+    reads none."""
+    spaces_ = getattr(getattr(model, "observation_space", None), "spaces", None) or {}
+    space = spaces_.get("candidates")
+    return int(space.shape[0]) if space is not None else 0
 
 
 def load_policy(path: str | Path, expected_map_shape: tuple[int, int, int]) -> Any:
@@ -281,6 +290,8 @@ class MaSlamExplorer(BoundaryTargetBook):
         self.aou = ActionOptimizationUnit(
             enabled=aou, approach_m=approach_m, snap_free=self.action_frame == "robot"
         )
+        #: rows of the candidate head's table (0: the policy reads no candidates)
+        self.max_candidates = _candidate_rows(self.model)
         self._own_state = StructureState(self.structure)
         self.reset()
 
@@ -375,15 +386,33 @@ class MaSlamExplorer(BoundaryTargetBook):
         self.refined += not np.array_equal(best, point)
         return best
 
-    def observation(self, sm: StructuredMap, grid: OccupancyGrid) -> dict[str, NDArray[np.float32]]:
-        """The policy input for one decision."""
-        return {
+    def observation(
+        self,
+        sm: StructuredMap,
+        grid: OccupancyGrid,
+        feasible: NDArray[np.float64] | None = None,
+    ) -> dict[str, NDArray[np.float32]]:
+        """The policy input for one decision; ``feasible``: the points of L the AOU can
+        snap to (world ``(K, 2)`` m), listed for a policy with the candidate head."""
+        obs = {
             "map": sm.tensor,
             "prev_action": self.prev_action.copy(),
             "completeness": np.array(
                 [map_completeness(grid, self.explorable_area_m2)], dtype=np.float32
             ),
         }
+        if self.max_candidates:
+            obs["candidates"] = candidate_table(
+                np.zeros((0, 2)) if feasible is None else feasible,
+                sm.frame,
+                sm.pose,
+                max_candidates=self.max_candidates,
+                rows=self.structure.map_rows,
+                cols=self.structure.map_cols,
+                action_frame=self.action_frame,
+                radius_m=self.action_radius_m,
+            )[0]
+        return obs
 
     def decide(
         self, grid: OccupancyGrid, pose: NDArray[np.float64], context: Any = None
@@ -404,7 +433,14 @@ class MaSlamExplorer(BoundaryTargetBook):
         if len(boundary) == 0:
             return None
         self.fallbacks += fallback
-        obs = self.observation(sm, grid)
+        cm = Costmap.from_grid(grid, robot_radius_m=self.robot_radius_m, margin_m=self.margin_m)
+        reach = reachable_mask(cm, pose)
+        feasible = None
+        if self.max_candidates:
+            feasible = boundary[
+                feasible_mask(boundary, grid, state, reachable=reach, approach_m=self.approach_m)
+            ]
+        obs = self.observation(sm, grid, feasible)
         action, self.lstm_state = self.model.predict(
             obs,
             state=self.lstm_state,
@@ -417,8 +453,6 @@ class MaSlamExplorer(BoundaryTargetBook):
         raw = action_to_world(
             a, sm.frame, pose, action_frame=self.action_frame, radius_m=self.action_radius_m
         )
-        cm = Costmap.from_grid(grid, robot_radius_m=self.robot_radius_m, margin_m=self.margin_m)
-        reach = reachable_mask(cm, pose)
         res = self.aou(raw, boundary, grid, state, reachable=reach)
         if res.target is None and self.direct_fallback and not fallback:
             # L has points but none is feasible (excluded, or out of the robot's reach):

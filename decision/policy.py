@@ -19,6 +19,14 @@ deterministic action is the most likely cell itself. A policy that has to hit on
 boundary point among many 1-3 m apart chooses a cell this way, instead of regressing two
 numbers that average near-ties.
 
+With ``action_head="candidate"`` (ours, session 12; :class:`CandidateLstmPolicy`) the
+observation also lists the feasible points of L (``candidates``, nearest first, see
+:func:`maslam.decision.actions.candidate_table`) and the actor scores each of them from
+the features of its cell in a full-resolution dilated CNN over M' and the geodesic
+channels, plus its offset; the LSTM output adds a query. The action is the chosen point's
+own (clipped) offset, so the AOU's snap keeps it: the policy ranks the points the AOU can
+reach instead of aiming between them.
+
 Importing this module imports torch; the rest of the package imports it lazily.
 """
 
@@ -38,6 +46,8 @@ from maslam.decision.config import DecisionConfig
 from maslam.decision.errors import DecisionError
 
 MAP_KEY = "map"
+#: the candidate head's table of feasible points (:func:`maslam.decision.actions.candidate_table`)
+CANDIDATES_KEY = "candidates"
 EXTRA_KEYS = ("prev_action", "completeness")
 
 
@@ -199,34 +209,74 @@ class PointMapFeatures(MapFeatures):
         return flat
 
 
-class PointLstmPolicy(RecurrentMultiInputActorCriticPolicy):
-    """RecurrentPPO's Dict-observation LSTM policy with the point head (see the module).
+class CandidateMapFeatures(MapFeatures):
+    """:class:`MapFeatures` plus the candidate head's per-candidate features.
 
-    Needs :class:`PointMapFeatures` (shared by actor and critic) and a Gaussian action
-    (no gSDE, no squashing: the expected cell position lies in ``[-1, 1]^2`` already).
-    Behaviour cloning fits :meth:`cell_logits` to the demonstrated cells.
+    Needs the observation's ``candidates`` table (:func:`maslam.decision.actions.
+    candidate_table`: the feasible points of L, nearest first, as unclipped actions with
+    their observation cell). ``forward`` returns the flat features (for the LSTMs) and
+    keeps, for the actor's head of the same forward pass, ``self.candidates``: the
+    features of each listed point ``(B, K, candidate_channels + 4)`` (the embedding of
+    its cell by a stride-1 CNN with dilations 1, 2, 4, 8, 1 -- a 33-cell receptive field
+    -- over M' and :func:`geodesic_channels`, then its action ``ax, ay``, their norm and
+    whether it lies outside the window), the valid rows ``(B, K)`` bool and the actions
+    ``(B, K, 2)``.
+    """
+
+    def __init__(
+        self,
+        observation_space: spaces.Dict,
+        cnn_features: int = 128,
+        geodesic: bool = False,
+        candidate_channels: int = 16,
+    ) -> None:
+        if CANDIDATES_KEY not in observation_space.spaces:
+            raise DecisionError(
+                "the candidate head needs the observation's 'candidates' table "
+                "(decision.action_head: candidate)"
+            )
+        super().__init__(observation_space, cnn_features=cnn_features, geodesic=geodesic)
+        c = int(observation_space[MAP_KEY].shape[0]) + 3
+        k = int(candidate_channels)
+        layers: list[nn.Module] = []
+        for n, dil in enumerate((1, 2, 4, 8, 1)):
+            layers += [nn.Conv2d(c if n == 0 else k, k, 3, padding=dil, dilation=dil), nn.ReLU()]
+        self.candidate_cnn = nn.Sequential(*layers)
+        self.candidate_dim = k + 4
+        self.candidates: tuple[torch.Tensor, torch.Tensor, torch.Tensor] | None = None
+
+    def forward(self, obs: dict[str, torch.Tensor]) -> torch.Tensor:
+        flat = super().forward(obs)
+        x = obs[MAP_KEY].float()
+        h = self.candidate_cnn(torch.cat([x, self.geo_channels(x)], dim=1)).flatten(start_dim=2)
+        table = obs[CANDIDATES_KEY].float()  # (B, K, 5): ax, ay, cell, inside, valid
+        idx = table[..., 2].long().clamp(0, h.shape[2] - 1)
+        feat = torch.gather(h, 2, idx[:, None, :].expand(-1, h.shape[1], -1)).transpose(1, 2)
+        xy = table[..., 0:2]
+        extra = torch.stack([xy[..., 0], xy[..., 1], xy.norm(dim=-1), 1.0 - table[..., 3]], dim=-1)
+        self.candidates = (torch.cat([feat, extra], dim=-1), table[..., 4] > 0.5, xy)
+        return flat
+
+
+class _ChoiceLstmPolicy(RecurrentMultiInputActorCriticPolicy):
+    """A RecurrentPPO Dict-observation LSTM policy whose actor chooses among points.
+
+    Subclasses give :meth:`choices`: logits over ``N`` points and the points' actions.
+    The action's mean is the expected point under the softmax of the logits (Gaussian
+    exploration noise around it, no gSDE, no squashing), and a deterministic action is
+    the most likely point itself.
     """
 
     def __init__(self, *args: Any, **kwargs: Any) -> None:
         super().__init__(*args, **kwargs)
-        fe = self.features_extractor
-        if not isinstance(fe, PointMapFeatures) or not self.share_features_extractor:
-            raise DecisionError("PointLstmPolicy needs a shared PointMapFeatures extractor")
         if not isinstance(self.action_dist, DiagGaussianDistribution):
-            raise DecisionError("PointLstmPolicy needs Gaussian actions (no gSDE, no squash)")
-        rows, cols = (int(v) for v in self.observation_space[MAP_KEY].shape[1:])
-        self.map_shape = (rows, cols)
-        self.query = nn.Linear(self.mlp_extractor.latent_dim_pi, fe.point_channels)
-        nn.init.zeros_(self.query.weight)
-        nn.init.zeros_(self.query.bias)
-        ys, xs = torch.meshgrid(
-            (torch.arange(rows, dtype=torch.float32) + 0.5) / rows * 2.0 - 1.0,
-            (torch.arange(cols, dtype=torch.float32) + 0.5) / cols * 2.0 - 1.0,
-            indexing="ij",
-        )
-        self.register_buffer("cell_xy", torch.stack([xs.reshape(-1), ys.reshape(-1)], dim=1))
-        self.hard = False  # deterministic prediction: the argmax cell
-        # the parent built its optimizer before the query existed
+            raise DecisionError(
+                f"{type(self).__name__} needs Gaussian actions (no gSDE, no squash)"
+            )
+        self.hard = False  # deterministic prediction: the argmax point
+
+    def _rebuild_optimizer(self) -> None:
+        # the parent built its optimizer before the subclass's own layers existed
         self.optimizer = self.optimizer_class(
             self.parameters(), lr=self._lr0, **self.optimizer_kwargs
         )
@@ -235,22 +285,19 @@ class PointLstmPolicy(RecurrentMultiInputActorCriticPolicy):
         self._lr0 = float(lr_schedule(1))
         super()._build(lr_schedule)
 
-    def cell_logits(self, latent_pi: torch.Tensor) -> torch.Tensor:
-        """Per-cell logits ``(B, F*G)`` for the actor latent of the features just
-        extracted."""
-        cells = self.features_extractor.cells
-        if cells is None or cells[1].shape[0] != latent_pi.shape[0]:
-            raise DecisionError("point head: no cell maps for this batch (extract features first)")
-        emb, base = cells
-        q = self.query(latent_pi)
-        return base + torch.einsum("bkn,bk->bn", emb, q) / float(emb.shape[1]) ** 0.5
+    def choices(self, latent_pi: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """``(logits (B, N), actions (B, N, 2) or (N, 2))`` for the actor latent of the
+        features just extracted."""
+        raise NotImplementedError
 
     def _get_action_dist_from_latent(self, latent_pi: torch.Tensor) -> Any:
-        logits = self.cell_logits(latent_pi)
+        logits, xy = self.choices(latent_pi)
+        if xy.dim() == 2:
+            xy = xy.expand(logits.shape[0], -1, -1)
         if self.hard:
-            mean = self.cell_xy[logits.argmax(dim=1)]
+            mean = xy[torch.arange(len(logits)), logits.argmax(dim=1)]
         else:
-            mean = torch.softmax(logits, dim=1) @ self.cell_xy
+            mean = torch.einsum("bn,bnk->bk", torch.softmax(logits, dim=1), xy)
         return self.action_dist.proba_distribution(mean, self.log_std)
 
     def _predict(
@@ -267,9 +314,114 @@ class PointLstmPolicy(RecurrentMultiInputActorCriticPolicy):
             self.hard = False
 
 
+class PointLstmPolicy(_ChoiceLstmPolicy):
+    """RecurrentPPO's Dict-observation LSTM policy with the point head (see the module).
+
+    Needs :class:`PointMapFeatures` (shared by actor and critic) and a Gaussian action
+    (no gSDE, no squashing: the expected cell position lies in ``[-1, 1]^2`` already).
+    Behaviour cloning fits :meth:`cell_logits` to the demonstrated cells.
+    """
+
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
+        super().__init__(*args, **kwargs)
+        fe = self.features_extractor
+        if not isinstance(fe, PointMapFeatures) or not self.share_features_extractor:
+            raise DecisionError("PointLstmPolicy needs a shared PointMapFeatures extractor")
+        rows, cols = (int(v) for v in self.observation_space[MAP_KEY].shape[1:])
+        self.map_shape = (rows, cols)
+        self.query = nn.Linear(self.mlp_extractor.latent_dim_pi, fe.point_channels)
+        nn.init.zeros_(self.query.weight)
+        nn.init.zeros_(self.query.bias)
+        ys, xs = torch.meshgrid(
+            (torch.arange(rows, dtype=torch.float32) + 0.5) / rows * 2.0 - 1.0,
+            (torch.arange(cols, dtype=torch.float32) + 0.5) / cols * 2.0 - 1.0,
+            indexing="ij",
+        )
+        self.register_buffer("cell_xy", torch.stack([xs.reshape(-1), ys.reshape(-1)], dim=1))
+        self._rebuild_optimizer()
+
+    def cell_logits(self, latent_pi: torch.Tensor) -> torch.Tensor:
+        """Per-cell logits ``(B, F*G)`` for the actor latent of the features just
+        extracted."""
+        cells = self.features_extractor.cells
+        if cells is None or cells[1].shape[0] != latent_pi.shape[0]:
+            raise DecisionError("point head: no cell maps for this batch (extract features first)")
+        emb, base = cells
+        q = self.query(latent_pi)
+        return base + torch.einsum("bkn,bk->bn", emb, q) / float(emb.shape[1]) ** 0.5
+
+    def choices(self, latent_pi: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        return self.cell_logits(latent_pi), self.cell_xy
+
+
+#: logit of a padding row of the candidate table (never chosen while a point is listed)
+_MASKED = -1.0e9
+
+
+class CandidateLstmPolicy(_ChoiceLstmPolicy):
+    """RecurrentPPO's Dict-observation LSTM policy with the candidate head.
+
+    Each listed feasible point of L gets a score: an MLP (32 units) of its
+    :class:`CandidateMapFeatures` plus the dot product of those features with a query
+    from the LSTM output (zero at initialisation, so the LSTM starts as a no-op). The
+    padding rows are masked out. The action is the chosen point's action clipped to the
+    box (where the AOU snaps back onto that point); with no point listed the zero
+    action. Behaviour cloning fits :meth:`candidate_logits` to the demonstrator's choice
+    by cross-entropy over the listed points.
+    """
+
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
+        super().__init__(*args, **kwargs)
+        fe = self.features_extractor
+        if not isinstance(fe, CandidateMapFeatures) or not self.share_features_extractor:
+            raise DecisionError("CandidateLstmPolicy needs a shared CandidateMapFeatures extractor")
+        d = fe.candidate_dim
+        self.score = nn.Sequential(nn.Linear(d, 32), nn.ReLU(), nn.Linear(32, 1))
+        self.query = nn.Linear(self.mlp_extractor.latent_dim_pi, d)
+        nn.init.zeros_(self.query.weight)
+        nn.init.zeros_(self.query.bias)
+        self._rebuild_optimizer()
+
+    def candidate_logits(self, latent_pi: torch.Tensor) -> torch.Tensor:
+        """Per-candidate logits ``(B, K)`` (padding rows ``-1e9``) for the actor latent of
+        the features just extracted."""
+        cands = self.features_extractor.candidates
+        if cands is None or cands[0].shape[0] != latent_pi.shape[0]:
+            raise DecisionError(
+                "candidate head: no candidate features for this batch (extract features first)"
+            )
+        feat, valid, _ = cands
+        s = self.score(feat).squeeze(-1)
+        s = (
+            s
+            + torch.einsum("bkd,bd->bk", feat, self.query(latent_pi)) / float(feat.shape[2]) ** 0.5
+        )
+        return torch.where(valid, s, torch.full_like(s, _MASKED))
+
+    def choices(self, latent_pi: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        logits = self.candidate_logits(latent_pi)
+        _, valid, xy = self.features_extractor.candidates
+        return logits, torch.where(valid[..., None], xy.clamp(-1.0, 1.0), torch.zeros_like(xy))
+
+
 def policy_kwargs(cfg: DecisionConfig | None = None) -> dict[str, Any]:
     """``policy_kwargs`` for ``RecurrentPPO("MultiInputLstmPolicy", ...)``."""
     cfg = cfg if cfg is not None else DecisionConfig()
+    if cfg.action_head == "candidate":
+        return {
+            "features_extractor_class": CandidateMapFeatures,
+            "features_extractor_kwargs": {
+                "cnn_features": cfg.cnn_features,
+                "geodesic": cfg.geodesic_features,
+                "candidate_channels": cfg.candidate_channels,
+            },
+            "lstm_hidden_size": cfg.lstm_hidden,
+            "n_lstm_layers": 1,
+            "shared_lstm": False,
+            "enable_critic_lstm": True,
+            "net_arch": {"pi": [64], "vf": [64]},
+            "log_std_init": cfg.point_log_std,
+        }
     if cfg.action_head == "point":
         return {
             "features_extractor_class": PointMapFeatures,
@@ -327,5 +479,7 @@ def make_model(env: Any, cfg: DecisionConfig | None = None, *, seed: int | None 
 
     cfg = cfg if cfg is not None else DecisionConfig()
     torch.set_num_threads(cfg.torch_threads)
-    policy = PointLstmPolicy if cfg.action_head == "point" else "MultiInputLstmPolicy"
+    policy = {"point": PointLstmPolicy, "candidate": CandidateLstmPolicy}.get(
+        cfg.action_head, "MultiInputLstmPolicy"
+    )
     return RecurrentPPO(policy, env, seed=seed, device="cpu", verbose=0, **ppo_kwargs(cfg))

@@ -310,6 +310,7 @@ def _warm_start(
             loss=cfg.bc_loss,
             snap_scale=cfg.bc_snap_scale_m / cfg.action_radius_m,
             flips=cfg.bc_flips,
+            threads=max(cfg.torch_threads, workers),
         )
         t_collect += t1 - t0
         t_clone += time.perf_counter() - t1

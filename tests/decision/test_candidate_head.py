@@ -1,0 +1,182 @@
+"""The candidate head: its table of feasible points, the choosing actor, cloning, reload."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+from _decision_grids import small_training_config
+
+from maslam.decision.actions import candidate_table
+from maslam.decision.errors import DecisionError
+from maslam.slam.grid import OccupancyGrid
+from maslam.structure.config import StructureParams
+from maslam.structure.state import StructureState
+from maslam.structure.structured_map import StructuredMap
+
+torch = pytest.importorskip("torch")
+
+CFG = small_training_config(
+    action_head="candidate", action_frame="robot", observation_window="robot", max_candidates=16
+)
+
+
+def test_candidate_table_lists_the_nearest_points_first(half_known: OccupancyGrid) -> None:
+    pose = np.array([2.0, 2.0, 0.0])
+    sm = StructuredMap.from_grid(half_known, pose, StructureParams(), centre_scale=2)
+    pts = np.array([[6.0, 2.0], [2.5, 2.0], [40.0, 2.0], [4.0, 3.0]])
+    table, order = candidate_table(
+        pts, sm.frame, pose, max_candidates=3, rows=32, cols=64, action_frame="robot", radius_m=5.0
+    )
+    assert table.shape == (3, 5)
+    # nearest first, the farthest of the four left out
+    np.testing.assert_array_equal(order, [1, 3, 0])
+    np.testing.assert_allclose(table[:, :2], (pts[order] - pose[:2]) / 5.0, rtol=1e-6)
+    gf = sm.frame.world_to_cell(pts[order])
+    np.testing.assert_array_equal(table[:, 2], gf[:, 1] * 64 + gf[:, 0])
+    np.testing.assert_array_equal(table[:, 3:], 1.0)
+    # a point outside the window: flagged, its cell clamped to the window's edge
+    far, _ = candidate_table(
+        pts[2:3], sm.frame, pose, max_candidates=2, rows=32, cols=64, action_frame="robot"
+    )
+    assert far[0, 3] == 0.0 and far[0, 4] == 1.0 and 0 <= far[0, 2] < 32 * 64
+    np.testing.assert_array_equal(far[1], 0.0)  # padding
+    empty, order = candidate_table(
+        np.zeros((0, 2)), sm.frame, pose, max_candidates=2, rows=32, cols=64
+    )
+    assert len(order) == 0 and not empty.any()
+    with pytest.raises(DecisionError, match="max_candidates"):
+        candidate_table(pts, sm.frame, pose, max_candidates=0, rows=32, cols=64)
+
+
+def test_the_env_lists_its_feasible_points_and_passes_the_checkers() -> None:
+    from gymnasium.utils.env_checker import check_env as gym_check
+    from stable_baselines3.common.env_checker import check_env as sb3_check
+
+    from maslam.decision.env import ExploreEnv
+
+    env = ExploreEnv(CFG)
+    gym_check(env, skip_render_check=True)
+    sb3_check(ExploreEnv(CFG), warn=True)
+    obs, _ = env.reset(seed=4)
+    for _ in range(3):
+        table = obs["candidates"]
+        feasible = env.feasible_points()
+        n = int(table[:, 4].sum())
+        assert n == min(len(feasible), CFG.max_candidates) and n > 0
+        # the rows are the feasible points nearest first, as the demonstrator sees them
+        d = np.hypot(*(feasible - env.robot.ground_truth_pose()[:2]).T)
+        assert np.all(np.diff(d) >= 0)
+        np.testing.assert_allclose(table[:n, :2], env.candidate_actions(feasible)[:n], atol=1e-6)
+        assert not table[n:].any()
+        obs, _, term, trunc, _ = env.step(np.clip(table[n - 1, :2], -1, 1))
+        if term or trunc:
+            break
+
+
+def _model() -> object:
+    from stable_baselines3.common.vec_env import DummyVecEnv
+
+    from maslam.decision.env import ExploreEnv
+    from maslam.decision.policy import CandidateLstmPolicy, make_model
+
+    model = make_model(DummyVecEnv([lambda: ExploreEnv(CFG)]), CFG, seed=0)
+    assert isinstance(model.policy, CandidateLstmPolicy)
+    return model
+
+
+def test_the_policy_chooses_a_listed_point() -> None:
+    from maslam.decision.env import ExploreEnv
+
+    model = _model()
+    obs, _ = ExploreEnv(CFG).reset(seed=5)
+    table = obs["candidates"]
+    n = int(table[:, 4].sum())
+    assert n >= 1
+    det, _ = model.predict(obs, episode_start=np.array([True]), deterministic=True)
+    listed = np.clip(table[:n, :2], -1, 1)
+    assert np.min(np.abs(listed - det.reshape(1, 2)).max(axis=1)) < 1e-6
+    # padding rows are never chosen, whatever they hold
+    bait = obs.copy()
+    bait["candidates"] = table.copy()
+    bait["candidates"][n:, :2] = 0.77
+    det2, _ = model.predict(bait, episode_start=np.array([True]), deterministic=True)
+    np.testing.assert_allclose(det2, det, atol=1e-6)
+    # nothing listed: the zero action (the AOU's nearest point)
+    none = {**obs, "candidates": np.zeros_like(table)}
+    det3, _ = model.predict(none, episode_start=np.array([True]), deterministic=True)
+    np.testing.assert_array_equal(det3, 0.0)
+    # a stochastic action varies around the expected point
+    draws = [model.predict(obs, episode_start=np.array([True]))[0] for _ in range(8)]
+    assert np.std(np.array(draws), axis=0).max() > 0
+
+
+def test_cloning_fits_the_demonstrators_choice(tmp_path: Path) -> None:
+    from maslam.decision.imitation import Demonstrations, behaviour_clone, collect_demonstrations
+
+    d = collect_demonstrations(CFG, 4, seed=2)
+    e = d.episodes[0]
+    assert e["obs"]["candidates"].shape == (len(e["actions"]), 16, 5)
+    # the recorded choice indexes the observation's table (the same nearest-first order)
+    for t in range(len(e["actions"])):
+        c = int(e["choice"][t])
+        np.testing.assert_allclose(
+            np.clip(e["obs"]["candidates"][t, c, :2], -1, 1), e["actions"][t], atol=1e-6
+        )
+    again = Demonstrations.load(d.save(tmp_path / "d.npz"))
+    np.testing.assert_array_equal(again.episodes[0]["obs"]["candidates"], e["obs"]["candidates"])
+    np.testing.assert_array_equal(again.episodes[0]["candidates"], e["candidates"])
+
+    model = _model()
+    hist = behaviour_clone(model, d, epochs=30, batch_episodes=4, learning_rate=3e-3, threads=1)
+    assert hist[-1]["candidate_cross_entropy"] < 0.5 * hist[0]["candidate_cross_entropy"]
+    assert hist[-1]["candidate_hit"] >= 0.8 > hist[0]["candidate_hit"]
+    # inference (the LSTM state carried step by step) agrees with the fit
+    hits = []
+    for ep in d.episodes:
+        state = None
+        for t in range(len(ep["actions"])):
+            obs = {k: v[t] for k, v in ep["obs"].items()}
+            a, state = model.predict(
+                obs, state=state, episode_start=np.array([t == 0]), deterministic=True
+            )
+            want = np.clip(ep["obs"]["candidates"][t, ep["choice"][t], :2], -1, 1)
+            hits.append(np.allclose(a.reshape(2), want, atol=1e-6))
+    assert np.mean(hits) >= 0.8
+
+    stripped = Demonstrations(
+        [{**x, "obs": {k: v for k, v in x["obs"].items() if k != "candidates"}} for x in d.episodes]
+    )
+    with pytest.raises(DecisionError, match="candidate head"):
+        behaviour_clone(model, stripped, epochs=1)
+    with pytest.raises(DecisionError, match="mirrored"):
+        behaviour_clone(model, d, epochs=1, flips=True)
+
+
+def test_the_explorer_lists_candidates_for_saved_weights(
+    tmp_path: Path, half_known: OccupancyGrid
+) -> None:
+    from maslam.decision.masl import MaSlamExplorer
+
+    model = _model()
+    path = tmp_path / "cand.zip"
+    model.save(str(path))
+    (tmp_path / "cand.json").write_text(json.dumps({"decision_config": CFG.model_dump()}))
+    ex = MaSlamExplorer(weights=path)
+    assert ex.max_candidates == 16 and ex.action_frame == "robot"
+    pose = np.array([2.0, 2.0, 0.0])
+    state = StructureState()
+    d = ex.decide(half_known, pose, state)
+    assert d is not None
+    # the policy's action is a listed feasible point, and the AOU keeps it
+    sm = StructuredMap.from_grid(half_known, pose, state.params, state, centre_scale=2)
+    assert np.min(np.hypot(*(sm.boundary_points - np.asarray(d.look_at)).T)) < 1e-9
+    np.testing.assert_allclose(
+        np.asarray(d.look_at),
+        pose[:2] + ex.action_radius_m * np.asarray(d.info["action"]),
+        atol=1e-5,
+    )
+    # an explorer without candidates in its policy lists none
+    assert "candidates" not in MaSlamExplorer().observation(sm, half_known)
