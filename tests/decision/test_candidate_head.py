@@ -178,5 +178,14 @@ def test_the_explorer_lists_candidates_for_saved_weights(
         pose[:2] + ex.action_radius_m * np.asarray(d.info["action"]),
         atol=1e-5,
     )
-    # an explorer without candidates in its policy lists none
-    assert "candidates" not in MaSlamExplorer().observation(sm, half_known)
+    # an explorer whose policy reads no candidates lists none
+    from stable_baselines3.common.vec_env import DummyVecEnv
+
+    from maslam.decision.env import ExploreEnv
+    from maslam.decision.policy import make_model
+
+    mlp_cfg = small_training_config(action_frame="robot", observation_window="robot")
+    mlp = make_model(DummyVecEnv([lambda: ExploreEnv(mlp_cfg)]), mlp_cfg, seed=0)
+    plain = MaSlamExplorer(model=mlp, action_frame="robot", observation_window="robot")
+    assert plain.max_candidates == 0
+    assert "candidates" not in plain.observation(sm, half_known, sm.boundary_points)
