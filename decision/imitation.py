@@ -488,7 +488,12 @@ def _clone(
     hidden = policy.lstm_actor.hidden_size
     point = isinstance(policy, PointLstmPolicy)
     rows, cols = policy.map_shape if point else (0, 0)
-    episodes = demos.episodes
+    # only what the policy reads (demonstrations recorded for the candidate head also
+    # clone into another head)
+    wanted = set(policy.observation_space.spaces)
+    episodes = [
+        {**e, "obs": {k: v for k, v in e["obs"].items() if k in wanted}} for e in demos.episodes
+    ]
     extractors = {id(fe): fe for fe in (policy.pi_features_extractor, policy.vf_features_extractor)}
     geo = point or cand or any(getattr(fe, "geodesic", False) for fe in extractors.values())
     if geo:

@@ -105,6 +105,7 @@ def train(
     init_weights: str | Path | None = None,
     action_noise: float | None = None,
     structure: StructureParams | None = None,
+    demos_file: str | Path | None = None,
 ) -> TrainResult:
     """Train RecurrentPPO for ``timesteps`` decisions with ``seed``; write into ``out``.
 
@@ -123,6 +124,9 @@ def train(
     action units; :func:`maslam.decision.imitation.set_action_noise`). ``structure``: the
     structured-map parameters of every environment (training, demonstrations, held-out
     evaluation; default :class:`StructureParams`), recorded in ``model.json``.
+    ``demos_file``: demonstrations saved before (:meth:`~maslam.decision.imitation.
+    Demonstrations.save`, a run's ``demos.npz``) that the first round clones instead of
+    collecting ``demos`` new episodes; DAgger rounds still collect ``demos`` each.
     """
     from stable_baselines3.common.callbacks import (
         BaseCallback,
@@ -136,6 +140,11 @@ def train(
     from maslam.decision.policy import make_model
 
     cfg = cfg if cfg is not None else DecisionConfig()
+    if demos_file is not None and demos == 0:
+        raise DecisionError(
+            f"train: --demos-file {demos_file} needs --demos > 0 (the episodes each DAgger "
+            "round collects)"
+        )
     if timesteps < 0 or demos < 0 or (timesteps == 0 and demos == 0):
         raise DecisionError(
             f"train: need timesteps > 0 or demos > 0 (got timesteps={timesteps}, demos={demos})"
@@ -168,7 +177,16 @@ def train(
     if demos > 0:
         bc_meta.update(
             _warm_start(
-                model, cfg, out_dir, demos, bc_epochs, workers, seed, dagger_rounds, structure
+                model,
+                cfg,
+                out_dir,
+                demos,
+                bc_epochs,
+                workers,
+                seed,
+                dagger_rounds,
+                structure,
+                demos_file=demos_file,
             )
         )
     if action_noise is not None and bc_meta:
@@ -270,6 +288,8 @@ def _warm_start(
     seed: int,
     dagger_rounds: int = 0,
     structure: StructureParams | None = None,
+    *,
+    demos_file: str | Path | None = None,
 ) -> dict[str, Any]:
     """Demonstrations + behaviour cloning (+ DAgger rounds) into ``model``; writes
     ``bc.csv`` and ``bc_model.zip`` (``bc_round<r>.zip`` per round); returns what
@@ -291,14 +311,23 @@ def _warm_start(
         if r > 0:
             policy = out_dir / f"bc_round{r - 1}.zip"
             model.save(str(policy))
-        new = collect_demonstrations(
-            cfg,
-            episodes,
-            seed=seed + 100_003 * r,
-            workers=workers,
-            policy=policy,
-            structure=structure,
-        )
+        if r == 0 and demos_file is not None:
+            new = Demonstrations.load(demos_file)
+            log.info(
+                "demonstrations: %d episodes, %d decisions from %s",
+                len(new.episodes),
+                new.steps,
+                demos_file,
+            )
+        else:
+            new = collect_demonstrations(
+                cfg,
+                episodes,
+                seed=seed + 100_003 * r,
+                workers=workers,
+                policy=policy,
+                structure=structure,
+            )
         data = Demonstrations(data.episodes + new.episodes)
         t1 = time.perf_counter()
         hist = behaviour_clone(
@@ -325,6 +354,7 @@ def _warm_start(
         wr.writerows(rows)
     return {
         "demonstrator": cfg.demonstrator,
+        **({"demos_file": str(demos_file)} if demos_file is not None else {}),
         "bc_loss": cfg.bc_loss,
         "bc_flips": cfg.bc_flips,
         "episodes": len(data.episodes),

@@ -107,6 +107,13 @@ def train(
     init_weights: Annotated[
         Path | None, typer.Option(help="start PPO from this policy file (e.g. a cloned one)")
     ] = None,
+    demos_file: Annotated[
+        Path | None,
+        typer.Option(
+            help="demonstrations recorded before (a run's demos.npz) to clone first, instead "
+            "of collecting --demos episodes for the first round (DAgger rounds still collect)"
+        ),
+    ] = None,
     action_noise: Annotated[
         float | None,
         typer.Option(
@@ -144,6 +151,7 @@ def train(
         workers=workers,
         dagger_rounds=dagger_rounds,
         init_weights=init_weights,
+        demos_file=demos_file,
         action_noise=action_noise,
         structure=cfg.structure,
     )

@@ -98,6 +98,41 @@ def test_train_builds_every_structured_map_with_the_given_structure(
     assert meta["structure_config"]["bandwidth_quantile"] == 0.1
 
 
+def test_train_clones_a_demonstrations_file_first(tmp_path: Path) -> None:
+    from maslam.decision.train import train
+
+    # recorded for the candidate head: its table also clones into the MLP head
+    cand = small_training_config(
+        action_head="candidate", action_frame="robot", observation_window="robot"
+    )
+    d = collect_demonstrations(cand, 2, seed=4)
+    path = d.save(tmp_path / "d.npz")
+    robot = small_training_config(action_frame="robot", observation_window="robot")
+    train(0, tmp_path / "run", cfg=robot, demos=1, bc_epochs=1, checkpoint_every=0, demos_file=path)
+    meta = json.loads((tmp_path / "run" / "model.json").read_text())
+    # no new episodes in the first round: the file's, and only those
+    assert meta["imitation"]["episodes"] == len(d.episodes)
+    assert meta["imitation"]["decisions"] == d.steps
+    assert meta["imitation"]["demos_file"] == str(path)
+    # one DAgger round adds what it collects
+    train(
+        0,
+        tmp_path / "dagger",
+        cfg=cand,
+        demos=1,
+        bc_epochs=1,
+        dagger_rounds=1,
+        checkpoint_every=0,
+        demos_file=path,
+    )
+    meta = json.loads((tmp_path / "dagger" / "model.json").read_text())
+    assert meta["imitation"]["episodes"] == len(d.episodes) + 1
+    with pytest.raises(DecisionError, match="needs --demos > 0"):
+        train(0, tmp_path / "x", cfg=cand, demos=0, demos_file=path)
+    with pytest.raises(DecisionError, match="not a demonstrations file"):
+        train(0, tmp_path / "y", cfg=cand, demos=1, demos_file=tmp_path / "missing.npz")
+
+
 def test_train_needs_ppo_steps_or_demonstrations(tmp_path: Path) -> None:
     from maslam.decision.train import train
 
