@@ -407,29 +407,29 @@ class CandidateLstmPolicy(_ChoiceLstmPolicy):
 def policy_kwargs(cfg: DecisionConfig | None = None) -> dict[str, Any]:
     """``policy_kwargs`` for ``RecurrentPPO("MultiInputLstmPolicy", ...)``."""
     cfg = cfg if cfg is not None else DecisionConfig()
-    if cfg.action_head == "candidate":
+    if cfg.action_head in ("candidate", "point"):
+        # the heads that choose among points: Gaussian noise around the expected point
+        extractor: dict[str, Any] = (
+            {
+                "features_extractor_class": CandidateMapFeatures,
+                "features_extractor_kwargs": {
+                    "cnn_features": cfg.cnn_features,
+                    "geodesic": cfg.geodesic_features,
+                    "candidate_channels": cfg.candidate_channels,
+                },
+            }
+            if cfg.action_head == "candidate"
+            else {
+                "features_extractor_class": PointMapFeatures,
+                "features_extractor_kwargs": {
+                    "cnn_features": cfg.cnn_features,
+                    "keypoints": cfg.keypoints,
+                    "point_channels": cfg.point_channels,
+                },
+            }
+        )
         return {
-            "features_extractor_class": CandidateMapFeatures,
-            "features_extractor_kwargs": {
-                "cnn_features": cfg.cnn_features,
-                "geodesic": cfg.geodesic_features,
-                "candidate_channels": cfg.candidate_channels,
-            },
-            "lstm_hidden_size": cfg.lstm_hidden,
-            "n_lstm_layers": 1,
-            "shared_lstm": False,
-            "enable_critic_lstm": True,
-            "net_arch": {"pi": [64], "vf": [64]},
-            "log_std_init": cfg.point_log_std,
-        }
-    if cfg.action_head == "point":
-        return {
-            "features_extractor_class": PointMapFeatures,
-            "features_extractor_kwargs": {
-                "cnn_features": cfg.cnn_features,
-                "keypoints": cfg.keypoints,
-                "point_channels": cfg.point_channels,
-            },
+            **extractor,
             "lstm_hidden_size": cfg.lstm_hidden,
             "n_lstm_layers": 1,
             "shared_lstm": False,

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from _decision_grids import small_training_config
+from _decision_grids import replay_actions, small_training_config
 
 from maslam.decision.actions import candidate_table
 from maslam.decision.errors import DecisionError
@@ -133,17 +133,10 @@ def test_cloning_fits_the_demonstrators_choice(tmp_path: Path) -> None:
     hist = behaviour_clone(model, d, epochs=30, batch_episodes=4, learning_rate=3e-3, threads=1)
     assert hist[-1]["candidate_cross_entropy"] < 0.5 * hist[0]["candidate_cross_entropy"]
     assert hist[-1]["candidate_hit"] >= 0.8 > hist[0]["candidate_hit"]
-    # inference (the LSTM state carried step by step) agrees with the fit
-    hits = []
-    for ep in d.episodes:
-        state = None
-        for t in range(len(ep["actions"])):
-            obs = {k: v[t] for k, v in ep["obs"].items()}
-            a, state = model.predict(
-                obs, state=state, episode_start=np.array([t == 0]), deterministic=True
-            )
-            want = np.clip(ep["obs"]["candidates"][t, ep["choice"][t], :2], -1, 1)
-            hits.append(np.allclose(a.reshape(2), want, atol=1e-6))
+    # inference (the LSTM state carried step by step) agrees with the fit; a demonstrated
+    # action is its chosen row's clipped action (checked above)
+    got, want = replay_actions(model, d)
+    hits = np.all(np.abs(got - want) < 1e-6, axis=1)
     assert np.mean(hits) >= 0.8
 
     stripped = Demonstrations(
