@@ -47,7 +47,12 @@ import numpy as np
 from gymnasium import spaces
 from numpy.typing import NDArray
 
-from maslam.decision.actions import action_to_world, candidate_space, candidate_table
+from maslam.decision.actions import (
+    action_to_world,
+    candidate_space,
+    candidate_table,
+    world_to_actions,
+)
 from maslam.decision.aou import (
     ActionOptimizationUnit,
     AouResult,
@@ -148,6 +153,7 @@ class ExploreEnv(gym.Env):
             enabled=cfg.aou, approach_m=cfg.approach_m, snap_free=cfg.action_frame == "robot"
         )
         self.world: World | None = None
+        self._feasible: NDArray[np.float64] | None = None
         self.step_ms: list[float] = []
         self._squeezed = False  # this step decides with the squeezed footprint
 
@@ -174,6 +180,7 @@ class ExploreEnv(gym.Env):
 
     def _observe(self) -> dict[str, NDArray[np.float32]]:
         robot_window = self.cfg.observation_window == "robot"
+        self._feasible: NDArray[np.float64] | None = None  # of this observation, once
         self.sm = StructuredMap.from_grid(
             self.grid,
             self.robot.ground_truth_pose(),
@@ -237,6 +244,8 @@ class ExploreEnv(gym.Env):
         ``max_candidates`` of them, the candidate head's ``candidates`` table)."""
         if self.world is None:
             raise DecisionError("ExploreEnv: feasible points need reset() first")
+        if self._feasible is not None:
+            return self._feasible.copy()
         pts = np.asarray(self.sm.boundary_points, dtype=np.float64).reshape(-1, 2)
         if len(pts) == 0:
             return pts
@@ -247,7 +256,8 @@ class ExploreEnv(gym.Env):
                 pts, self.grid, self.state, reachable=reach, approach_m=self.cfg.approach_m
             )
         ]
-        return pts[np.argsort(np.hypot(*(pts - pose[:2]).T), kind="stable")]
+        self._feasible = pts[np.argsort(np.hypot(*(pts - pose[:2]).T), kind="stable")]
+        return self._feasible.copy()
 
     def _demonstrator_costmap(self) -> Costmap:
         """The map inflated with the full footprint (never squeezed): what the
@@ -264,19 +274,13 @@ class ExploreEnv(gym.Env):
         pts = self.feasible_points() if points is None else np.asarray(points).reshape(-1, 2)
         if len(pts) == 0:
             return np.zeros((0, 2), dtype=np.float32)
-        return np.stack(
-            [
-                demonstration_action(
-                    p,
-                    self.sm.frame,
-                    self.robot.ground_truth_pose(),
-                    action_frame=self.cfg.action_frame,
-                    radius_m=self.cfg.action_radius_m,
-                    clip=False,
-                )
-                for p in pts
-            ]
-        ).reshape(-1, 2)
+        return world_to_actions(
+            pts,
+            self.sm.frame,
+            self.robot.ground_truth_pose(),
+            action_frame=self.cfg.action_frame,
+            radius_m=self.cfg.action_radius_m,
+        ).astype(np.float32)
 
     def demonstration(self) -> NDArray[np.float32] | None:
         """The demonstrator's action now: :meth:`demonstrated_point` as an action in the

@@ -22,9 +22,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from maslam.decision.actions import ACTION_FRAMES
+from maslam.decision.actions import world_to_actions
 from maslam.decision.aou import approach_point, feasible_mask, reachable_mask
-from maslam.decision.errors import DecisionError
 from maslam.decision.explorer import Decision, register_explorer
 from maslam.decision.frontier import path_cost_field
 from maslam.decision.masl import BoundaryTargetBook
@@ -167,16 +166,9 @@ def demonstration_action(
     """The action ``[-1, 1]^2`` that points at world ``point`` (m): the inverse of
     :func:`maslam.decision.actions.action_to_world` (clipped to the action bound unless
     ``clip=False``)."""
-    p = np.asarray(point, dtype=np.float64).reshape(2)
-    if action_frame == "map":
-        a = frame.world_to_obs(p)
-    elif action_frame == "robot":
-        a = (p - np.asarray(pose, dtype=np.float64)[:2]) / radius_m
-    else:
-        raise DecisionError(
-            f"unknown action frame {action_frame!r}; valid: {', '.join(ACTION_FRAMES)}"
-        )
-    return (np.clip(a, -1.0, 1.0) if clip else np.asarray(a)).astype(np.float32)
+    p = np.asarray(point, dtype=np.float64).reshape(1, 2)
+    a = world_to_actions(p, frame, pose, action_frame=action_frame, radius_m=radius_m)[0]
+    return (np.clip(a, -1.0, 1.0) if clip else a).astype(np.float32)
 
 
 @register_explorer("nearest-boundary")
