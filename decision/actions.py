@@ -58,6 +58,12 @@ CANDIDATE_COLUMNS = ("ax", "ay", "cell", "inside", "valid")
 #: bound of the candidate actions in the observation space (action units; a point 50
 #: action radii away is far outside any window)
 CANDIDATE_ACTION_BOUND = 50.0
+#: the optional columns after them (``candidate_scores``): path cost (m), view (m^2)
+CANDIDATE_SCORE_COLUMNS = ("path_m", "view_m2")
+#: bounds of those columns (m: farther than any target in our worlds; m^2: above the
+#: area of an 8 m lidar disc, 201 m^2)
+CANDIDATE_PATH_BOUND_M = 500.0
+CANDIDATE_VIEW_BOUND_M2 = 250.0
 
 
 def world_to_actions(
@@ -90,6 +96,8 @@ def candidate_table(
     cols: int,
     action_frame: str = "map",
     radius_m: float = 10.0,
+    path_m: ArrayLike | None = None,
+    view_m2: ArrayLike | None = None,
 ) -> tuple[NDArray[np.float32], NDArray[np.int64]]:
     """The candidate head's observation of the feasible points of L.
 
@@ -102,7 +110,11 @@ def candidate_table(
     * ``cell``: the observation cell the point lies in, ``row * cols + col`` (clamped
       into the window);
     * ``inside``: 1 when the point lies inside the observation window, else 0;
-    * ``valid``: 1 on a row that holds a point, 0 on the zero padding after them.
+    * ``valid``: 1 on a row that holds a point, 0 on the zero padding after them;
+    * with ``path_m`` and ``view_m2`` (per point, aligned with ``points``), two more
+      columns (:data:`CANDIDATE_SCORE_COLUMNS`): the path cost to the point (m, clipped
+      to :data:`CANDIDATE_PATH_BOUND_M`) and the unknown area visible from it (m^2,
+      clipped to :data:`CANDIDATE_VIEW_BOUND_M2`).
 
     Returns ``(table, order)``: ``order[i]`` is the index in ``points`` of row ``i``.
     """
@@ -111,7 +123,11 @@ def candidate_table(
     p = np.asarray(points, dtype=np.float64).reshape(-1, 2)
     xy = np.asarray(pose, dtype=np.float64).reshape(-1)[:2]
     order = np.argsort(np.hypot(*(p - xy).T), kind="stable")[:max_candidates]
-    table = np.zeros((max_candidates, len(CANDIDATE_COLUMNS)), dtype=np.float32)
+    scores = path_m is not None or view_m2 is not None
+    if scores and (path_m is None or view_m2 is None):
+        raise DecisionError("candidate_table: give both path_m and view_m2, or neither")
+    width = len(CANDIDATE_COLUMNS) + (len(CANDIDATE_SCORE_COLUMNS) if scores else 0)
+    table = np.zeros((max_candidates, width), dtype=np.float32)
     if len(order) == 0:
         return table, order.astype(np.int64)
     q = p[order]
@@ -125,15 +141,31 @@ def candidate_table(
     table[:n, 2] = cell
     table[:n, 3] = inside
     table[:n, 4] = 1.0
+    if scores:
+        pm = np.asarray(path_m, dtype=np.float64).reshape(-1)
+        vm = np.asarray(view_m2, dtype=np.float64).reshape(-1)
+        if len(pm) != len(p) or len(vm) != len(p):
+            raise DecisionError(
+                f"candidate_table: {len(p)} points but {len(pm)} path costs, {len(vm)} views"
+            )
+        table[:n, 5] = np.clip(
+            np.nan_to_num(pm[order], posinf=CANDIDATE_PATH_BOUND_M), 0.0, CANDIDATE_PATH_BOUND_M
+        )
+        table[:n, 6] = np.clip(vm[order], 0.0, CANDIDATE_VIEW_BOUND_M2)
     return table, order.astype(np.int64)
 
 
-def candidate_space(max_candidates: int, rows: int, cols: int) -> Any:
-    """The gymnasium ``Box`` of :func:`candidate_table`'s table."""
+def candidate_space(max_candidates: int, rows: int, cols: int, *, scores: bool = False) -> Any:
+    """The gymnasium ``Box`` of :func:`candidate_table`'s table (``scores``: with the
+    path-cost and view columns)."""
     from gymnasium import spaces
 
     b = CANDIDATE_ACTION_BOUND
-    low = np.array([-b, -b, 0.0, 0.0, 0.0], dtype=np.float32)
-    high = np.array([b, b, float(rows * cols - 1), 1.0, 1.0], dtype=np.float32)
+    low = [-b, -b, 0.0, 0.0, 0.0] + ([0.0, 0.0] if scores else [])
+    high = [b, b, float(rows * cols - 1), 1.0, 1.0] + (
+        [CANDIDATE_PATH_BOUND_M, CANDIDATE_VIEW_BOUND_M2] if scores else []
+    )
+    low = np.array(low, dtype=np.float32)
+    high = np.array(high, dtype=np.float32)
     n = int(max_candidates)
     return spaces.Box(np.tile(low, (n, 1)), np.tile(high, (n, 1)), dtype=np.float32)

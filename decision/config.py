@@ -110,6 +110,19 @@ class DecisionConfig(StrictModel):
     candidate_channels: int = Field(
         16, ge=4, description="candidate head: per-cell feature width of its CNN"
     )
+    candidate_scores: bool = Field(
+        False,
+        description="candidate head: the table also gives each point its path cost from "
+        "the robot (m) and the unknown area visible from it (m^2), what the rule "
+        "boundary-gain trades (ours, session 13)",
+    )
+    endgame_min_view_m2: float = Field(
+        0.0,
+        ge=0,
+        description="the end-game (ours, session 13): when no feasible point of L shows "
+        "this much unknown area (m^2), the full-resolution frontier's points join L as "
+        "candidates (the AOU's, the demonstrator's, the candidate table's); 0: off",
+    )
     point_channels: int = Field(8, ge=4, description="point head: per-cell embedding width")
     point_log_std: float = Field(
         -2.0, description="point head: initial log std of the Gaussian action noise"

@@ -57,14 +57,13 @@ from maslam.decision.aou import (
     ActionOptimizationUnit,
     AouResult,
     approach_point,
-    feasible_mask,
     reachable_mask,
 )
+from maslam.decision.candidates import Candidates, find_candidates, gain_choice
 from maslam.decision.config import DecisionConfig
 from maslam.decision.errors import DecisionError
 from maslam.decision.explorer import FACE_MIN_TURN_RAD, unknown_near
 from maslam.decision.teacher import (
-    BoundaryGainExplorer,
     BoundaryScoreExplorer,
     demonstration_action,
     nearest_boundary_point,
@@ -77,6 +76,7 @@ from maslam.sim.mapping_fast import FastMapper
 from maslam.sim.robot import FastRobot, PathResult
 from maslam.sim.worlds import World, load_world
 from maslam.slam import pose2
+from maslam.structure.boundary import direct_boundary_points
 from maslam.structure.config import StructureParams
 from maslam.structure.state import StructureState
 from maslam.structure.structured_map import StructuredMap
@@ -146,14 +146,16 @@ class ExploreEnv(gym.Env):
             "completeness": spaces.Box(0.0, 1.0, (1,), dtype=np.float32),
         }
         if cfg.action_head == "candidate":
-            obs_spaces["candidates"] = candidate_space(cfg.max_candidates, f, g)
+            obs_spaces["candidates"] = candidate_space(
+                cfg.max_candidates, f, g, scores=cfg.candidate_scores
+            )
         self.observation_space = spaces.Dict(obs_spaces)
         self.action_space = spaces.Box(-1.0, 1.0, (2,), dtype=np.float32)
         self.aou = ActionOptimizationUnit(
             enabled=cfg.aou, approach_m=cfg.approach_m, snap_free=cfg.action_frame == "robot"
         )
         self.world: World | None = None
-        self._feasible: NDArray[np.float64] | None = None
+        self._cands: Candidates | None = None
         self.step_ms: list[float] = []
         self._squeezed = False  # this step decides with the squeezed footprint
 
@@ -180,7 +182,7 @@ class ExploreEnv(gym.Env):
 
     def _observe(self) -> dict[str, NDArray[np.float32]]:
         robot_window = self.cfg.observation_window == "robot"
-        self._feasible: NDArray[np.float64] | None = None  # of this observation, once
+        self._cands: Candidates | None = None  # of this observation, once
         self.sm = StructuredMap.from_grid(
             self.grid,
             self.robot.ground_truth_pose(),
@@ -194,8 +196,10 @@ class ExploreEnv(gym.Env):
             "completeness": np.array([self.completeness], dtype=np.float32),
         }
         if self.cfg.action_head == "candidate":
+            cands = self.candidates()
+            scores = self.cfg.candidate_scores
             obs["candidates"] = candidate_table(
-                self.feasible_points(),
+                cands.points,
                 self.sm.frame,
                 self.robot.ground_truth_pose(),
                 max_candidates=self.cfg.max_candidates,
@@ -203,6 +207,8 @@ class ExploreEnv(gym.Env):
                 cols=self.structure.map_cols,
                 action_frame=self.cfg.action_frame,
                 radius_m=self.cfg.action_radius_m,
+                path_m=cands.path_m if scores else None,
+                view_m2=cands.view_m2 if scores else None,
             )[0]
         return obs
 
@@ -219,12 +225,16 @@ class ExploreEnv(gym.Env):
         when no point of L is feasible."""
         if self.world is None:
             raise DecisionError("ExploreEnv: a demonstration needs reset() first")
+        if self.cfg.demonstrator == "boundary-gain":
+            cands = self.candidates()
+            k = gain_choice(
+                cands, self.robot.ground_truth_pose(), min_view_m2=self.cfg.endgame_min_view_m2
+            )
+            return None if k is None else cands.points[k].copy()
         cm = self._demonstrator_costmap()
         score: dict[str, Any] = {}
         if self.cfg.demonstrator == "boundary-score":
             score = BoundaryScoreExplorer.score_arguments(self.grid, self.sm.boundary_points)
-        elif self.cfg.demonstrator == "boundary-gain":
-            score = BoundaryGainExplorer.score_arguments(self.grid)
         got = nearest_boundary_point(
             self.sm.boundary_points,
             self.grid,
@@ -236,28 +246,39 @@ class ExploreEnv(gym.Env):
         )
         return None if got is None else self.sm.boundary_points[got[0]].copy()
 
-    def feasible_points(self) -> NDArray[np.float64]:
-        """The points of L the AOU can snap to now (world ``(K, 2)`` m), nearest first
-        (Euclidean): not in Q, with a reachable cell within ``approach_m`` (the
-        demonstrator's candidates, what the snap loss of
-        :func:`maslam.decision.imitation.behaviour_clone` ranks, and, the first
-        ``max_candidates`` of them, the candidate head's ``candidates`` table)."""
+    def candidates(self) -> Candidates:
+        """This observation's candidates (:func:`maslam.decision.candidates.
+        find_candidates`): the points of L the AOU can snap to now, nearest first, with
+        their approach cells, path costs and views, on the full-footprint costmap; in the
+        end-game (``endgame_min_view_m2 > 0``) also the full-resolution frontier's
+        points. The view is computed only when something reads it (the candidate
+        scores, the boundary-gain demonstrator, the end-game)."""
         if self.world is None:
-            raise DecisionError("ExploreEnv: feasible points need reset() first")
-        if self._feasible is not None:
-            return self._feasible.copy()
-        pts = np.asarray(self.sm.boundary_points, dtype=np.float64).reshape(-1, 2)
-        if len(pts) == 0:
-            return pts
-        pose = self.robot.ground_truth_pose()
-        reach = reachable_mask(self._demonstrator_costmap(), pose)
-        pts = pts[
-            feasible_mask(
-                pts, self.grid, self.state, reachable=reach, approach_m=self.cfg.approach_m
+            raise DecisionError("ExploreEnv: candidates need reset() first")
+        if self._cands is None:
+            cfg = self.cfg
+            endgame = cfg.endgame_min_view_m2
+            self._cands = find_candidates(
+                self.sm.boundary_points,
+                self.grid,
+                self.robot.ground_truth_pose(),
+                self.state,
+                self._demonstrator_costmap(),
+                approach_m=cfg.approach_m,
+                direct=direct_boundary_points(self.grid, self.structure, self.state)
+                if endgame > 0
+                else None,
+                min_view_m2=endgame,
+                view=cfg.candidate_scores or cfg.demonstrator == "boundary-gain" or endgame > 0,
             )
-        ]
-        self._feasible = pts[np.argsort(np.hypot(*(pts - pose[:2]).T), kind="stable")]
-        return self._feasible.copy()
+        return self._cands
+
+    def feasible_points(self) -> NDArray[np.float64]:
+        """The points the AOU can snap to now (world ``(K, 2)`` m), nearest first
+        (Euclidean): :meth:`candidates` (the demonstrator's candidates, what the snap
+        loss of :func:`maslam.decision.imitation.behaviour_clone` ranks, and, the first
+        ``max_candidates`` of them, the candidate head's ``candidates`` table)."""
+        return self.candidates().points.copy()
 
     def _demonstrator_costmap(self) -> Costmap:
         """The map inflated with the full footprint (never squeezed): what the
@@ -363,16 +384,15 @@ class ExploreEnv(gym.Env):
         self._squeezed = False
         cm = self._costmap()
         reach = reachable_mask(cm, pose)
-        res: AouResult = self.aou(
-            raw, self.sm.boundary_points, self.grid, self.state, reachable=reach
-        )
+        snap = self.candidates().snap_set(self.sm.boundary_points)
+        res: AouResult = self.aou(raw, snap, self.grid, self.state, reachable=reach)
         if res.target is None and len(self.sm.boundary_points) and self.cfg.follow_checks:
             # Shut in by a door the map narrowed (the run loop squeezes the same way):
             # decide and drive once with a footprint SQUEEZE_M smaller and no margin.
             self._squeezed = True
             cm = self._costmap()
             reach = reachable_mask(cm, pose)
-            res = self.aou(raw, self.sm.boundary_points, self.grid, self.state, reachable=reach)
+            res = self.aou(raw, snap, self.grid, self.state, reachable=reach)
             self._squeezed = res.target is not None
             if not self._squeezed:
                 cm = self._costmap()

@@ -33,14 +33,14 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from maslam.decision.actions import action_to_world, candidate_table
+from maslam.decision.actions import CANDIDATE_COLUMNS, action_to_world, candidate_table
 from maslam.decision.aou import (
     ActionOptimizationUnit,
     approach_point,
-    feasible_mask,
     optimize_action,
     reachable_mask,
 )
+from maslam.decision.candidates import Candidates, find_candidates
 from maslam.decision.errors import DecisionError
 from maslam.decision.explorer import Decision, register_explorer
 from maslam.planning.costmap import Costmap
@@ -109,12 +109,14 @@ def _trained_action_frame(weights: Path) -> tuple[str, float]:
     return _action_frame_of(_trained_sections(weights)[0])
 
 
-def _candidate_rows(model: Any) -> int:
+def _candidate_rows(model: Any) -> tuple[int, bool]:
     """Rows of the ``candidates`` table ``model`` reads (its observation space), 0 when it
-    reads none."""
+    reads none, and whether the table has the score columns (path cost, view)."""
     spaces_ = getattr(getattr(model, "observation_space", None), "spaces", None) or {}
     space = spaces_.get("candidates")
-    return int(space.shape[0]) if space is not None else 0
+    if space is None:
+        return 0, False
+    return int(space.shape[0]), int(space.shape[1]) > len(CANDIDATE_COLUMNS)
 
 
 def load_policy(path: str | Path, expected_map_shape: tuple[int, int, int]) -> Any:
@@ -244,6 +246,7 @@ class MaSlamExplorer(BoundaryTargetBook):
         observation_window: str | None = None,
         window_scale: int = 2,
         aou_refine_m: float = 0.0,
+        endgame_min_view_m2: float | None = None,
         **_: Any,
     ) -> None:
         if not aou_refine_m >= 0:
@@ -290,8 +293,19 @@ class MaSlamExplorer(BoundaryTargetBook):
         self.aou = ActionOptimizationUnit(
             enabled=aou, approach_m=approach_m, snap_free=self.action_frame == "robot"
         )
-        #: rows of the candidate head's table (0: the policy reads no candidates)
-        self.max_candidates = _candidate_rows(self.model)
+        #: rows of the candidate head's table (0: the policy reads no candidates), and
+        #: whether its table has the path-cost and view columns
+        self.max_candidates, self.candidate_scores = _candidate_rows(self.model)
+        #: the end-game (``decision.endgame_min_view_m2``): that of the weights unless given
+        self.endgame_min_view_m2 = (
+            float(endgame_min_view_m2)
+            if endgame_min_view_m2 is not None
+            else float(trained_cfg.get("endgame_min_view_m2", 0.0))
+        )
+        if not self.endgame_min_view_m2 >= 0:
+            raise DecisionError(
+                f"endgame_min_view_m2 must be >= 0 m^2, got {self.endgame_min_view_m2}"
+            )
         self._own_state = StructureState(self.structure)
         self.reset()
 
@@ -303,6 +317,7 @@ class MaSlamExplorer(BoundaryTargetBook):
             "action_frame": self.action_frame,
             "action_radius_m": self.action_radius_m,
             "observation_window": "map" if self.centre_scale is None else "robot",
+            "endgame_min_view_m2": self.endgame_min_view_m2,
         }
         if self.centre_scale is not None:
             out["window_scale"] = int(self.centre_scale)
@@ -390,10 +405,11 @@ class MaSlamExplorer(BoundaryTargetBook):
         self,
         sm: StructuredMap,
         grid: OccupancyGrid,
-        feasible: NDArray[np.float64] | None = None,
+        cands: Candidates | None = None,
     ) -> dict[str, NDArray[np.float32]]:
-        """The policy input for one decision; ``feasible``: the points of L the AOU can
-        snap to (world ``(K, 2)`` m), listed for a policy with the candidate head."""
+        """The policy input for one decision; ``cands``: the points the AOU can snap to
+        (:func:`maslam.decision.candidates.find_candidates`), listed for a policy with
+        the candidate head."""
         obs = {
             "map": sm.tensor,
             "prev_action": self.prev_action.copy(),
@@ -402,8 +418,9 @@ class MaSlamExplorer(BoundaryTargetBook):
             ),
         }
         if self.max_candidates:
+            c = Candidates.empty() if cands is None else cands
             obs["candidates"] = candidate_table(
-                np.zeros((0, 2)) if feasible is None else feasible,
+                c.points,
                 sm.frame,
                 sm.pose,
                 max_candidates=self.max_candidates,
@@ -411,6 +428,8 @@ class MaSlamExplorer(BoundaryTargetBook):
                 cols=self.structure.map_cols,
                 action_frame=self.action_frame,
                 radius_m=self.action_radius_m,
+                path_m=c.path_m if self.candidate_scores else None,
+                view_m2=c.view_m2 if self.candidate_scores else None,
             )[0]
         return obs
 
@@ -435,12 +454,24 @@ class MaSlamExplorer(BoundaryTargetBook):
         self.fallbacks += fallback
         cm = Costmap.from_grid(grid, robot_radius_m=self.robot_radius_m, margin_m=self.margin_m)
         reach = reachable_mask(cm, pose)
-        feasible = None
-        if self.max_candidates:
-            feasible = boundary[
-                feasible_mask(boundary, grid, state, reachable=reach, approach_m=self.approach_m)
-            ]
-        obs = self.observation(sm, grid, feasible)
+        endgame = self.endgame_min_view_m2
+        cands = None
+        if self.max_candidates or endgame > 0:
+            cands = find_candidates(
+                boundary,
+                grid,
+                pose,
+                state,
+                cm,
+                reachable=reach,
+                approach_m=self.approach_m,
+                direct=direct_boundary_points(grid, state.params, state)
+                if endgame > 0 and not fallback and self.direct_fallback
+                else None,
+                min_view_m2=endgame,
+                view=self.candidate_scores or endgame > 0,
+            )
+        obs = self.observation(sm, grid, cands)
         action, self.lstm_state = self.model.predict(
             obs,
             state=self.lstm_state,
@@ -453,7 +484,8 @@ class MaSlamExplorer(BoundaryTargetBook):
         raw = action_to_world(
             a, sm.frame, pose, action_frame=self.action_frame, radius_m=self.action_radius_m
         )
-        res = self.aou(raw, boundary, grid, state, reachable=reach)
+        snap = boundary if cands is None else cands.snap_set(boundary)
+        res = self.aou(raw, snap, grid, state, reachable=reach)
         if res.target is None and self.direct_fallback and not fallback:
             # L has points but none is feasible (excluded, or out of the robot's reach):
             # the full-resolution L may still have one; only when neither has is the

@@ -219,7 +219,8 @@ class CandidateMapFeatures(MapFeatures):
     features of each listed point ``(B, K, candidate_channels + 4)`` (the embedding of
     its cell by a stride-1 CNN with dilations 1, 2, 4, 8, 1 -- a 33-cell receptive field
     -- over M' and :func:`geodesic_channels`, then its action ``ax, ay``, their norm and
-    whether it lies outside the window), the valid rows ``(B, K)`` bool and the actions
+    whether it lies outside the window; with the table's score columns also its path
+    cost / 10 m and its view / 100 m^2), the valid rows ``(B, K)`` bool and the actions
     ``(B, K, 2)``.
     """
 
@@ -242,7 +243,9 @@ class CandidateMapFeatures(MapFeatures):
         for n, dil in enumerate((1, 2, 4, 8, 1)):
             layers += [nn.Conv2d(c if n == 0 else k, k, 3, padding=dil, dilation=dil), nn.ReLU()]
         self.candidate_cnn = nn.Sequential(*layers)
-        self.candidate_dim = k + 4
+        # with the score columns (decision.candidate_scores): path cost and view per point
+        self.scores = int(observation_space[CANDIDATES_KEY].shape[1]) > 5
+        self.candidate_dim = k + 4 + (2 if self.scores else 0)
         self.candidates: tuple[torch.Tensor, torch.Tensor, torch.Tensor] | None = None
 
     def forward(self, obs: dict[str, torch.Tensor]) -> torch.Tensor:
@@ -253,7 +256,10 @@ class CandidateMapFeatures(MapFeatures):
         idx = table[..., 2].long().clamp(0, h.shape[2] - 1)
         feat = torch.gather(h, 2, idx[:, None, :].expand(-1, h.shape[1], -1)).transpose(1, 2)
         xy = table[..., 0:2]
-        extra = torch.stack([xy[..., 0], xy[..., 1], xy.norm(dim=-1), 1.0 - table[..., 3]], dim=-1)
+        cols = [xy[..., 0], xy[..., 1], xy.norm(dim=-1), 1.0 - table[..., 3]]
+        if self.scores:  # path in units of 10 m, view in units of 100 m^2
+            cols += [table[..., 5] / 10.0, table[..., 6] / 100.0]
+        extra = torch.stack(cols, dim=-1)
         self.candidates = (torch.cat([feat, extra], dim=-1), table[..., 4] > 0.5, xy)
         return flat
 

@@ -24,11 +24,16 @@ from numpy.typing import NDArray
 
 from maslam.decision.actions import world_to_actions
 from maslam.decision.aou import approach_point, feasible_mask, reachable_mask
+from maslam.decision.candidates import (
+    Candidates,
+    find_candidates,
+    gain_choice,
+    visible_unknown_m2,
+)
 from maslam.decision.explorer import Decision, register_explorer
 from maslam.decision.frontier import path_cost_field
 from maslam.decision.masl import BoundaryTargetBook
 from maslam.planning.costmap import Costmap
-from maslam.sim.raycast import GridRaycaster
 from maslam.slam.grid import OccupancyGrid
 from maslam.structure.boundary import direct_boundary_points, frontier_clusters
 from maslam.structure.config import StructureParams
@@ -117,40 +122,6 @@ def frontier_size_near(
         m = int(np.argmin(d2))
         if d2[m] <= near_m**2:
             out[k] = float(sizes[labels[fj[m], fi[m]] - 1])
-    return out
-
-
-def visible_unknown_m2(
-    grid: OccupancyGrid,
-    points: NDArray[np.float64],
-    *,
-    range_m: float = 8.0,
-    rays: int = 120,
-) -> NDArray[np.float64]:
-    """Per point (K, 2) (world m): the unknown area (m^2) a 360-degree lidar of
-    ``range_m`` would see from it on ``grid``, unknown cells transparent and occupied
-    cells blocking (the classic next-best-view information gain, without the truth).
-
-    Beams are sampled every half cell; a cell counts once however many beams cross it.
-    """
-    pts = np.asarray(points, dtype=np.float64).reshape(-1, 2)
-    out = np.zeros(len(pts))
-    if len(pts) == 0:
-        return out
-    rc = GridRaycaster(grid, pad_m=range_m + 0.5)
-    angles = np.linspace(-np.pi, np.pi, rays, endpoint=False)
-    steps = np.arange(0.5 * grid.resolution, range_m, 0.5 * grid.resolution)
-    dirs = np.stack([np.cos(angles), np.sin(angles)], axis=-1)
-    unknown = grid.unknown_mask().ravel()
-    for k, p in enumerate(pts):
-        r = rc.cast([p[0], p[1], 0.0], angles, range_m)
-        r = np.where(np.isfinite(r), r, range_m)
-        seen = steps[None, :] < r[:, None]  # (rays, steps): before the first wall
-        xy = p + steps[None, :, None] * dirs[:, None, :]
-        ij = grid.world_to_cell(xy[seen])
-        ij = ij[grid.in_bounds(ij)]
-        cells = np.unique(ij[:, 1] * grid.width + ij[:, 0])
-        out[k] = float(np.count_nonzero(unknown[cells])) * grid.cell_area_m2
     return out
 
 
@@ -298,8 +269,12 @@ class BoundaryGainExplorer(NearestBoundaryExplorer):
     ``path_cost_m - gain_scale * visible_m2``, with ``visible_m2`` the unknown area a
     360-degree lidar of ``range_m`` would see from the point's approach cell
     (:func:`visible_unknown_m2`; unknown space transparent). ``gain_scale`` is metres of
-    path per m^2 of view: 0.1 trades a 10 m^2 larger view for 1 m more driving. The best
-    rule measured so far; its clones are not shipped (``docs/decision.md``, session 10).
+    path per m^2 of view: 0.1 trades a 10 m^2 larger view for 1 m more driving.
+
+    The end-game (``min_view_m2``, session 13): when no feasible point of L shows that
+    much unknown area, the full-resolution frontier's points join the candidates
+    (:func:`maslam.decision.candidates.find_candidates`), and points that show it are
+    preferred. ``min_view_m2=0`` is the session-10 rule. See ``docs/decision.md``.
     """
 
     name = "boundary-gain"
@@ -310,12 +285,14 @@ class BoundaryGainExplorer(NearestBoundaryExplorer):
         gain_scale: float = 0.1,
         range_m: float = 8.0,
         rays: int = 120,
+        min_view_m2: float = 2.0,
         structure: StructureParams | None = None,
         **kwargs: Any,
     ) -> None:
         self.gain_scale = gain_scale
         self.range_m = range_m
         self.rays = rays
+        self.min_view_m2 = min_view_m2
         super().__init__(structure=structure, **kwargs)
 
     @staticmethod
@@ -327,7 +304,7 @@ class BoundaryGainExplorer(NearestBoundaryExplorer):
         rays: int = 120,
     ) -> dict[str, Any]:
         """The keyword arguments of :func:`nearest_boundary_point` that make it this rule
-        (the demonstrator ``boundary-gain`` of the training env uses them too)."""
+        on one set of points, without the end-game (the AOU refinement uses them)."""
         return {
             "gain_at_goals": lambda goals: visible_unknown_m2(
                 grid, goals, range_m=range_m, rays=rays
@@ -336,7 +313,53 @@ class BoundaryGainExplorer(NearestBoundaryExplorer):
             "gain_scale": gain_scale,
         }
 
-    def _score(self, grid: OccupancyGrid, points: NDArray[np.float64]) -> dict[str, Any]:
-        return self.score_arguments(
-            grid, gain_scale=self.gain_scale, range_m=self.range_m, rays=self.rays
+    def candidates(
+        self,
+        grid: OccupancyGrid,
+        pose: NDArray[np.float64],
+        state: StructureState,
+        boundary: NDArray[np.float64],
+        cm: Costmap,
+        reach: NDArray[np.bool_],
+    ) -> Candidates:
+        """This decision's candidates (L, and the full-resolution L in the end-game)."""
+        return find_candidates(
+            boundary,
+            grid,
+            pose,
+            state,
+            cm,
+            reachable=reach,
+            approach_m=self.approach_m,
+            direct=direct_boundary_points(grid, state.params, state)
+            if self.direct_fallback
+            else None,
+            min_view_m2=self.min_view_m2,
+            range_m=self.range_m,
+            rays=self.rays,
         )
+
+    def decide(
+        self, grid: OccupancyGrid, pose: NDArray[np.float64], context: Any = None
+    ) -> Decision | None:
+        state, known_m2 = self._begin(grid, context)
+        pose = np.asarray(pose, dtype=np.float64).reshape(3)
+        sm = StructuredMap.from_grid(grid, pose, state.params, state)
+        cm = Costmap.from_grid(grid, robot_radius_m=self.robot_radius_m, margin_m=self.margin_m)
+        reach = reachable_mask(cm, pose)
+        cands = self.candidates(grid, pose, state, sm.boundary_points, cm, reach)
+        k = gain_choice(cands, pose, gain_scale=self.gain_scale, min_view_m2=self.min_view_m2)
+        if k is None:
+            return None
+        self._chose(cands.points[k], known_m2)
+        return Decision(
+            target=cands.goals[k].copy(),
+            look_at=cands.points[k].copy(),
+            info={
+                "boundary_points": len(sm.boundary_points),
+                "direct_fallback": bool(cands.direct[k]),
+                "view_m2": float(cands.view_m2[k]),
+                "path_cost_m": float(cands.path_m[k]),
+            },
+        )
+

@@ -181,4 +181,4 @@ def test_the_explorer_lists_candidates_for_saved_weights(
     mlp = make_model(DummyVecEnv([lambda: ExploreEnv(mlp_cfg)]), mlp_cfg, seed=0)
     plain = MaSlamExplorer(model=mlp, action_frame="robot", observation_window="robot")
     assert plain.max_candidates == 0
-    assert "candidates" not in plain.observation(sm, half_known, sm.boundary_points)
+    assert "candidates" not in plain.observation(sm, half_known)

@@ -1,0 +1,204 @@
+"""The points an explorer on L chooses among, and what is known of each.
+
+One decision's *candidates* are the feasible points of the structured map's boundary
+list L (not in Q, a reachable cell within ``approach_m``: the AOU's test). For each one
+:func:`find_candidates` gives the cell the robot would drive to (its approach cell), the
+path cost to it along the inflated grid (m, one Dijkstra sweep from the robot) and the
+unknown area visible from it (m^2, :func:`visible_unknown_m2`).
+
+**The end-game** (``min_view_m2 > 0``): when no feasible point of L shows at least
+``min_view_m2`` of unknown area, the feasible points of the full-resolution frontier's L
+(:func:`maslam.structure.boundary.direct_boundary_points`) join the candidates. The
+structured map's density screening keeps the big frontiers and can drop the doorway to
+a whole unexplored room, so near the end only small remnants of L are left, and a
+trip to one uncovers nothing (``docs/decision.md``, session 13).
+
+The rule ``boundary-gain`` (:func:`gain_choice`), the training env's demonstrator and
+the candidate head's observation table all read the same :class:`Candidates`.
+
+Pure numpy (no torch): usable by the environment and by other stacks.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from maslam.decision.aou import approach_point, feasible_mask, reachable_mask
+from maslam.decision.frontier import path_cost_field
+from maslam.planning.costmap import Costmap
+from maslam.sim.raycast import GridRaycaster
+from maslam.slam.grid import OccupancyGrid
+
+
+def visible_unknown_m2(
+    grid: OccupancyGrid,
+    points: NDArray[np.float64],
+    *,
+    range_m: float = 8.0,
+    rays: int = 120,
+) -> NDArray[np.float64]:
+    """Per point (K, 2) (world m): the unknown area (m^2) a 360-degree lidar of
+    ``range_m`` would see from it on ``grid``, unknown cells transparent and occupied
+    cells blocking (the classic next-best-view information gain, without the truth).
+
+    Beams are sampled every half cell; a cell counts once however many beams cross it.
+    """
+    pts = np.asarray(points, dtype=np.float64).reshape(-1, 2)
+    out = np.zeros(len(pts))
+    if len(pts) == 0:
+        return out
+    rc = GridRaycaster(grid, pad_m=range_m + 0.5)
+    angles = np.linspace(-np.pi, np.pi, rays, endpoint=False)
+    steps = np.arange(0.5 * grid.resolution, range_m, 0.5 * grid.resolution)
+    dirs = np.stack([np.cos(angles), np.sin(angles)], axis=-1)
+    unknown = grid.unknown_mask().ravel()
+    for k, p in enumerate(pts):
+        r = rc.cast([p[0], p[1], 0.0], angles, range_m)
+        r = np.where(np.isfinite(r), r, range_m)
+        seen = steps[None, :] < r[:, None]  # (rays, steps): before the first wall
+        xy = p + steps[None, :, None] * dirs[:, None, :]
+        ij = grid.world_to_cell(xy[seen])
+        ij = ij[grid.in_bounds(ij)]
+        cells = np.unique(ij[:, 1] * grid.width + ij[:, 0])
+        out[k] = float(np.count_nonzero(unknown[cells])) * grid.cell_area_m2
+    return out
+
+
+@dataclass(frozen=True)
+class Candidates:
+    """One decision's candidates, nearest first (Euclidean distance from the robot).
+
+    ``points`` ``(K, 2)``: the boundary points (world m; where the AOU snaps to, and
+    where the robot looks on arrival); ``goals`` ``(K, 2)``: their approach cells (world
+    m); ``path_m`` ``(K,)``: path cost from the robot to the approach cell (m; the
+    straight-line distance when the robot has no path field); ``view_m2`` ``(K,)``: the
+    unknown area visible from the approach cell (m^2; zeros when not computed);
+    ``direct`` ``(K,)``: the point comes from the full-resolution L (the end-game).
+    """
+
+    points: NDArray[np.float64]
+    goals: NDArray[np.float64]
+    path_m: NDArray[np.float64]
+    view_m2: NDArray[np.float64]
+    direct: NDArray[np.bool_]
+
+    def __len__(self) -> int:
+        return len(self.points)
+
+    @staticmethod
+    def empty() -> Candidates:
+        z = np.zeros((0, 2))
+        return Candidates(z, z.copy(), np.zeros(0), np.zeros(0), np.zeros(0, dtype=bool))
+
+    def snap_set(self, boundary: NDArray[np.float64]) -> NDArray[np.float64]:
+        """``boundary`` (L, world ``(N, 2)`` m) plus the end-game points: the set the AOU
+        snaps a raw target onto."""
+        if not self.direct.any():
+            return boundary
+        return np.vstack([np.asarray(boundary).reshape(-1, 2), self.points[self.direct]])
+
+
+def _describe(
+    pts: NDArray[np.float64],
+    grid: OccupancyGrid,
+    pose: NDArray[np.float64],
+    reach: NDArray[np.bool_],
+    cost: NDArray[np.float64],
+    approach_m: float,
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Approach cells ``(K, 2)`` and path costs ``(K,)`` of feasible points ``pts``."""
+    goals = np.empty((len(pts), 2))
+    c = np.full(len(pts), np.inf)
+    for n, p in enumerate(pts):
+        g = approach_point(grid, reach, p, approach_m)
+        goals[n] = p if g is None else g
+        ij = grid.world_to_cell(goals[n][None])[0]
+        if bool(grid.in_bounds(ij[None])[0]):
+            c[n] = cost[int(ij[1]), int(ij[0])]
+    return goals, c
+
+
+def find_candidates(
+    boundary: NDArray[np.float64],
+    grid: OccupancyGrid,
+    pose: NDArray[np.float64],
+    exclusion: object,
+    cm: Costmap,
+    *,
+    reachable: NDArray[np.bool_] | None = None,
+    approach_m: float = 1.0,
+    direct: NDArray[np.float64] | None = None,
+    min_view_m2: float = 0.0,
+    view: bool = True,
+    range_m: float = 8.0,
+    rays: int = 120,
+) -> Candidates:
+    """The candidates of one decision (see the module).
+
+    ``boundary``: L, world ``(N, 2)`` m; ``exclusion``: Q (anything
+    :func:`maslam.decision.aou.optimize_action` takes); ``cm``: the costmap paths are
+    measured on; ``reachable``: the robot's reachable cells (default: its component of
+    ``cm``). ``direct``: the full-resolution L ``(M, 2)``, added when no point of L is
+    feasible, or (``min_view_m2 > 0``) when none shows ``min_view_m2`` m^2 of unknown
+    area. ``view=False`` skips the view (``view_m2`` zeros; then ``min_view_m2`` is not
+    applied). ``range_m``, ``rays``: the view's lidar.
+    """
+    pose = np.asarray(pose, dtype=np.float64).reshape(3)
+    reach = reachable if reachable is not None else reachable_mask(cm, pose)
+    cost = path_cost_field(cm, pose)
+    found: list[tuple[NDArray[np.float64], ...]] = []
+    sets = [np.asarray(boundary, dtype=np.float64).reshape(-1, 2)]
+    if direct is not None:
+        sets.append(np.asarray(direct, dtype=np.float64).reshape(-1, 2))
+    for n, pts in enumerate(sets):
+        if n > 0 and found:
+            big = view and min_view_m2 > 0 and bool((found[0][3] >= min_view_m2).any())
+            if big or not (view and min_view_m2 > 0):
+                break
+        if len(pts) == 0:
+            continue
+        pts = pts[feasible_mask(pts, grid, exclusion, reachable=reach, approach_m=approach_m)]
+        if len(pts) == 0:
+            continue
+        goals, c = _describe(pts, grid, pose, reach, cost, approach_m)
+        v = (
+            visible_unknown_m2(grid, goals, range_m=range_m, rays=rays)
+            if view
+            else np.zeros(len(pts))
+        )
+        found.append((pts, goals, c, v, np.full(len(pts), n > 0)))
+    if not found:
+        return Candidates.empty()
+    pts, goals, c, v, d = (np.concatenate(col) for col in zip(*found, strict=True))
+    if not np.isfinite(c).any():  # no path field (robot boxed in): straight-line nearness
+        c = np.hypot(*(goals - pose[:2]).T)
+    order = np.argsort(np.hypot(*(pts - pose[:2]).T), kind="stable")
+    return Candidates(pts[order], goals[order], c[order], v[order], d[order].astype(bool))
+
+
+def gain_choice(
+    cands: Candidates,
+    pose: NDArray[np.float64],
+    *,
+    gain_scale: float = 0.1,
+    min_view_m2: float = 0.0,
+    min_distance_m: float = 0.3,
+) -> int | None:
+    """The rule ``boundary-gain``: the index of the candidate with the lowest
+    ``path_m - gain_scale * view_m2`` (``gain_scale``: metres of path per m^2 of view),
+    among those that show at least ``min_view_m2`` when any does, and, while others
+    exist, not within ``min_distance_m`` of the robot. ``None`` when there is none."""
+    if len(cands) == 0:
+        return None
+    s = cands.path_m - gain_scale * cands.view_m2
+    far = np.hypot(*(cands.goals - np.asarray(pose, dtype=np.float64)[:2]).T) >= min_distance_m
+    if far.any():
+        s = np.where(far, s, np.inf)
+    if min_view_m2 > 0:
+        big = (cands.view_m2 >= min_view_m2) & np.isfinite(s)
+        if big.any():
+            s = np.where(big, s, np.inf)
+    return int(np.argmin(s))

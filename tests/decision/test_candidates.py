@@ -1,0 +1,204 @@
+"""The candidates of one decision: feasibility, path costs, views, the end-game, the rule."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from _decision_grids import half_known_grid, small_training_config
+
+from maslam.decision.actions import candidate_space, candidate_table
+from maslam.decision.candidates import (
+    Candidates,
+    find_candidates,
+    gain_choice,
+    visible_unknown_m2,
+)
+from maslam.decision.errors import DecisionError
+from maslam.planning.costmap import Costmap
+from maslam.slam.grid import OccupancyGrid
+from maslam.structure.config import StructureParams
+from maslam.structure.state import StructureState
+from maslam.structure.structured_map import StructuredMap
+
+POSE = np.array([1.0, 2.0, 0.0])
+
+
+def _pocket_grid() -> OccupancyGrid:
+    """The half-known room (free for x < 5 m, unknown beyond) with a 0.3 m unknown pocket
+    around (1.55, 2.05): a remnant of L that shows almost nothing."""
+    g = half_known_grid()
+    d = g.data.copy()
+    d[19:22, 14:17] = -1
+    return OccupancyGrid(d, g.resolution, g.origin)
+
+
+def test_find_candidates_keeps_the_feasible_points_nearest_first() -> None:
+    grid = _pocket_grid()
+    cm = Costmap.from_grid(grid, robot_radius_m=0.25)
+    state = StructureState()
+    state.exclude(np.array([4.9, 3.4]))
+    boundary = np.array([[4.9, 1.0], [1.55, 2.05], [9.0, 2.0], [4.9, 3.4], [3.0, 1.5]])
+    c = find_candidates(boundary, grid, POSE, state, cm, range_m=3.0)
+    # excluded (in Q) and unreachable (deep in unknown space) points are not candidates
+    np.testing.assert_array_equal(c.points, boundary[[1, 4, 0]])
+    assert not c.direct.any()
+    # path costs along the grid: at least the straight line, not much more in an open room
+    straight = np.hypot(*(c.goals - POSE[:2]).T)
+    assert np.all(c.path_m >= straight - 0.15) and np.all(c.path_m <= 1.2 * straight + 0.3)
+    np.testing.assert_allclose(c.view_m2, visible_unknown_m2(grid, c.goals, range_m=3.0))
+    # the frontier point shows far more than the pocket
+    assert c.view_m2[2] > 5.0 > c.view_m2[0]
+    blind = find_candidates(boundary, grid, POSE, state, cm, view=False)
+    np.testing.assert_array_equal(blind.points, c.points)
+    assert not blind.view_m2.any()
+    assert len(find_candidates(np.zeros((0, 2)), grid, POSE, state, cm)) == 0
+
+
+def test_the_endgame_adds_the_full_resolution_points_when_L_shows_too_little() -> None:
+    grid = _pocket_grid()
+    cm = Costmap.from_grid(grid, robot_radius_m=0.25)
+    state = StructureState()
+    remnant = np.array([[1.55, 2.05]])
+    direct = np.array([[4.9, 1.0]])
+    v = visible_unknown_m2(grid, np.vstack([remnant, direct]), range_m=3.0)
+    assert v[1] > v[0]
+    between = 0.5 * (v[0] + v[1])
+
+    def cands(min_view: float, boundary: np.ndarray = remnant) -> Candidates:
+        return find_candidates(
+            boundary, grid, POSE, state, cm, direct=direct, min_view_m2=min_view, range_m=3.0
+        )
+
+    # off, or L shows enough: L alone
+    assert len(cands(0.0)) == 1 and len(cands(0.5 * v[0])) == 1
+    # L shows too little: the full-resolution points join, flagged
+    end = cands(between)
+    assert len(end) == 2 and end.direct.tolist() == [False, True]
+    np.testing.assert_array_equal(end.snap_set(remnant), np.vstack([remnant, direct]))
+    np.testing.assert_array_equal(cands(0.0).snap_set(remnant), remnant)
+    # and the rule prefers the point that shows enough, though it is farther
+    k = gain_choice(end, POSE, gain_scale=0.0, min_view_m2=between)
+    assert end.direct[k]
+    assert not end.direct[gain_choice(end, POSE, gain_scale=0.0)]
+    # no feasible point of L at all: the full-resolution points, end-game or not
+    state.exclude(remnant)
+    assert cands(0.0).direct.all() and len(cands(0.0)) == 1
+
+
+def test_gain_choice_trades_path_against_view() -> None:
+    goals = np.array([[2.0, 2.0], [6.0, 2.0], [4.0, 2.0], [1.05, 2.0]])
+    c = Candidates(
+        points=goals.copy(),
+        goals=goals,
+        path_m=np.array([1.0, 5.0, 3.0, 0.05]),
+        view_m2=np.array([0.0, 60.0, 10.0, 90.0]),
+        direct=np.zeros(4, dtype=bool),
+    )
+    # the point at the robot (within min_distance_m) is skipped while others exist
+    assert gain_choice(c, POSE, gain_scale=0.1) == 1  # 5 - 6 beats 1 - 0 and 3 - 1
+    assert gain_choice(c, POSE, gain_scale=0.01) == 0  # nearly the nearest point
+    assert gain_choice(c, POSE, gain_scale=0.01, min_view_m2=20.0) == 1
+    assert gain_choice(c, POSE, gain_scale=0.1, min_distance_m=0.0) == 3
+    assert gain_choice(Candidates.empty(), POSE) is None
+
+
+def test_candidate_table_with_scores(half_known: OccupancyGrid) -> None:
+    sm = StructuredMap.from_grid(half_known, POSE, StructureParams(), centre_scale=2)
+    pts = np.array([[6.0, 2.0], [2.5, 2.0], [4.0, 3.0]])
+    path = np.array([5.0, np.inf, 3.2])
+    view = np.array([12.0, 400.0, 0.5])
+    table, order = candidate_table(
+        pts, sm.frame, POSE, max_candidates=4, rows=32, cols=64, path_m=path, view_m2=view
+    )
+    assert table.shape == (4, 7)
+    np.testing.assert_array_equal(order, [1, 2, 0])
+    # aligned with the nearest-first rows; no path -> the bound; views clipped
+    np.testing.assert_allclose(table[:3, 5], [500.0, 3.2, 5.0], rtol=1e-6)
+    np.testing.assert_allclose(table[:3, 6], [250.0, 0.5, 12.0], rtol=1e-6)
+    assert candidate_space(4, 32, 64, scores=True).contains(table)
+    assert not candidate_space(4, 32, 64).contains(table)
+    with pytest.raises(DecisionError, match="both"):
+        candidate_table(pts, sm.frame, POSE, max_candidates=4, rows=32, cols=64, path_m=path)
+    with pytest.raises(DecisionError, match="path costs"):
+        candidate_table(
+            pts, sm.frame, POSE, max_candidates=4, rows=32, cols=64, path_m=path[:2], view_m2=view
+        )
+
+
+def test_the_env_scores_its_candidates_and_the_clone_follows_the_rule() -> None:
+    torch = pytest.importorskip("torch")
+    from stable_baselines3.common.env_checker import check_env
+    from stable_baselines3.common.vec_env import DummyVecEnv
+
+    from maslam.decision.env import ExploreEnv
+    from maslam.decision.imitation import behaviour_clone, collect_demonstrations
+    from maslam.decision.policy import CandidateMapFeatures, make_model
+
+    cfg = small_training_config(
+        action_head="candidate",
+        action_frame="robot",
+        observation_window="robot",
+        max_candidates=16,
+        demonstrator="boundary-gain",
+        candidate_scores=True,
+        endgame_min_view_m2=2.0,
+    )
+    check_env(ExploreEnv(cfg), warn=True)
+    env = ExploreEnv(cfg)
+    obs, _ = env.reset(seed=3)
+    c = env.candidates()
+    n = min(len(c), 16)
+    assert obs["candidates"].shape == (16, 7) and n > 1
+    np.testing.assert_allclose(obs["candidates"][:n, 5], c.path_m[:n], rtol=1e-5)
+    np.testing.assert_allclose(obs["candidates"][:n, 6], c.view_m2[:n], rtol=1e-5)
+    # the demonstrator is the rule on these candidates
+    want = c.points[gain_choice(c, env.robot.ground_truth_pose(), min_view_m2=2.0)]
+    np.testing.assert_array_equal(env.demonstrated_point(), want)
+
+    torch.manual_seed(0)
+    d = collect_demonstrations(cfg, 4, seed=2)
+    model = make_model(DummyVecEnv([lambda: ExploreEnv(cfg)]), cfg, seed=0)
+    fe = model.policy.features_extractor
+    assert isinstance(fe, CandidateMapFeatures) and fe.scores
+    hist = behaviour_clone(model, d, epochs=30, batch_episodes=4, learning_rate=3e-3, threads=1)
+    assert hist[-1]["candidate_hit"] >= 0.9 > hist[0]["candidate_hit"]
+
+
+def test_the_explorer_reads_scores_and_endgame_from_its_weights(tmp_path, half_known) -> None:
+    pytest.importorskip("torch")
+    import json
+
+    from stable_baselines3.common.vec_env import DummyVecEnv
+
+    from maslam.decision.env import ExploreEnv
+    from maslam.decision.masl import MaSlamExplorer
+    from maslam.decision.policy import make_model
+
+    cfg = small_training_config(
+        action_head="candidate",
+        action_frame="robot",
+        observation_window="robot",
+        max_candidates=8,
+        candidate_scores=True,
+        endgame_min_view_m2=3.0,
+    )
+    path = tmp_path / "scored.zip"
+    make_model(DummyVecEnv([lambda: ExploreEnv(cfg)]), cfg, seed=0).save(str(path))
+    path.with_suffix(".json").write_text(json.dumps({"decision_config": cfg.model_dump()}))
+    ex = MaSlamExplorer(weights=path)
+    assert (ex.max_candidates, ex.candidate_scores, ex.endgame_min_view_m2) == (8, True, 3.0)
+    assert ex.decision_fields()["endgame_min_view_m2"] == 3.0
+    assert MaSlamExplorer(weights=path, endgame_min_view_m2=0.0).endgame_min_view_m2 == 0.0
+    with pytest.raises(DecisionError, match="endgame"):
+        MaSlamExplorer(weights=path, endgame_min_view_m2=-1.0)
+    state = StructureState()
+    d = ex.decide(half_known, POSE, state)
+    assert d is not None
+    sm = StructuredMap.from_grid(half_known, POSE, state.params, state, centre_scale=2)
+    obs = ex.observation(
+        sm,
+        half_known,
+        find_candidates(sm.boundary_points, half_known, POSE, state, Costmap.from_grid(half_known)),
+    )
+    table = obs["candidates"]
+    assert table.shape == (8, 7) and table[0, 4] == 1.0 and table[0, 6] > 0
