@@ -21,6 +21,7 @@ Pure numpy (no torch): usable by the environment and by other stacks.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -130,7 +131,7 @@ def find_candidates(
     *,
     reachable: NDArray[np.bool_] | None = None,
     approach_m: float = 1.0,
-    direct: NDArray[np.float64] | None = None,
+    direct: NDArray[np.float64] | Callable[[], NDArray[np.float64]] | None = None,
     min_view_m2: float = 0.0,
     view: bool = True,
     range_m: float = 8.0,
@@ -141,23 +142,23 @@ def find_candidates(
     ``boundary``: L, world ``(N, 2)`` m; ``exclusion``: Q (anything
     :func:`maslam.decision.aou.optimize_action` takes); ``cm``: the costmap paths are
     measured on; ``reachable``: the robot's reachable cells (default: its component of
-    ``cm``). ``direct``: the full-resolution L ``(M, 2)``, added when no point of L is
-    feasible, or (``min_view_m2 > 0``) when none shows ``min_view_m2`` m^2 of unknown
-    area. ``view=False`` skips the view (``view_m2`` zeros; then ``min_view_m2`` is not
+    ``cm``). ``direct``: the full-resolution L ``(M, 2)`` (or a function that computes
+    it, called only when needed), added when no point of L is feasible, or
+    (``min_view_m2 > 0``) when none shows ``min_view_m2`` m^2 of unknown area.
+    ``view=False`` skips the view (``view_m2`` zeros; then ``min_view_m2`` is not
     applied). ``range_m``, ``rays``: the view's lidar.
     """
     pose = np.asarray(pose, dtype=np.float64).reshape(3)
     reach = reachable if reachable is not None else reachable_mask(cm, pose)
     cost = path_cost_field(cm, pose)
     found: list[tuple[NDArray[np.float64], ...]] = []
-    sets = [np.asarray(boundary, dtype=np.float64).reshape(-1, 2)]
-    if direct is not None:
-        sets.append(np.asarray(direct, dtype=np.float64).reshape(-1, 2))
-    for n, pts in enumerate(sets):
+    sets: list[object] = [boundary] if direct is None else [boundary, direct]
+    for n, got in enumerate(sets):
         if n > 0 and found:
             big = view and min_view_m2 > 0 and bool((found[0][3] >= min_view_m2).any())
             if big or not (view and min_view_m2 > 0):
                 break
+        pts = np.asarray(got() if callable(got) else got, dtype=np.float64).reshape(-1, 2)
         if len(pts) == 0:
             continue
         pts = pts[feasible_mask(pts, grid, exclusion, reachable=reach, approach_m=approach_m)]

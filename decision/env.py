@@ -265,7 +265,7 @@ class ExploreEnv(gym.Env):
                 self.state,
                 self._demonstrator_costmap(),
                 approach_m=cfg.approach_m,
-                direct=direct_boundary_points(self.grid, self.structure, self.state)
+                direct=(lambda: direct_boundary_points(self.grid, self.structure, self.state))
                 if endgame > 0
                 else None,
                 min_view_m2=endgame,

@@ -465,7 +465,7 @@ class MaSlamExplorer(BoundaryTargetBook):
                 cm,
                 reachable=reach,
                 approach_m=self.approach_m,
-                direct=direct_boundary_points(grid, state.params, state)
+                direct=(lambda: direct_boundary_points(grid, state.params, state))
                 if endgame > 0 and not fallback and self.direct_fallback
                 else None,
                 min_view_m2=endgame,

@@ -331,7 +331,7 @@ class BoundaryGainExplorer(NearestBoundaryExplorer):
             cm,
             reachable=reach,
             approach_m=self.approach_m,
-            direct=direct_boundary_points(grid, state.params, state)
+            direct=(lambda: direct_boundary_points(grid, state.params, state))
             if self.direct_fallback
             else None,
             min_view_m2=self.min_view_m2,
@@ -362,4 +362,3 @@ class BoundaryGainExplorer(NearestBoundaryExplorer):
                 "path_cost_m": float(cands.path_m[k]),
             },
         )
-

@@ -80,6 +80,18 @@ def test_the_endgame_adds_the_full_resolution_points_when_L_shows_too_little() -
     k = gain_choice(end, POSE, gain_scale=0.0, min_view_m2=between)
     assert end.direct[k]
     assert not end.direct[gain_choice(end, POSE, gain_scale=0.0)]
+    # given as a function, the full-resolution L is computed only when it is needed
+    calls: list[int] = []
+
+    def lazy() -> np.ndarray:
+        calls.append(1)
+        return direct
+
+    lazy_kw = {"direct": lazy, "range_m": 3.0}
+    assert len(find_candidates(remnant, grid, POSE, state, cm, min_view_m2=0.0, **lazy_kw)) == 1
+    assert not calls
+    assert len(find_candidates(remnant, grid, POSE, state, cm, min_view_m2=between, **lazy_kw)) == 2
+    assert len(calls) == 1
     # no feasible point of L at all: the full-resolution points, end-game or not
     state.exclude(remnant)
     assert cands(0.0).direct.all() and len(cands(0.0)) == 1
