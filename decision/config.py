@@ -116,6 +116,14 @@ class DecisionConfig(StrictModel):
         "the robot (m) and the unknown area visible from it (m^2), what the rule "
         "boundary-gain trades (ours, session 13)",
     )
+    candidate_prior_m: float = Field(
+        0.0,
+        ge=0,
+        description="candidate head with the score columns: add a learnable linear logit "
+        "over path cost and view, initialised to the rule boundary-gain's "
+        "-(path_m - 0.1 view_m2) / T with this temperature T (m); the network learns "
+        "the rest (ours, session 13); 0: none",
+    )
     endgame_min_view_m2: float = Field(
         0.0,
         ge=0,

@@ -230,6 +230,7 @@ class CandidateMapFeatures(MapFeatures):
         cnn_features: int = 128,
         geodesic: bool = False,
         candidate_channels: int = 16,
+        prior_temperature_m: float = 0.0,
     ) -> None:
         if CANDIDATES_KEY not in observation_space.spaces:
             raise DecisionError(
@@ -246,6 +247,28 @@ class CandidateMapFeatures(MapFeatures):
         # with the score columns (decision.candidate_scores): path cost and view per point
         self.scores = int(observation_space[CANDIDATES_KEY].shape[1]) > 5
         self.candidate_dim = k + 4 + (2 if self.scores else 0)
+        # the rule's prior (decision.candidate_prior_m): a learnable linear logit over the
+        # path cost and the view, initialised to boundary-gain's -(path - 0.1 view) / T
+        self.prior: nn.Linear | None = None
+        if prior_temperature_m > 0:
+            if not self.scores:
+                raise DecisionError(
+                    "the candidate prior needs the table's score columns "
+                    "(decision.candidate_scores: true)"
+                )
+            self.prior = nn.Linear(2, 1, bias=False)
+        self.prior_temperature_m = float(prior_temperature_m)
+        self.init_prior()
+        self.prior_logits: torch.Tensor | None = None
+
+    def init_prior(self) -> None:
+        """Set the prior's weights to the rule's trade (the policy calls this after
+        sb3's orthogonal initialisation of every layer)."""
+        if self.prior is None:
+            return
+        w = 10.0 / self.prior_temperature_m  # the columns are path / 10, view / 100
+        with torch.no_grad():
+            self.prior.weight.copy_(torch.tensor([[-w, w]]))
         self.candidates: tuple[torch.Tensor, torch.Tensor, torch.Tensor] | None = None
 
     def forward(self, obs: dict[str, torch.Tensor]) -> torch.Tensor:
@@ -260,6 +283,8 @@ class CandidateMapFeatures(MapFeatures):
         if self.scores:  # path in units of 10 m, view in units of 100 m^2
             cols += [table[..., 5] / 10.0, table[..., 6] / 100.0]
         extra = torch.stack(cols, dim=-1)
+        if self.prior is not None:
+            self.prior_logits = self.prior(extra[..., 4:6]).squeeze(-1)
         self.candidates = (torch.cat([feat, extra], dim=-1), table[..., 4] > 0.5, xy)
         return flat
 
@@ -382,6 +407,7 @@ class CandidateLstmPolicy(_ChoiceLstmPolicy):
         if not isinstance(fe, CandidateMapFeatures) or not self.share_features_extractor:
             raise DecisionError("CandidateLstmPolicy needs a shared CandidateMapFeatures extractor")
         d = fe.candidate_dim
+        fe.init_prior()  # sb3 re-initialised it with the other layers
         self.score = nn.Sequential(nn.Linear(d, 32), nn.ReLU(), nn.Linear(32, 1))
         self.query = nn.Linear(self.mlp_extractor.latent_dim_pi, d)
         nn.init.zeros_(self.query.weight)
@@ -398,6 +424,8 @@ class CandidateLstmPolicy(_ChoiceLstmPolicy):
             )
         feat, valid, _ = cands
         s = self.score(feat).squeeze(-1)
+        if self.features_extractor.prior is not None:
+            s = s + self.features_extractor.prior_logits
         s = (
             s
             + torch.einsum("bkd,bd->bk", feat, self.query(latent_pi)) / float(feat.shape[2]) ** 0.5
@@ -422,6 +450,12 @@ def policy_kwargs(cfg: DecisionConfig | None = None) -> dict[str, Any]:
                     "cnn_features": cfg.cnn_features,
                     "geodesic": cfg.geodesic_features,
                     "candidate_channels": cfg.candidate_channels,
+                    # only when used, so that policies saved before the option still load
+                    **(
+                        {"prior_temperature_m": cfg.candidate_prior_m}
+                        if cfg.candidate_prior_m > 0
+                        else {}
+                    ),
                 },
             }
             if cfg.action_head == "candidate"

@@ -214,3 +214,37 @@ def test_the_explorer_reads_scores_and_endgame_from_its_weights(tmp_path, half_k
     )
     table = obs["candidates"]
     assert table.shape == (8, 7) and table[0, 4] == 1.0 and table[0, 6] > 0
+
+
+def test_the_rule_prior_starts_the_candidate_head_at_the_rule() -> None:
+    pytest.importorskip("torch")
+    from _decision_grids import replay_actions
+    from stable_baselines3.common.vec_env import DummyVecEnv
+
+    from maslam.decision.env import ExploreEnv
+    from maslam.decision.imitation import collect_demonstrations
+    from maslam.decision.policy import make_model
+
+    base = {
+        "action_head": "candidate",
+        "action_frame": "robot",
+        "observation_window": "robot",
+        "max_candidates": 16,
+        "demonstrator": "boundary-gain",
+        "candidate_scores": True,
+        "endgame_min_view_m2": 2.0,
+    }
+    cfg = small_training_config(**base, candidate_prior_m=1.0)
+    d = collect_demonstrations(cfg, 4, seed=2)
+
+    def agreement(c: object) -> float:
+        model = make_model(DummyVecEnv([lambda: ExploreEnv(c)]), c, seed=0)
+        got, want = replay_actions(model, d)
+        return float(np.mean(np.all(np.abs(got - want) < 1e-6, axis=1)))
+
+    # untrained, with the prior it already follows the rule; without it, it does not
+    assert agreement(cfg) >= 0.9 > agreement(small_training_config(**base))
+    with pytest.raises(DecisionError, match="score columns"):
+        agreement(
+            small_training_config(**{**base, "candidate_scores": False}, candidate_prior_m=1.0)
+        )
