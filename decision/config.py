@@ -119,10 +119,10 @@ class DecisionConfig(StrictModel):
     candidate_prior_m: float = Field(
         0.0,
         ge=0,
-        description="candidate head with the score columns: add a learnable linear logit "
-        "over path cost and view, initialised to the rule boundary-gain's "
-        "-(path_m - 0.1 view_m2) / T with this temperature T (m); the network learns "
-        "the rest (ours, session 13); 0: none",
+        description="candidate head with the score columns: add a fixed logit per point, "
+        "the rule boundary-gain's -(path_m - 0.1 view_m2) / T with this temperature T (m), "
+        "-20 for points the end-game filters out (endgame_min_view_m2); the network "
+        "learns the rest, a residual on the rule (ours, session 13); 0: none",
     )
     endgame_min_view_m2: float = Field(
         0.0,

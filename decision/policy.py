@@ -209,6 +209,10 @@ class PointMapFeatures(MapFeatures):
         return flat
 
 
+#: the prior's logit for a point the end-game filters out (a soft mask)
+PRIOR_FILTER_LOGIT = -20.0
+
+
 class CandidateMapFeatures(MapFeatures):
     """:class:`MapFeatures` plus the candidate head's per-candidate features.
 
@@ -231,6 +235,7 @@ class CandidateMapFeatures(MapFeatures):
         geodesic: bool = False,
         candidate_channels: int = 16,
         prior_temperature_m: float = 0.0,
+        prior_min_view_m2: float = 0.0,
     ) -> None:
         if CANDIDATES_KEY not in observation_space.spaces:
             raise DecisionError(
@@ -247,8 +252,8 @@ class CandidateMapFeatures(MapFeatures):
         # with the score columns (decision.candidate_scores): path cost and view per point
         self.scores = int(observation_space[CANDIDATES_KEY].shape[1]) > 5
         self.candidate_dim = k + 4 + (2 if self.scores else 0)
-        # the rule's prior (decision.candidate_prior_m): a learnable linear logit over the
-        # path cost and the view, initialised to boundary-gain's -(path - 0.1 view) / T
+        # the rule's prior (decision.candidate_prior_m): a fixed linear logit over the
+        # path cost and the view, boundary-gain's -(path - 0.1 view) / T
         self.prior: nn.Linear | None = None
         if prior_temperature_m > 0:
             if not self.scores:
@@ -256,8 +261,12 @@ class CandidateMapFeatures(MapFeatures):
                     "the candidate prior needs the table's score columns "
                     "(decision.candidate_scores: true)"
                 )
-            self.prior = nn.Linear(2, 1, bias=False)
+            # fixed (residual policy learning): cloning and PPO fit the rest of the head
+            self.prior = nn.Linear(2, 1, bias=False).requires_grad_(False)
         self.prior_temperature_m = float(prior_temperature_m)
+        # the end-game's filter in the prior: while a listed point shows this much view
+        # (m^2), the points that show less get PRIOR_FILTER_LOGIT
+        self.prior_min_view_m2 = float(prior_min_view_m2)
         self.init_prior()
         self.prior_logits: torch.Tensor | None = None
 
@@ -284,7 +293,12 @@ class CandidateMapFeatures(MapFeatures):
             cols += [table[..., 5] / 10.0, table[..., 6] / 100.0]
         extra = torch.stack(cols, dim=-1)
         if self.prior is not None:
-            self.prior_logits = self.prior(extra[..., 4:6]).squeeze(-1)
+            pl = self.prior(extra[..., 4:6]).squeeze(-1)
+            if self.prior_min_view_m2 > 0:
+                big = (table[..., 6] >= self.prior_min_view_m2) & (table[..., 4] > 0.5)
+                small = big.any(dim=1, keepdim=True) & ~big
+                pl = pl + torch.where(small, PRIOR_FILTER_LOGIT, 0.0)
+            self.prior_logits = pl
         self.candidates = (torch.cat([feat, extra], dim=-1), table[..., 4] > 0.5, xy)
         return flat
 
@@ -452,7 +466,10 @@ def policy_kwargs(cfg: DecisionConfig | None = None) -> dict[str, Any]:
                     "candidate_channels": cfg.candidate_channels,
                     # only when used, so that policies saved before the option still load
                     **(
-                        {"prior_temperature_m": cfg.candidate_prior_m}
+                        {
+                            "prior_temperature_m": cfg.candidate_prior_m,
+                            "prior_min_view_m2": cfg.endgame_min_view_m2,
+                        }
                         if cfg.candidate_prior_m > 0
                         else {}
                     ),

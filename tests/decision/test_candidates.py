@@ -248,3 +248,31 @@ def test_the_rule_prior_starts_the_candidate_head_at_the_rule() -> None:
         agreement(
             small_training_config(**{**base, "candidate_scores": False}, candidate_prior_m=1.0)
         )
+
+
+def test_the_rule_prior_is_fixed_and_applies_the_endgame_filter() -> None:
+    torch = pytest.importorskip("torch")
+    from maslam.decision.env import ExploreEnv
+    from maslam.decision.policy import CandidateMapFeatures
+
+    cfg = small_training_config(
+        action_head="candidate",
+        action_frame="robot",
+        observation_window="robot",
+        max_candidates=4,
+        candidate_scores=True,
+    )
+    space = ExploreEnv(cfg).observation_space
+    obs = {k: torch.zeros((1, *v.shape)) for k, v in space.spaces.items()}
+    # two points: 3 m away showing 1 m^2, 6 m away showing 2.5 m^2
+    obs["candidates"][0, 0] = torch.tensor([0.3, 0.0, 0.0, 1.0, 1.0, 3.0, 1.0])
+    obs["candidates"][0, 1] = torch.tensor([0.6, 0.0, 0.0, 1.0, 1.0, 6.0, 2.5])
+    for min_view, want in ((0.0, 0), (2.0, 1)):
+        fe = CandidateMapFeatures(space, prior_temperature_m=1.0, prior_min_view_m2=min_view)
+        assert fe.prior is not None and not fe.prior.weight.requires_grad
+        fe(obs)
+        logits = fe.prior_logits[0, :2]
+        assert int(logits.argmax()) == want
+        # the linear trade: -(path - 0.1 view) / T
+        if min_view == 0.0:
+            np.testing.assert_allclose(logits.numpy(), [-2.9, -5.75], rtol=1e-5)
