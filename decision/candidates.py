@@ -102,15 +102,16 @@ class Candidates:
         return np.vstack([np.asarray(boundary).reshape(-1, 2), self.points[self.direct]])
 
 
-def _describe(
+def approach_costs(
     pts: NDArray[np.float64],
     grid: OccupancyGrid,
-    pose: NDArray[np.float64],
     reach: NDArray[np.bool_],
     cost: NDArray[np.float64],
     approach_m: float,
 ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-    """Approach cells ``(K, 2)`` and path costs ``(K,)`` of feasible points ``pts``."""
+    """Approach cells ``(K, 2)`` (world m; the point itself when it has none) and path
+    costs ``(K,)`` (m, read from the robot's path-cost field ``cost``; ``inf`` off the
+    grid) of feasible points ``pts`` ``(K, 2)``."""
     goals = np.empty((len(pts), 2))
     c = np.full(len(pts), np.inf)
     for n, p in enumerate(pts):
@@ -164,7 +165,7 @@ def find_candidates(
         pts = pts[feasible_mask(pts, grid, exclusion, reachable=reach, approach_m=approach_m)]
         if len(pts) == 0:
             continue
-        goals, c = _describe(pts, grid, pose, reach, cost, approach_m)
+        goals, c = approach_costs(pts, grid, reach, cost, approach_m)
         v = (
             visible_unknown_m2(grid, goals, range_m=range_m, rays=rays)
             if view

@@ -23,9 +23,10 @@ import numpy as np
 from numpy.typing import NDArray
 
 from maslam.decision.actions import world_to_actions
-from maslam.decision.aou import approach_point, feasible_mask, reachable_mask
+from maslam.decision.aou import feasible_mask, reachable_mask
 from maslam.decision.candidates import (
     Candidates,
+    approach_costs,
     find_candidates,
     gain_choice,
     visible_unknown_m2,
@@ -77,15 +78,7 @@ def nearest_boundary_point(
     idx = np.flatnonzero(ok)
     if len(idx) == 0:
         return None
-    cost = path_cost_field(cm, pose)
-    goals = np.empty((len(idx), 2))
-    c = np.full(len(idx), np.inf)
-    for n, k in enumerate(idx):
-        g = approach_point(grid, reach, pts[k], approach_m)
-        goals[n] = pts[k] if g is None else g
-        ij = grid.world_to_cell(goals[n][None])[0]
-        if bool(grid.in_bounds(ij[None])[0]):
-            c[n] = cost[int(ij[1]), int(ij[0])]
+    goals, c = approach_costs(pts[idx], grid, reach, path_cost_field(cm, pose), approach_m)
     if not np.isfinite(c).any():  # no path field (robot boxed in): straight-line nearness
         c = np.hypot(*(goals - pose[:2]).T)
     if gain_at_goals is not None:
