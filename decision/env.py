@@ -384,7 +384,9 @@ class ExploreEnv(gym.Env):
         self._squeezed = False
         cm = self._costmap()
         reach = reachable_mask(cm, pose)
-        snap = self.candidates().snap_set(self.sm.boundary_points)
+        snap = self.sm.boundary_points
+        if self.cfg.endgame_min_view_m2 > 0:  # only the end-game adds points to L
+            snap = self.candidates().snap_set(snap)
         res: AouResult = self.aou(raw, snap, self.grid, self.state, reachable=reach)
         if res.target is None and len(self.sm.boundary_points) and self.cfg.follow_checks:
             # Shut in by a door the map narrowed (the run loop squeezes the same way):
