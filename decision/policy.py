@@ -263,6 +263,10 @@ class CandidateMapFeatures(MapFeatures):
                 )
             # fixed (residual policy learning): cloning and PPO fit the rest of the head
             self.prior = nn.Linear(2, 1, bias=False).requires_grad_(False)
+            # ... except its sharpness: a learned log-scale on the prior's logit (0 at
+            # the start), so that cloning can sharpen the rule's softmax without
+            # bending the residual to do it
+            self.prior_log_scale = nn.Parameter(torch.zeros(()))
         self.prior_temperature_m = float(prior_temperature_m)
         # the end-game's filter in the prior: while a listed point shows this much view
         # (m^2), the points that show less get PRIOR_FILTER_LOGIT
@@ -278,6 +282,7 @@ class CandidateMapFeatures(MapFeatures):
         w = 10.0 / self.prior_temperature_m  # the columns are path / 10, view / 100
         with torch.no_grad():
             self.prior.weight.copy_(torch.tensor([[-w, w]]))
+            self.prior_log_scale.zero_()
         self.candidates: tuple[torch.Tensor, torch.Tensor, torch.Tensor] | None = None
 
     def forward(self, obs: dict[str, torch.Tensor]) -> torch.Tensor:
@@ -293,7 +298,7 @@ class CandidateMapFeatures(MapFeatures):
             cols += [table[..., 5] / 10.0, table[..., 6] / 100.0]
         extra = torch.stack(cols, dim=-1)
         if self.prior is not None:
-            pl = self.prior(extra[..., 4:6]).squeeze(-1)
+            pl = self.prior(extra[..., 4:6]).squeeze(-1) * self.prior_log_scale.exp()
             if self.prior_min_view_m2 > 0:
                 big = (table[..., 6] >= self.prior_min_view_m2) & (table[..., 4] > 0.5)
                 small = big.any(dim=1, keepdim=True) & ~big
@@ -407,7 +412,8 @@ class CandidateLstmPolicy(_ChoiceLstmPolicy):
     """RecurrentPPO's Dict-observation LSTM policy with the candidate head.
 
     Each listed feasible point of L gets a score: an MLP (32 units) of its
-    :class:`CandidateMapFeatures` plus the dot product of those features with a query
+    :class:`CandidateMapFeatures` (with the rule's prior, the prior's logit plus the
+    MLP, whose output layer then starts at zero) plus the dot product of those features with a query
     from the LSTM output (zero at initialisation, so the LSTM starts as a no-op). The
     padding rows are masked out. The action is the chosen point's action clipped to the
     box (where the AOU snaps back onto that point); with no point listed the zero
@@ -423,6 +429,11 @@ class CandidateLstmPolicy(_ChoiceLstmPolicy):
         d = fe.candidate_dim
         fe.init_prior()  # sb3 re-initialised it with the other layers
         self.score = nn.Sequential(nn.Linear(d, 32), nn.ReLU(), nn.Linear(32, 1))
+        if fe.prior is not None:
+            # a residual on the rule's prior starts at zero: the untrained policy is the
+            # rule, and cloning or PPO only learn where to depart from it
+            nn.init.zeros_(self.score[2].weight)
+            nn.init.zeros_(self.score[2].bias)
         self.query = nn.Linear(self.mlp_extractor.latent_dim_pi, d)
         nn.init.zeros_(self.query.weight)
         nn.init.zeros_(self.query.bias)

@@ -242,8 +242,12 @@ def test_the_rule_prior_starts_the_candidate_head_at_the_rule() -> None:
         got, want = replay_actions(model, d)
         return float(np.mean(np.all(np.abs(got - want) < 1e-6, axis=1)))
 
-    # untrained, with the prior it already follows the rule; without it, it does not
-    assert agreement(cfg) >= 0.9 > agreement(small_training_config(**base))
+    # untrained, with the prior it is the rule (its residual starts at zero); without
+    # it, it does not follow the rule
+    assert agreement(cfg) >= 0.95 > 0.9 > agreement(small_training_config(**base))
+    model = make_model(DummyVecEnv([lambda: ExploreEnv(cfg)]), cfg, seed=0)
+    out = model.policy.score[2]
+    assert not out.weight.any() and not out.bias.any()
     with pytest.raises(DecisionError, match="score columns"):
         agreement(
             small_training_config(**{**base, "candidate_scores": False}, candidate_prior_m=1.0)
@@ -270,9 +274,17 @@ def test_the_rule_prior_is_fixed_and_applies_the_endgame_filter() -> None:
     for min_view, want in ((0.0, 0), (2.0, 1)):
         fe = CandidateMapFeatures(space, prior_temperature_m=1.0, prior_min_view_m2=min_view)
         assert fe.prior is not None and not fe.prior.weight.requires_grad
+        # its direction is fixed, its sharpness (a log-scale, 0 at the start) is learned
+        assert fe.prior_log_scale.requires_grad and float(fe.prior_log_scale.detach()) == 0.0
         fe(obs)
-        logits = fe.prior_logits[0, :2]
+        logits = fe.prior_logits[0, :2].detach()
         assert int(logits.argmax()) == want
         # the linear trade: -(path - 0.1 view) / T
         if min_view == 0.0:
             np.testing.assert_allclose(logits.numpy(), [-2.9, -5.75], rtol=1e-5)
+            with torch.no_grad():
+                fe.prior_log_scale.fill_(np.log(2.0))
+            fe(obs)
+            np.testing.assert_allclose(
+                fe.prior_logits[0, :2].detach().numpy(), [-5.8, -11.5], rtol=1e-5
+            )
