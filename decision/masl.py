@@ -361,6 +361,8 @@ class MaSlamExplorer(BoundaryTargetBook):
         self.prev_action = np.zeros(2, dtype=np.float32)
         self.aou.reset_counters()
         self.fallbacks = 0  # decisions that used the direct-extraction L
+        self.last_candidates: Candidates | None = None  # what the last decision weighed
+        self._table_order: NDArray[np.int64] = np.zeros(0, dtype=np.int64)
         self.refined = 0  # decisions whose AOU point the refinement replaced
         if seed is not None:
             import torch
@@ -401,6 +403,19 @@ class MaSlamExplorer(BoundaryTargetBook):
         self.refined += not np.array_equal(best, point)
         return best
 
+    def _chosen_candidate(self, cands: Candidates | None) -> NDArray[np.float64] | None:
+        """The world point (m) of the candidate-table row the policy's last
+        deterministic prediction chose; None for other heads, stochastic predictions, or
+        a padding row."""
+        pick = getattr(self.model.policy, "last_choice", None)
+        if pick is None or cands is None or not self.max_candidates or len(cands) == 0:
+            return None
+        row = int(pick.reshape(-1)[0])
+        order = self._table_order  # the table's rows, as observation() listed them
+        if row >= len(order):
+            return None
+        return np.asarray(cands.points[order[row]], dtype=np.float64)
+
     def observation(
         self,
         sm: StructuredMap,
@@ -419,7 +434,7 @@ class MaSlamExplorer(BoundaryTargetBook):
         }
         if self.max_candidates:
             c = Candidates.empty() if cands is None else cands
-            obs["candidates"] = candidate_table(
+            obs["candidates"], self._table_order = candidate_table(
                 c.points,
                 sm.frame,
                 sm.pose,
@@ -430,7 +445,7 @@ class MaSlamExplorer(BoundaryTargetBook):
                 radius_m=self.action_radius_m,
                 path_m=c.path_m if self.candidate_scores else None,
                 view_m2=c.view_m2 if self.candidate_scores else None,
-            )[0]
+            )
         return obs
 
     def decide(
@@ -471,6 +486,7 @@ class MaSlamExplorer(BoundaryTargetBook):
                 min_view_m2=endgame,
                 view=self.candidate_scores or endgame > 0,
             )
+        self.last_candidates = cands
         obs = self.observation(sm, grid, cands)
         action, self.lstm_state = self.model.predict(
             obs,
@@ -484,6 +500,11 @@ class MaSlamExplorer(BoundaryTargetBook):
         raw = action_to_world(
             a, sm.frame, pose, action_frame=self.action_frame, radius_m=self.action_radius_m
         )
+        chosen = self._chosen_candidate(cands)
+        if chosen is not None:
+            # the candidate head chose a listed point: aim at it, not at its action
+            # clipped to the box (beyond the action radius that may snap elsewhere)
+            raw = chosen
         snap = boundary if cands is None else cands.snap_set(boundary)
         res = self.aou(raw, snap, grid, state, reachable=reach)
         if res.target is None and self.direct_fallback and not fallback:

@@ -209,8 +209,13 @@ class PointMapFeatures(MapFeatures):
         return flat
 
 
-#: the prior's logit for a point the end-game filters out (a soft mask)
-PRIOR_FILTER_LOGIT = -20.0
+#: the prior's logit for a point the rule's filters rule out: a mask that outweighs any
+#: path difference in the table (paths are clipped to 500 m; at T = 1 m a logit of -20
+#: lost to a 38 m detour on env2), yet finite, so that the cross-entropy stays finite
+PRIOR_FILTER_LOGIT = -1000.0
+#: the rule's minimum distance (boundary-gain's ``min_distance_m``), read from the
+#: table's path column (a path is never shorter than the straight line)
+PRIOR_MIN_PATH_M = 0.3
 
 
 class CandidateMapFeatures(MapFeatures):
@@ -268,8 +273,9 @@ class CandidateMapFeatures(MapFeatures):
             # bending the residual to do it
             self.prior_log_scale = nn.Parameter(torch.zeros(()))
         self.prior_temperature_m = float(prior_temperature_m)
-        # the end-game's filter in the prior: while a listed point shows this much view
-        # (m^2), the points that show less get PRIOR_FILTER_LOGIT
+        # the rule's filters in the prior (PRIOR_FILTER_LOGIT for the points they rule
+        # out): while a listed point lies PRIOR_MIN_PATH_M or more away, the nearer ones;
+        # then, while one of those shows this much view (m^2), those that show less
         self.prior_min_view_m2 = float(prior_min_view_m2)
         self.init_prior()
         self.prior_logits: torch.Tensor | None = None
@@ -299,10 +305,13 @@ class CandidateMapFeatures(MapFeatures):
         extra = torch.stack(cols, dim=-1)
         if self.prior is not None:
             pl = self.prior(extra[..., 4:6]).squeeze(-1) * self.prior_log_scale.exp()
+            valid = table[..., 4] > 0.5
+            keep = valid & (table[..., 5] >= PRIOR_MIN_PATH_M)
+            keep = torch.where(keep.any(dim=1, keepdim=True), keep, valid)
             if self.prior_min_view_m2 > 0:
-                big = (table[..., 6] >= self.prior_min_view_m2) & (table[..., 4] > 0.5)
-                small = big.any(dim=1, keepdim=True) & ~big
-                pl = pl + torch.where(small, PRIOR_FILTER_LOGIT, 0.0)
+                big = keep & (table[..., 6] >= self.prior_min_view_m2)
+                keep = torch.where(big.any(dim=1, keepdim=True), big, keep)
+            pl = pl + torch.where(valid & ~keep, PRIOR_FILTER_LOGIT, 0.0)
             self.prior_logits = pl
         self.candidates = (torch.cat([feat, extra], dim=-1), table[..., 4] > 0.5, xy)
         return flat
@@ -324,6 +333,10 @@ class _ChoiceLstmPolicy(RecurrentMultiInputActorCriticPolicy):
                 f"{type(self).__name__} needs Gaussian actions (no gSDE, no squash)"
             )
         self.hard = False  # deterministic prediction: the argmax point
+        # the argmax row / cell of the last deterministic prediction (B,), else None: a
+        # chosen point outside the action box is clipped, and its clipped action may
+        # lie nearer another point, so the explorer reads the choice from here
+        self.last_choice: torch.Tensor | None = None
 
     def _rebuild_optimizer(self) -> None:
         # the parent built its optimizer before the subclass's own layers existed
@@ -345,7 +358,9 @@ class _ChoiceLstmPolicy(RecurrentMultiInputActorCriticPolicy):
         if xy.dim() == 2:
             xy = xy.expand(logits.shape[0], -1, -1)
         if self.hard:
-            mean = xy[torch.arange(len(logits)), logits.argmax(dim=1)]
+            pick = logits.argmax(dim=1)
+            self.last_choice = pick.detach()
+            mean = xy[torch.arange(len(logits)), pick]
         else:
             mean = torch.einsum("bn,bnk->bk", torch.softmax(logits, dim=1), xy)
         return self.action_dist.proba_distribution(mean, self.log_std)
@@ -358,6 +373,7 @@ class _ChoiceLstmPolicy(RecurrentMultiInputActorCriticPolicy):
         deterministic: bool = False,
     ) -> tuple[torch.Tensor, tuple[torch.Tensor, ...]]:
         self.hard = bool(deterministic)
+        self.last_choice = None
         try:
             return super()._predict(observation, lstm_states, episode_starts, deterministic)
         finally:

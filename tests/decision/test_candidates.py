@@ -254,10 +254,10 @@ def test_the_rule_prior_starts_the_candidate_head_at_the_rule() -> None:
         )
 
 
-def test_the_rule_prior_is_fixed_and_applies_the_endgame_filter() -> None:
+def test_the_rule_prior_is_fixed_and_applies_the_rule_filters() -> None:
     torch = pytest.importorskip("torch")
     from maslam.decision.env import ExploreEnv
-    from maslam.decision.policy import CandidateMapFeatures
+    from maslam.decision.policy import PRIOR_FILTER_LOGIT, CandidateMapFeatures
 
     cfg = small_training_config(
         action_head="candidate",
@@ -268,23 +268,81 @@ def test_the_rule_prior_is_fixed_and_applies_the_endgame_filter() -> None:
     )
     space = ExploreEnv(cfg).observation_space
     obs = {k: torch.zeros((1, *v.shape)) for k, v in space.spaces.items()}
-    # two points: 3 m away showing 1 m^2, 6 m away showing 2.5 m^2
+    # three points: 3 m away showing 1 m^2; 40 m away showing 2.5 m^2 (env2's long
+    # trips to the last room); 0.1 m away (within the rule's minimum distance)
     obs["candidates"][0, 0] = torch.tensor([0.3, 0.0, 0.0, 1.0, 1.0, 3.0, 1.0])
-    obs["candidates"][0, 1] = torch.tensor([0.6, 0.0, 0.0, 1.0, 1.0, 6.0, 2.5])
+    obs["candidates"][0, 1] = torch.tensor([0.6, 0.0, 0.0, 1.0, 1.0, 40.0, 2.5])
+    obs["candidates"][0, 2] = torch.tensor([0.01, 0.0, 0.0, 1.0, 1.0, 0.1, 0.0])
     for min_view, want in ((0.0, 0), (2.0, 1)):
         fe = CandidateMapFeatures(space, prior_temperature_m=1.0, prior_min_view_m2=min_view)
         assert fe.prior is not None and not fe.prior.weight.requires_grad
         # its direction is fixed, its sharpness (a log-scale, 0 at the start) is learned
         assert fe.prior_log_scale.requires_grad and float(fe.prior_log_scale.detach()) == 0.0
         fe(obs)
-        logits = fe.prior_logits[0, :2].detach()
+        logits = fe.prior_logits[0, :3].detach()
         assert int(logits.argmax()) == want
-        # the linear trade: -(path - 0.1 view) / T
+        # the linear trade -(path - 0.1 view) / T, the near point masked out
         if min_view == 0.0:
-            np.testing.assert_allclose(logits.numpy(), [-2.9, -5.75], rtol=1e-5)
+            np.testing.assert_allclose(
+                logits.numpy(), [-2.9, -39.75, PRIOR_FILTER_LOGIT - 0.1], rtol=1e-5
+            )
             with torch.no_grad():
                 fe.prior_log_scale.fill_(np.log(2.0))
             fe(obs)
             np.testing.assert_allclose(
-                fe.prior_logits[0, :2].detach().numpy(), [-5.8, -11.5], rtol=1e-5
+                fe.prior_logits[0, :2].detach().numpy(), [-5.8, -79.5], rtol=1e-5
             )
+    # with only the near point listed, it stays a candidate
+    only = {k: v.clone() for k, v in obs.items()}
+    only["candidates"][0, :2] = 0.0
+    fe = CandidateMapFeatures(space, prior_temperature_m=1.0, prior_min_view_m2=2.0)
+    fe(only)
+    assert float(fe.prior_logits[0, 2].detach()) == pytest.approx(-0.1)
+
+
+def test_the_explorer_aims_at_the_chosen_point_beyond_the_action_box(tmp_path, monkeypatch) -> None:
+    """A chosen point outside the action box has a clipped action; the explorer must aim
+    at the point itself, not at whichever point lies nearest the clipped action."""
+    pytest.importorskip("torch")
+    import json
+
+    from stable_baselines3.common.vec_env import DummyVecEnv
+
+    from maslam.decision.env import ExploreEnv
+    from maslam.decision.masl import MaSlamExplorer
+    from maslam.decision.policy import make_model
+
+    cfg = small_training_config(
+        action_head="candidate",
+        action_frame="robot",
+        observation_window="robot",
+        max_candidates=8,
+        candidate_scores=True,
+        candidate_prior_m=1.0,  # untrained: the rule
+        endgame_min_view_m2=14.0,
+        action_radius_m=1.0,
+    )
+    path = tmp_path / "prior.zip"
+    make_model(DummyVecEnv([lambda: ExploreEnv(cfg)]), cfg, seed=0).save(str(path))
+    path.with_suffix(".json").write_text(json.dumps({"decision_config": cfg.model_dump()}))
+    g = half_known_grid()
+    d = g.data.copy()
+    d[30:40, 20:50] = -1  # an unknown strip along the top, its edge free
+    d[30, 20:50] = 0
+    grid = OccupancyGrid(d, g.resolution, g.origin)
+    pose = np.array([1.0, 2.0, 0.0])
+
+    def aimed(ex: MaSlamExplorer) -> tuple[np.ndarray, np.ndarray]:
+        dec = ex.decide(grid, pose, StructureState())
+        assert dec is not None and ex.last_candidates is not None
+        rule = gain_choice(ex.last_candidates, pose, min_view_m2=14.0)
+        return np.asarray(dec.info["aou_point"]), ex.last_candidates.points[rule]
+
+    got, rule = aimed(MaSlamExplorer(weights=path))
+    # the rule's point lies beyond the 1 m box, and the explorer goes there
+    assert np.abs(rule - pose[:2]).max() > 1.0
+    np.testing.assert_allclose(got, rule, atol=1e-9)
+    # aiming at the clipped action instead snaps onto another, nearer point
+    monkeypatch.setattr(MaSlamExplorer, "_chosen_candidate", lambda self, cands: None)
+    clipped, _ = aimed(MaSlamExplorer(weights=path))
+    assert np.hypot(*(clipped - rule)) > 0.5
