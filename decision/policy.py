@@ -213,6 +213,9 @@ class PointMapFeatures(MapFeatures):
 #: path difference in the table (paths are clipped to 500 m; at T = 1 m a logit of -20
 #: lost to a 38 m detour on env2), yet finite, so that the cross-entropy stays finite
 PRIOR_FILTER_LOGIT = -1000.0
+#: a prior logit below this marks a masked-out point (cloning does not score choices of
+#: such points)
+PRIOR_MASKED_BELOW = PRIOR_FILTER_LOGIT / 2
 #: the rule's minimum distance (boundary-gain's ``min_distance_m``), read from the
 #: table's path column (a path is never shorter than the straight line)
 PRIOR_MIN_PATH_M = 0.3

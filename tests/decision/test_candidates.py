@@ -248,6 +248,17 @@ def test_the_rule_prior_starts_the_candidate_head_at_the_rule() -> None:
     model = make_model(DummyVecEnv([lambda: ExploreEnv(cfg)]), cfg, seed=0)
     out = model.policy.score[2]
     assert not out.weight.any() and not out.bias.any()
+    # cloning scores the demonstrator's choices, except those the prior masks out
+    # (here, with the mask's threshold moved above every logit, all of them)
+    from maslam.decision import policy as policy_module
+    from maslam.decision.imitation import behaviour_clone
+
+    hist = behaviour_clone(model, d, epochs=1, batch_episodes=4, threads=1)
+    assert hist[0]["candidate_cross_entropy"] > 0 and hist[0]["candidate_hit"] > 0
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(policy_module, "PRIOR_MASKED_BELOW", 1.0e9)
+        hist = behaviour_clone(model, d, epochs=1, batch_episodes=4, threads=1)
+    assert hist[0]["candidate_cross_entropy"] == 0 and hist[0]["candidate_hit"] == 0
     with pytest.raises(DecisionError, match="score columns"):
         agreement(
             small_training_config(**{**base, "candidate_scores": False}, candidate_prior_m=1.0)
