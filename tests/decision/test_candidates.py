@@ -32,6 +32,29 @@ def _pocket_grid() -> OccupancyGrid:
     return OccupancyGrid(d, g.resolution, g.origin)
 
 
+def _saved_candidate_weights(path, **overrides: object):
+    """An untrained robot-frame candidate-head policy saved at ``path`` with its
+    ``.json`` config, as an explorer loads it."""
+    import json
+
+    from stable_baselines3.common.vec_env import DummyVecEnv
+
+    from maslam.decision.env import ExploreEnv
+    from maslam.decision.policy import make_model
+
+    cfg = small_training_config(
+        action_head="candidate",
+        action_frame="robot",
+        observation_window="robot",
+        max_candidates=8,
+        candidate_scores=True,
+        **overrides,
+    )
+    make_model(DummyVecEnv([lambda: ExploreEnv(cfg)]), cfg, seed=0).save(str(path))
+    path.with_suffix(".json").write_text(json.dumps({"decision_config": cfg.model_dump()}))
+    return path
+
+
 def test_find_candidates_keeps_the_feasible_points_nearest_first() -> None:
     grid = _pocket_grid()
     cm = Costmap.from_grid(grid, robot_radius_m=0.25)
@@ -178,25 +201,9 @@ def test_the_env_scores_its_candidates_and_the_clone_follows_the_rule() -> None:
 
 def test_the_explorer_reads_scores_and_endgame_from_its_weights(tmp_path, half_known) -> None:
     pytest.importorskip("torch")
-    import json
-
-    from stable_baselines3.common.vec_env import DummyVecEnv
-
-    from maslam.decision.env import ExploreEnv
     from maslam.decision.masl import MaSlamExplorer
-    from maslam.decision.policy import make_model
 
-    cfg = small_training_config(
-        action_head="candidate",
-        action_frame="robot",
-        observation_window="robot",
-        max_candidates=8,
-        candidate_scores=True,
-        endgame_min_view_m2=3.0,
-    )
-    path = tmp_path / "scored.zip"
-    make_model(DummyVecEnv([lambda: ExploreEnv(cfg)]), cfg, seed=0).save(str(path))
-    path.with_suffix(".json").write_text(json.dumps({"decision_config": cfg.model_dump()}))
+    path = _saved_candidate_weights(tmp_path / "scored.zip", endgame_min_view_m2=3.0)
     ex = MaSlamExplorer(weights=path)
     assert (ex.max_candidates, ex.candidate_scores, ex.endgame_min_view_m2) == (8, True, 3.0)
     assert ex.decision_fields()["endgame_min_view_m2"] == 3.0
@@ -315,27 +322,14 @@ def test_the_explorer_aims_at_the_chosen_point_beyond_the_action_box(tmp_path, m
     """A chosen point outside the action box has a clipped action; the explorer must aim
     at the point itself, not at whichever point lies nearest the clipped action."""
     pytest.importorskip("torch")
-    import json
-
-    from stable_baselines3.common.vec_env import DummyVecEnv
-
-    from maslam.decision.env import ExploreEnv
     from maslam.decision.masl import MaSlamExplorer
-    from maslam.decision.policy import make_model
 
-    cfg = small_training_config(
-        action_head="candidate",
-        action_frame="robot",
-        observation_window="robot",
-        max_candidates=8,
-        candidate_scores=True,
+    path = _saved_candidate_weights(
+        tmp_path / "prior.zip",
         candidate_prior_m=1.0,  # untrained: the rule
         endgame_min_view_m2=14.0,
         action_radius_m=1.0,
     )
-    path = tmp_path / "prior.zip"
-    make_model(DummyVecEnv([lambda: ExploreEnv(cfg)]), cfg, seed=0).save(str(path))
-    path.with_suffix(".json").write_text(json.dumps({"decision_config": cfg.model_dump()}))
     g = half_known_grid()
     d = g.data.copy()
     d[30:40, 20:50] = -1  # an unknown strip along the top, its edge free
