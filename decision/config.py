@@ -121,8 +121,9 @@ class DecisionConfig(StrictModel):
         ge=0,
         description="candidate head with the score columns: add a fixed logit per point, "
         "the rule boundary-gain's -(path_m - 0.1 view_m2) / T with this temperature T (m), "
-        "-20 for points the end-game filters out (endgame_min_view_m2); the network "
-        "learns the rest, a residual on the rule (ours, session 13); 0: none",
+        "masked (-1000) where the rule's filters rule a point out (the 0.3 m minimum "
+        "distance, the end-game's endgame_min_view_m2); the network learns its sharpness "
+        "and a residual on it that starts at zero (ours, sessions 13-14); 0: none",
     )
     endgame_min_view_m2: float = Field(
         0.0,
