@@ -32,6 +32,19 @@ def _pocket_grid() -> OccupancyGrid:
     return OccupancyGrid(d, g.resolution, g.origin)
 
 
+def _scored_config(**overrides: object):
+    """A small robot-frame training config for the candidate head with the score
+    columns (8 rows unless overridden)."""
+    base: dict[str, object] = {
+        "action_head": "candidate",
+        "action_frame": "robot",
+        "observation_window": "robot",
+        "max_candidates": 8,
+        "candidate_scores": True,
+    }
+    return small_training_config(**{**base, **overrides})
+
+
 def _saved_candidate_weights(path, **overrides: object):
     """An untrained robot-frame candidate-head policy saved at ``path`` with its
     ``.json`` config, as an explorer loads it."""
@@ -42,14 +55,7 @@ def _saved_candidate_weights(path, **overrides: object):
     from maslam.decision.env import ExploreEnv
     from maslam.decision.policy import make_model
 
-    cfg = small_training_config(
-        action_head="candidate",
-        action_frame="robot",
-        observation_window="robot",
-        max_candidates=8,
-        candidate_scores=True,
-        **overrides,
-    )
+    cfg = _scored_config(**overrides)
     make_model(DummyVecEnv([lambda: ExploreEnv(cfg)]), cfg, seed=0).save(str(path))
     path.with_suffix(".json").write_text(json.dumps({"decision_config": cfg.model_dump()}))
     return path
@@ -277,13 +283,7 @@ def test_the_rule_prior_is_fixed_and_applies_the_rule_filters() -> None:
     from maslam.decision.env import ExploreEnv
     from maslam.decision.policy import PRIOR_FILTER_LOGIT, CandidateMapFeatures
 
-    cfg = small_training_config(
-        action_head="candidate",
-        action_frame="robot",
-        observation_window="robot",
-        max_candidates=4,
-        candidate_scores=True,
-    )
+    cfg = _scored_config(max_candidates=4)
     space = ExploreEnv(cfg).observation_space
     obs = {k: torch.zeros((1, *v.shape)) for k, v in space.spaces.items()}
     # three points: 3 m away showing 1 m^2; 40 m away showing 2.5 m^2 (env2's long
