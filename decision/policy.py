@@ -432,12 +432,14 @@ class CandidateLstmPolicy(_ChoiceLstmPolicy):
 
     Each listed feasible point of L gets a score: an MLP (32 units) of its
     :class:`CandidateMapFeatures` (with the rule's prior, the prior's logit plus the
-    MLP, whose output layer then starts at zero) plus the dot product of those features with a query
-    from the LSTM output (zero at initialisation, so the LSTM starts as a no-op). The
-    padding rows are masked out. The action is the chosen point's action clipped to the
-    box (where the AOU snaps back onto that point); with no point listed the zero
-    action. Behaviour cloning fits :meth:`candidate_logits` to the demonstrator's choice
-    by cross-entropy over the listed points.
+    MLP, whose output layer then starts at zero) plus the dot product of those features
+    with a query from the LSTM output (zero at initialisation, so the LSTM starts as a
+    no-op). The padding rows are masked out. The action is the chosen point's action
+    clipped to the box, with no point listed the zero action; a deterministic
+    prediction also records the chosen row (``last_choice``), at which the explorer
+    aims, since a clipped action may lie nearer another point. Behaviour cloning fits
+    :meth:`candidate_logits` to the demonstrator's choice by cross-entropy over the
+    listed points.
     """
 
     def __init__(self, *args: Any, **kwargs: Any) -> None:
