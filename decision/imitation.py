@@ -541,12 +541,12 @@ def _clone(
                 logits = policy.candidate_logits(latent_pi)
                 target = _batch_choice(eps, th)
                 w = mask * ((target >= 0) & (target < logits.shape[1])).float()
-                prior = getattr(policy.features_extractor, "prior_logits", None)
-                if prior is not None and policy.features_extractor.prior is not None:
+                fe = policy.features_extractor
+                if fe.prior is not None:
                     # a choice the rule's prior masks out (its filters read the table a
                     # little differently from the demonstrator: path for distance) would
                     # pour every gradient of its batch into undoing the mask
-                    tp = prior.gather(1, target.clamp(0, logits.shape[1] - 1)[:, None])
+                    tp = fe.prior_logits.gather(1, target.clamp(0, logits.shape[1] - 1)[:, None])
                     w = w * (tp[:, 0] >= policy_module.PRIOR_MASKED_BELOW).float()
                 ce = th.nn.functional.cross_entropy(
                     logits, target.clamp(0, logits.shape[1] - 1), reduction="none"

@@ -408,11 +408,11 @@ class MaSlamExplorer(BoundaryTargetBook):
         deterministic prediction chose; None for other heads, stochastic predictions, or
         a padding row."""
         pick = getattr(self.model.policy, "last_choice", None)
-        if pick is None or cands is None or not self.max_candidates or len(cands) == 0:
-            return None
-        row = int(pick.reshape(-1)[0])
-        order = self._table_order  # the table's rows, as observation() listed them
-        if row >= len(order):
+        # the table's rows as observation() listed them (none without the candidate head
+        # or without candidates)
+        order = self._table_order
+        row = None if pick is None else int(pick.reshape(-1)[0])
+        if row is None or cands is None or row >= len(order):
             return None
         return np.asarray(cands.points[order[row]], dtype=np.float64)
 

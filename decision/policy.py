@@ -282,6 +282,7 @@ class CandidateMapFeatures(MapFeatures):
         self.prior_min_view_m2 = float(prior_min_view_m2)
         self.init_prior()
         self.prior_logits: torch.Tensor | None = None
+        self.candidates: tuple[torch.Tensor, torch.Tensor, torch.Tensor] | None = None
 
     def init_prior(self) -> None:
         """Set the prior's weights to the rule's trade (the policy calls this after
@@ -292,7 +293,6 @@ class CandidateMapFeatures(MapFeatures):
         with torch.no_grad():
             self.prior.weight.copy_(torch.tensor([[-w, w]]))
             self.prior_log_scale.zero_()
-        self.candidates: tuple[torch.Tensor, torch.Tensor, torch.Tensor] | None = None
 
     def forward(self, obs: dict[str, torch.Tensor]) -> torch.Tensor:
         flat = super().forward(obs)

@@ -257,7 +257,8 @@ def test_the_rule_prior_starts_the_candidate_head_at_the_rule() -> None:
 
     # untrained, with the prior it is the rule (its residual starts at zero); without
     # it, it does not follow the rule
-    assert agreement(cfg) >= 0.95 > 0.9 > agreement(small_training_config(**base))
+    assert agreement(cfg) >= 0.95
+    assert agreement(small_training_config(**base)) < 0.9
     model = make_model(DummyVecEnv([lambda: ExploreEnv(cfg)]), cfg, seed=0)
     out = model.policy.score[2]
     assert not out.weight.any() and not out.bias.any()
