@@ -27,6 +27,11 @@ ActionFrame = Literal["map", "robot"]
 ACTION_FRAMES: tuple[str, ...] = ("map", "robot")
 
 
+#: two actions closer than this (max-norm, action units) are the same listed point's
+#: (the candidate head's sampled row, read back by the env and by PPO's log-probability)
+ROW_MATCH_TOL = 1.0e-5
+
+
 def action_to_world(
     action: ArrayLike,
     frame: ObservationFrame,

@@ -48,6 +48,13 @@ class DecisionConfig(StrictModel):
     gae_lambda: float = Field(0.95, gt=0, le=1)
     clip_range: float = Field(0.2, gt=0)
     ent_coef: float = Field(0.0, ge=0)
+    target_kl: float | None = Field(
+        None,
+        gt=0,
+        description="stop an update's epochs once the approximate KL to the rollout's "
+        "policy exceeds 1.5x this (sb3's early stop; keeps fine-tuning near its start); "
+        "null: never",
+    )
     squash_actions: bool = Field(
         True,
         description="bounded actions: gSDE exploration with a tanh-squashed output, so "
@@ -124,6 +131,14 @@ class DecisionConfig(StrictModel):
         "masked (-1000) where the rule's filters rule a point out (the 0.3 m minimum "
         "distance, the end-game's endgame_min_view_m2); the network learns its sharpness "
         "and a residual on it that starts at zero (ours, sessions 13-14); 0: none",
+    )
+    candidate_sampling: Literal["gaussian", "categorical"] = Field(
+        "gaussian",
+        description="candidate head, how PPO samples a choice: gaussian (noise around the "
+        "softmax-expected point, which the AOU snaps; sessions 12-14) or categorical (a "
+        "listed point drawn from the softmax itself, its log-probability that of the "
+        "rows sharing its action, and the env aims at that row; ours, session 15); a "
+        "deterministic choice is the argmax row either way",
     )
     endgame_min_view_m2: float = Field(
         0.0,

@@ -45,9 +45,10 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
-from numpy.typing import NDArray
+from numpy.typing import ArrayLike, NDArray
 
 from maslam.decision.actions import (
+    ROW_MATCH_TOL,
     action_to_world,
     candidate_space,
     candidate_table,
@@ -156,6 +157,7 @@ class ExploreEnv(gym.Env):
         )
         self.world: World | None = None
         self._cands: Candidates | None = None
+        self._rows: tuple[NDArray[np.float64], NDArray[np.float32]] | None = None
         self.step_ms: list[float] = []
         self._squeezed = False  # this step decides with the squeezed footprint
 
@@ -182,7 +184,8 @@ class ExploreEnv(gym.Env):
 
     def _observe(self) -> dict[str, NDArray[np.float32]]:
         robot_window = self.cfg.observation_window == "robot"
-        self._cands: Candidates | None = None  # of this observation, once
+        self._cands = None  # of this observation, once
+        self._rows = None
         self.sm = StructuredMap.from_grid(
             self.grid,
             self.robot.ground_truth_pose(),
@@ -198,7 +201,7 @@ class ExploreEnv(gym.Env):
         if self.cfg.action_head == "candidate":
             cands = self.candidates()
             scores = self.cfg.candidate_scores
-            obs["candidates"] = candidate_table(
+            obs["candidates"], order = candidate_table(
                 cands.points,
                 self.sm.frame,
                 self.robot.ground_truth_pose(),
@@ -209,8 +212,29 @@ class ExploreEnv(gym.Env):
                 radius_m=self.cfg.action_radius_m,
                 path_m=cands.path_m if scores else None,
                 view_m2=cands.view_m2 if scores else None,
-            )[0]
+            )
+            # the listed points and their actions as the policy outputs them (clipped):
+            # an action that is a row's stands for that row's point (see step)
+            self._rows = (
+                cands.points[order],
+                np.clip(obs["candidates"][: len(order), 0:2], -1.0, 1.0),
+            )
         return obs
+
+    def listed_point(self, action: ArrayLike) -> NDArray[np.float64] | None:
+        """Candidate head: the world point (m) of the first row of this observation's
+        table whose clipped action ``action`` is (within ``ROW_MATCH_TOL``), else
+        ``None``. A listed point beyond the action box has a clipped action that may
+        lie nearer another point; the env aims at the row itself, as the explorer does
+        with the policy's chosen row."""
+        if self._rows is None:
+            return None
+        points, acts = self._rows
+        if len(points) == 0:
+            return None
+        a = np.asarray(action, dtype=np.float64).reshape(1, 2)
+        hit = np.flatnonzero(np.abs(acts - a).max(axis=1) <= ROW_MATCH_TOL)
+        return points[hit[0]].copy() if len(hit) else None
 
     @property
     def completeness(self) -> float:
@@ -374,13 +398,15 @@ class ExploreEnv(gym.Env):
         t0 = time.perf_counter()
         a = np.clip(np.asarray(action, dtype=np.float64).reshape(2), -1.0, 1.0)
         pose = self.robot.ground_truth_pose()
-        raw = action_to_world(
-            a,
-            self.sm.frame,
-            pose,
-            action_frame=self.cfg.action_frame,
-            radius_m=self.cfg.action_radius_m,
-        )
+        raw = self.listed_point(a)
+        if raw is None:
+            raw = action_to_world(
+                a,
+                self.sm.frame,
+                pose,
+                action_frame=self.cfg.action_frame,
+                radius_m=self.cfg.action_radius_m,
+            )
         self._squeezed = False
         cm = self._costmap()
         reach = reachable_mask(cm, pose)

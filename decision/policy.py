@@ -37,11 +37,12 @@ from typing import Any
 import torch
 from gymnasium import spaces
 from sb3_contrib.common.recurrent.policies import RecurrentMultiInputActorCriticPolicy
-from stable_baselines3.common.distributions import DiagGaussianDistribution
+from stable_baselines3.common.distributions import DiagGaussianDistribution, Distribution
 from stable_baselines3.common.torch_layers import BaseFeaturesExtractor
 from torch import nn
 from torch.nn import functional as F
 
+from maslam.decision.actions import ROW_MATCH_TOL
 from maslam.decision.config import DecisionConfig
 from maslam.decision.errors import DecisionError
 
@@ -320,6 +321,65 @@ class CandidateMapFeatures(MapFeatures):
         return flat
 
 
+class RowChoiceDistribution(Distribution):
+    """A categorical choice among listed points, seen through a Box action.
+
+    ``proba_distribution(logits (B, N), xy (B, N, 2))``: a sample draws row ``n`` with
+    probability ``softmax(logits)[n]`` and returns its action ``xy[n]``; the mode is the
+    argmax row's. The log-probability of an action is that of the rows whose action it
+    is (within :data:`ROW_MATCH_TOL`; two rows clipped onto the same box point share
+    it), so PPO's ratio is the categorical one while the env keeps its Box action
+    space. The entropy is the categorical entropy over the rows.
+    """
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.logits: torch.Tensor | None = None
+        self.xy: torch.Tensor | None = None
+
+    def proba_distribution_net(self, *args: Any, **kwargs: Any) -> Any:
+        raise NotImplementedError("the row choice has no layer of its own")
+
+    def proba_distribution(  # type: ignore[override]
+        self, logits: torch.Tensor, xy: torch.Tensor
+    ) -> RowChoiceDistribution:
+        self.logits = torch.log_softmax(logits, dim=1)
+        self.xy = xy
+        self.distribution = torch.distributions.Categorical(logits=self.logits)
+        return self
+
+    def _pick(self, rows: torch.Tensor) -> torch.Tensor:
+        assert self.xy is not None
+        return self.xy[torch.arange(len(rows)), rows]
+
+    def log_prob(self, actions: torch.Tensor) -> torch.Tensor:
+        assert self.logits is not None and self.xy is not None
+        same = (self.xy - actions[:, None, :].to(self.xy.dtype)).abs().amax(dim=2)
+        match = same <= ROW_MATCH_TOL
+        # an action no row gives (not sampled here): the nearest row's probability
+        nearest = F.one_hot(same.argmin(dim=1), same.shape[1]).bool()
+        match = torch.where(match.any(dim=1, keepdim=True), match, nearest)
+        return torch.logsumexp(self.logits.masked_fill(~match, -torch.inf), dim=1)
+
+    def entropy(self) -> torch.Tensor:
+        return self.distribution.entropy()
+
+    def sample(self) -> torch.Tensor:
+        return self._pick(self.distribution.sample())
+
+    def mode(self) -> torch.Tensor:
+        assert self.logits is not None
+        return self._pick(self.logits.argmax(dim=1))
+
+    def actions_from_params(self, *args: Any, deterministic: bool = False, **kw: Any) -> Any:
+        self.proba_distribution(*args, **kw)
+        return self.get_actions(deterministic=deterministic)
+
+    def log_prob_from_params(self, *args: Any, **kw: Any) -> Any:
+        actions = self.actions_from_params(*args, **kw)
+        return actions, self.log_prob(actions)
+
+
 class _ChoiceLstmPolicy(RecurrentMultiInputActorCriticPolicy):
     """A RecurrentPPO Dict-observation LSTM policy whose actor chooses among points.
 
@@ -340,6 +400,9 @@ class _ChoiceLstmPolicy(RecurrentMultiInputActorCriticPolicy):
         # chosen point outside the action box is clipped, and its clipped action may
         # lie nearer another point, so the explorer reads the choice from here
         self.last_choice: torch.Tensor | None = None
+        # a subclass that samples its choice categorically sets this (decision.
+        # candidate_sampling: categorical); None: Gaussian noise around the mean point
+        self.row_choice: RowChoiceDistribution | None = None
 
     def _rebuild_optimizer(self) -> None:
         # the parent built its optimizer before the subclass's own layers existed
@@ -364,6 +427,8 @@ class _ChoiceLstmPolicy(RecurrentMultiInputActorCriticPolicy):
             pick = logits.argmax(dim=1)
             self.last_choice = pick.detach()
             mean = xy[torch.arange(len(logits)), pick]
+        elif self.row_choice is not None:
+            return self.row_choice.proba_distribution(logits, xy)
         else:
             mean = torch.einsum("bn,bnk->bk", torch.softmax(logits, dim=1), xy)
         return self.action_dist.proba_distribution(mean, self.log_std)
@@ -442,8 +507,10 @@ class CandidateLstmPolicy(_ChoiceLstmPolicy):
     listed points.
     """
 
-    def __init__(self, *args: Any, **kwargs: Any) -> None:
+    def __init__(self, *args: Any, categorical: bool = False, **kwargs: Any) -> None:
         super().__init__(*args, **kwargs)
+        if categorical:
+            self.row_choice = RowChoiceDistribution()
         fe = self.features_extractor
         if not isinstance(fe, CandidateMapFeatures) or not self.share_features_extractor:
             raise DecisionError("CandidateLstmPolicy needs a shared CandidateMapFeatures extractor")
@@ -525,6 +592,12 @@ def policy_kwargs(cfg: DecisionConfig | None = None) -> dict[str, Any]:
             "enable_critic_lstm": True,
             "net_arch": {"pi": [64], "vf": [64]},
             "log_std_init": cfg.point_log_std,
+            # only when used, so that policies saved before the option still load
+            **(
+                {"categorical": True}
+                if cfg.action_head == "candidate" and cfg.candidate_sampling == "categorical"
+                else {}
+            ),
         }
     return {
         "features_extractor_class": MapFeatures,
@@ -556,6 +629,7 @@ def ppo_kwargs(cfg: DecisionConfig | None = None) -> dict[str, Any]:
         "gae_lambda": cfg.gae_lambda,
         "clip_range": cfg.clip_range,
         "ent_coef": cfg.ent_coef,
+        "target_kl": cfg.target_kl,
         # sb3 squashes only with gSDE; the point head's mean is bounded by construction
         "use_sde": cfg.squash_actions and cfg.action_head == "mlp",
         "policy_kwargs": policy_kwargs(cfg),

@@ -352,3 +352,58 @@ def test_the_explorer_aims_at_the_chosen_point_beyond_the_action_box(tmp_path, m
     monkeypatch.setattr(MaSlamExplorer, "_chosen_candidate", lambda self, cands: None)
     clipped, _ = aimed(MaSlamExplorer(weights=path))
     assert np.hypot(*(clipped - rule)) > 0.5
+
+
+def test_categorical_sampling_draws_listed_rows_and_the_env_aims_at_them() -> None:
+    pytest.importorskip("torch")
+    import torch
+    from stable_baselines3.common.vec_env import DummyVecEnv
+
+    from maslam.decision.env import ExploreEnv
+    from maslam.decision.policy import make_model
+
+    cfg = _scored_config(candidate_sampling="categorical", max_candidates=16, action_radius_m=1.0)
+    env = ExploreEnv(cfg)
+    model = make_model(DummyVecEnv([lambda: ExploreEnv(cfg)]), cfg, seed=0)
+    policy = model.policy
+    obs, _ = env.reset(seed=4)
+    table = obs["candidates"]
+    n = int(table[:, 4].sum())
+    assert n >= 3
+    rows = np.clip(table[:n, 0:2], -1.0, 1.0)
+    # samples are listed rows' (clipped) actions, and more than one row gets drawn
+    torch.manual_seed(0)
+    drawn = []
+    for _ in range(30):
+        a, _ = model.predict(obs, episode_start=np.array([True]), deterministic=False)
+        d = np.abs(rows - np.asarray(a).reshape(1, 2)).max(axis=1)
+        assert d.min() < 1e-6
+        drawn.append(int(d.argmin()))
+    assert len(set(drawn)) > 1
+    # the log-probability is the categorical one (rows sharing a clipped action summed)
+    obs_t, _ = policy.obs_to_tensor(obs)
+    states = tuple(torch.zeros(1, 1, policy.lstm_actor.hidden_size) for _ in range(2))
+    feats = policy.extract_features(obs_t)
+    from maslam.decision.policy import RowChoiceDistribution
+
+    with torch.no_grad():
+        latent, _ = policy._process_sequence(feats, states, torch.ones(1), policy.lstm_actor)
+        dist = policy._get_action_dist_from_latent(policy.mlp_extractor.forward_actor(latent))
+        assert isinstance(dist, RowChoiceDistribution)
+        logp = torch.log_softmax(
+            policy.candidate_logits(policy.mlp_extractor.forward_actor(latent)), 1
+        )[0]
+        for k in range(n):
+            same = np.flatnonzero(np.abs(rows - rows[k]).max(axis=1) < 1e-6)
+            want = float(torch.logsumexp(logp[same], 0))
+            got = float(dist.log_prob(torch.as_tensor(rows[k : k + 1])))
+            assert got == pytest.approx(want, abs=1e-5)
+    # a 1 m action box clips far rows; the env aims at the row itself, not at the
+    # clipped action's nearest point
+    far = int(np.argmax(np.hypot(*table[:n, 0:2].T)))
+    assert np.hypot(*table[far, 0:2]) > 1.5
+    point = env.listed_point(rows[far])
+    assert point is not None
+    _, _, _, _, info = env.step(rows[far])
+    np.testing.assert_allclose(info["raw_target"], point)
+    assert env.listed_point(np.array([5.0, 5.0])) is None
