@@ -60,6 +60,12 @@ def test_paper_hyper_parameters_are_the_defaults() -> None:
     assert (kw["batch_size"], kw["gamma"], kw["learning_rate"]) == (32, 0.99, 2.5e-4)
     assert kw["policy_kwargs"]["lstm_hidden_size"] == 32
     assert kw["policy_kwargs"]["features_extractor_class"] is MapFeatures
+    assert kw["target_kl"] is None
+    assert ppo_kwargs(DecisionConfig(target_kl=0.02))["target_kl"] == 0.02
+    # the categorical choice is a candidate-head option only
+    assert "categorical" not in kw["policy_kwargs"]
+    cand = DecisionConfig(action_head="candidate", candidate_sampling="categorical")
+    assert ppo_kwargs(cand)["policy_kwargs"]["categorical"] is True
 
 
 def test_reload_gives_the_same_deterministic_actions(trained: Path) -> None:
