@@ -12,7 +12,9 @@ observation frame (``frame.obs_to_world``; or, with ``action_frame="robot"``, as
 offset from the robot, :mod:`maslam.decision.actions`), refined by the AOU
 (:mod:`maslam.decision.aou`), planned with the grid planner on the current map, driven
 by :class:`FastRobot` and mapped by :class:`FastMapper` with ground-truth poses (cheap;
-evaluation uses the real SLAM).
+evaluation uses the real SLAM). With the candidate head, an action that is a listed
+row's (clipped) action stands for that row's point (:meth:`ExploreEnv.listed_point`),
+even beyond the action box, as the explorer aims at the policy's chosen row.
 
 Reward ``r_t = mu * DeltaC_t - ||L_t - L_{t-1}||_2`` (``mu = coverage_scale``, 0.02):
 ``DeltaC_t`` is the explorable area newly covered by the step -- cells of the world's
