@@ -27,6 +27,14 @@ class DecisionConfig(StrictModel):
         "paper's resolution, so mu = 0.02 per cell = 2.0 per m^2",
     )
     episode_length: int = Field(40, ge=1, description="decisions per training episode")
+    episode_done_completeness: float | None = Field(
+        None,
+        gt=0,
+        le=1,
+        description="ours, session 15: also end an episode (terminated) once the map's "
+        "completeness reaches this (0.93: the benchmark's objective, distance to 93 %); "
+        "null: only L empty or the decision limit",
+    )
     batch_size: int = Field(32, ge=1, description="PPO minibatch size (transitions)")
     gamma: float = Field(0.99, gt=0, le=1, description="discount factor")
     learning_rate: float = Field(2.5e-4, gt=0, description="Adam learning rate")

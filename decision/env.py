@@ -25,7 +25,8 @@ distance term is metres between consecutive waypoints. Both are independent of t
 grid's own resolution; see docs/decision.md for the scale this gives.
 
 Episode: ``episode_length`` (40) decisions (truncation), or terminated when the boundary
-list L is empty (nothing left to explore) or the AOU finds no feasible boundary point.
+list L is empty (nothing left to explore), the AOU finds no feasible boundary point, or
+(with ``episode_done_completeness``) the completeness has reached that fraction.
 With ``warmup_decisions = N > 0`` an episode starts after a uniform 0..N decisions of the
 nearest-boundary demonstrator in the same run (``warmup_steps`` after reset), so that
 training also sees half-explored maps; the episode's first observation then has no
@@ -460,7 +461,10 @@ class ExploreEnv(gym.Env):
         if failed:
             reward -= self.cfg.unreachable_penalty
         obs = self._observe()
-        terminated = len(self.sm.boundary_points) == 0
+        done_at = self.cfg.episode_done_completeness
+        terminated = len(self.sm.boundary_points) == 0 or (
+            done_at is not None and self.completeness >= done_at
+        )
         truncated = not terminated and self.steps >= self.cfg.episode_length
         info.update(
             target=target,

@@ -144,6 +144,19 @@ def test_episode_ends_at_the_decision_limit_or_when_L_is_empty(long_hall: World)
     assert term  # natural stop: L empty, or no feasible point of L left
     assert len(env.sm.boundary_points) == 0 or info["target"] is None
     assert info["coverage"] > 0.9
+    # with a completeness target, the episode ends as soon as it is reached
+    done_at = 0.5
+    env = ExploreEnv(worlds=[long_hall], episode_length=40, episode_done_completeness=done_at)
+    env.reset(seed=0)
+    covs = []
+    for _ in range(40):
+        *_, term, trunc, info = env.step(np.array([0.9, -0.5], dtype=np.float32))
+        covs.append(info["coverage"])
+        if term or trunc:
+            break
+    assert term and not trunc
+    assert covs[-1] >= done_at and all(c < done_at for c in covs[:-1])
+    assert len(env.sm.boundary_points) > 0  # ended by the target, not by L running out
 
 
 def test_same_seed_same_episode() -> None:
