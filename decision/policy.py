@@ -504,7 +504,9 @@ class CandidateLstmPolicy(_ChoiceLstmPolicy):
     prediction also records the chosen row (``last_choice``), at which the explorer
     aims, since a clipped action may lie nearer another point. Behaviour cloning fits
     :meth:`candidate_logits` to the demonstrator's choice by cross-entropy over the
-    listed points.
+    listed points. ``categorical=True`` (``decision.candidate_sampling: categorical``):
+    a stochastic action is a listed row drawn from the softmax
+    (:class:`RowChoiceDistribution`) instead of Gaussian noise around the expected point.
     """
 
     def __init__(self, *args: Any, categorical: bool = False, **kwargs: Any) -> None:
