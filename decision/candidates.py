@@ -181,6 +181,35 @@ def find_candidates(
     return Candidates(pts[order], goals[order], c[order], v[order], d[order].astype(bool))
 
 
+def gain_ranking(
+    cands: Candidates,
+    pose: NDArray[np.float64],
+    *,
+    gain_scale: float = 0.1,
+    min_view_m2: float = 0.0,
+    min_distance_m: float = 0.3,
+) -> NDArray[np.int64]:
+    """The candidates the rule ``boundary-gain`` may choose, best first: indices ordered
+    by ``path_m - gain_scale * view_m2`` (``gain_scale``: metres of path per m^2 of
+    view), keeping those that show at least ``min_view_m2`` when any does, and, while
+    others exist, those not within ``min_distance_m`` of the robot. Empty when there is
+    no candidate."""
+    if len(cands) == 0:
+        return np.zeros(0, dtype=np.int64)
+    s = cands.path_m - gain_scale * cands.view_m2
+    far = np.hypot(*(cands.goals - np.asarray(pose, dtype=np.float64)[:2]).T) >= min_distance_m
+    if far.any():
+        s = np.where(far, s, np.inf)
+    if min_view_m2 > 0:
+        big = (cands.view_m2 >= min_view_m2) & np.isfinite(s)
+        if big.any():
+            s = np.where(big, s, np.inf)
+    order = np.argsort(s, kind="stable")
+    kept = order[np.isfinite(s[order])]
+    # a candidate every filter removed is still a choice when nothing else is left
+    return kept if len(kept) else order[:1].astype(np.int64)
+
+
 def gain_choice(
     cands: Candidates,
     pose: NDArray[np.float64],
@@ -192,15 +221,9 @@ def gain_choice(
     """The rule ``boundary-gain``: the index of the candidate with the lowest
     ``path_m - gain_scale * view_m2`` (``gain_scale``: metres of path per m^2 of view),
     among those that show at least ``min_view_m2`` when any does, and, while others
-    exist, not within ``min_distance_m`` of the robot. ``None`` when there is none."""
-    if len(cands) == 0:
-        return None
-    s = cands.path_m - gain_scale * cands.view_m2
-    far = np.hypot(*(cands.goals - np.asarray(pose, dtype=np.float64)[:2]).T) >= min_distance_m
-    if far.any():
-        s = np.where(far, s, np.inf)
-    if min_view_m2 > 0:
-        big = (cands.view_m2 >= min_view_m2) & np.isfinite(s)
-        if big.any():
-            s = np.where(big, s, np.inf)
-    return int(np.argmin(s))
+    exist, not within ``min_distance_m`` of the robot. ``None`` when there is none
+    (the first of :func:`gain_ranking`)."""
+    order = gain_ranking(
+        cands, pose, gain_scale=gain_scale, min_view_m2=min_view_m2, min_distance_m=min_distance_m
+    )
+    return int(order[0]) if len(order) else None

@@ -173,13 +173,29 @@ class DecisionConfig(StrictModel):
     env1_probability: float = Field(
         0.25, ge=0, le=1, description="chance an episode uses env1 (else a generated office)"
     )
-    demonstrator: Literal["nearest-boundary", "boundary-score", "boundary-gain"] = Field(
+    demonstrator: Literal["nearest-boundary", "boundary-score", "boundary-gain", "rollout"] = Field(
         "nearest-boundary",
-        description="who demonstrates (imitation, warm-up decisions): the feasible point "
-        "of L nearest by path, the one with the best explore_lite score (3 x path cost "
-        "- size of the nearest frontier cluster; the boundary-score explorer's rule), or "
-        "the one with the best path cost - 0.1 x unknown area visible from it (m, m^2; "
-        "the boundary-gain explorer's rule)",
+        description="who demonstrates (imitation, warm-up decisions): the feasible "
+        "point of L nearest by path, the one with the best explore_lite score (3 x path "
+        "cost - size of the nearest frontier cluster; the boundary-score explorer's "
+        "rule), the one with the best path cost - 0.1 x unknown area visible from it "
+        "(m, m^2; the boundary-gain explorer's rule), or rollout: of boundary-gain's "
+        "rollout_candidates best points, the one from which boundary-gain, rolled out "
+        "in a copy of the env (the true world: a privileged teacher), drives the "
+        "shortest path to rollout_done_completeness (ours, session 16)",
+    )
+    rollout_candidates: int = Field(
+        4, ge=1, description="rollout demonstrator: boundary-gain's best points it tries"
+    )
+    rollout_done_completeness: float = Field(
+        0.93,
+        gt=0,
+        le=1,
+        description="rollout demonstrator: a rollout ends at this completeness (the "
+        "benchmark's 93 %), or when L is empty",
+    )
+    rollout_max_decisions: int = Field(
+        200, ge=1, description="rollout demonstrator: decisions per rollout at most"
     )
     warmup_decisions: int = Field(
         0,

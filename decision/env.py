@@ -38,6 +38,7 @@ generated offices (seed and flavour drawn from the env's ``np_random``), or an e
 
 from __future__ import annotations
 
+import copy
 import functools
 import logging
 import math
@@ -63,7 +64,7 @@ from maslam.decision.aou import (
     approach_point,
     reachable_mask,
 )
-from maslam.decision.candidates import Candidates, find_candidates, gain_choice
+from maslam.decision.candidates import Candidates, find_candidates, gain_choice, gain_ranking
 from maslam.decision.config import DecisionConfig
 from maslam.decision.errors import DecisionError
 from maslam.decision.explorer import FACE_MIN_TURN_RAD, unknown_near
@@ -86,6 +87,10 @@ from maslam.structure.state import StructureState
 from maslam.structure.structured_map import StructuredMap
 
 log = logging.getLogger(__name__)
+
+ROLLOUT_SHORT_M = 10_000.0
+"""Rollout demonstrator: metres of cost per unit of completeness a rollout ends short of
+its target (0.01 short costs 100 m)."""
 
 ENV_ID = "maslam/Explore-v0"
 #: a robot shut in by a door the map narrowed decides with a footprint this much (m)
@@ -161,6 +166,7 @@ class ExploreEnv(gym.Env):
         self.world: World | None = None
         self._cands: Candidates | None = None
         self._rows: tuple[NDArray[np.float64], NDArray[np.float32]] | None = None
+        self.rollout_costs: NDArray[np.float64] | None = None  # the last rollout choice's
         self.step_ms: list[float] = []
         self._squeezed = False  # this step decides with the squeezed footprint
 
@@ -252,6 +258,8 @@ class ExploreEnv(gym.Env):
         when no point of L is feasible."""
         if self.world is None:
             raise DecisionError("ExploreEnv: a demonstration needs reset() first")
+        if self.cfg.demonstrator == "rollout":
+            return self._rollout_point()
         if self.cfg.demonstrator == "boundary-gain":
             cands = self.candidates()
             k = gain_choice(
@@ -272,6 +280,49 @@ class ExploreEnv(gym.Env):
             **score,
         )
         return None if got is None else self.sm.boundary_points[got[0]].copy()
+
+    def _rollout_point(self) -> NDArray[np.float64] | None:
+        """The rollout demonstrator: of boundary-gain's ``rollout_candidates`` best
+        points, the one with the shortest rollout (:meth:`rollout_path_m`); one step of
+        policy improvement over the rule, with the true world (privileged)."""
+        assert self.world is not None
+        cands = self.candidates()
+        order = gain_ranking(
+            cands, self.robot.ground_truth_pose(), min_view_m2=self.cfg.endgame_min_view_m2
+        )[: self.cfg.rollout_candidates]
+        if len(order) == 0:
+            return None
+        if len(order) == 1:
+            return cands.points[order[0]].copy()
+        costs = [self.rollout_path_m(cands.points[i]) for i in order]
+        self.rollout_costs = np.asarray(costs, dtype=np.float64)
+        return cands.points[order[int(np.argmin(costs))]].copy()
+
+    def rollout_path_m(self, point: NDArray[np.float64]) -> float:
+        """Path length (m) driven in a copy of this env that first aims at world
+        ``point`` and then follows the rule boundary-gain until the completeness reaches
+        ``rollout_done_completeness`` (or L is empty, or ``rollout_max_decisions``), plus
+        ``ROLLOUT_SHORT_M`` per unit of completeness it stopped short of that. This env
+        is unchanged. Fast mode is deterministic, so one rollout is the exact cost."""
+        assert self.world is not None
+        # the worlds are read-only: share them, copy the robot, the map and L
+        memo: dict[int, Any] = {id(self.world): self.world, id(self.step_ms): []}
+        if self._worlds is not None:
+            memo[id(self._worlds)] = self._worlds
+        sim = copy.deepcopy(self, memo)
+        sim.cfg = self.cfg.model_copy(update={"demonstrator": "boundary-gain"})
+        start = sim.path_length_m
+        target: NDArray[np.float64] | None = point
+        for _ in range(self.cfg.rollout_max_decisions):
+            if target is None:
+                break
+            _, _, terminated, _, _ = sim.step(sim.action_for(target))
+            if terminated or sim.completeness >= self.cfg.rollout_done_completeness:
+                break
+            target = sim.demonstrated_point()
+        short = max(0.0, self.cfg.rollout_done_completeness - sim.completeness)
+        # a rollout that stops short (L empty, nothing feasible) is not a shortcut
+        return float(sim.path_length_m - start) + ROLLOUT_SHORT_M * short
 
     def candidates(self) -> Candidates:
         """This observation's candidates (:func:`maslam.decision.candidates.

@@ -11,6 +11,7 @@ from maslam.decision.candidates import (
     Candidates,
     find_candidates,
     gain_choice,
+    gain_ranking,
     visible_unknown_m2,
 )
 from maslam.decision.errors import DecisionError
@@ -141,6 +142,47 @@ def test_gain_choice_trades_path_against_view() -> None:
     assert gain_choice(c, POSE, gain_scale=0.01, min_view_m2=20.0) == 1
     assert gain_choice(c, POSE, gain_scale=0.1, min_distance_m=0.0) == 3
     assert gain_choice(Candidates.empty(), POSE) is None
+    # the ranking: best first, filtered points left out, its head is the choice
+    np.testing.assert_array_equal(gain_ranking(c, POSE, gain_scale=0.1), [1, 0, 2])
+    np.testing.assert_array_equal(gain_ranking(c, POSE, gain_scale=0.01), [0, 2, 1])
+    np.testing.assert_array_equal(gain_ranking(c, POSE, gain_scale=0.01, min_view_m2=20.0), [1])
+    assert len(gain_ranking(Candidates.empty(), POSE)) == 0
+
+
+def test_the_rollout_demonstrator_takes_the_shortest_rollout_of_the_rules_best() -> None:
+    from maslam.decision.env import ExploreEnv
+
+    cfg = small_training_config(
+        action_head="candidate",
+        action_frame="robot",
+        observation_window="robot",
+        demonstrator="rollout",
+        candidate_scores=True,
+        endgame_min_view_m2=2.0,
+        rollout_candidates=3,
+        rollout_done_completeness=0.9,
+    )
+    env = ExploreEnv(cfg)
+    env.reset(seed=5)
+    pose = env.robot.ground_truth_pose()
+    c = env.candidates()
+    best = gain_ranking(c, pose, min_view_m2=2.0)[:3]
+    assert len(best) >= 2
+    grid, length = env.grid.data.copy(), env.path_length_m
+    costs = [env.rollout_path_m(c.points[i]) for i in best]
+    # a rollout leaves the env as it was, and repeats exactly (fast mode)
+    np.testing.assert_array_equal(env.grid.data, grid)
+    assert env.path_length_m == length and np.array_equal(env.robot.ground_truth_pose(), pose)
+    assert env.rollout_path_m(c.points[best[1]]) == costs[1]
+    assert 0.0 < min(costs) < 1000.0  # a rollout that reached 90 % (no shortfall cost)
+    assert int(np.argmin(costs)) != 0  # here the rule's own first choice drives longer
+    got = env.demonstrated_point()
+    np.testing.assert_array_equal(got, c.points[best[int(np.argmin(costs))]])
+    np.testing.assert_allclose(env.rollout_costs, costs)
+    # with one candidate it is the rule itself
+    one = ExploreEnv(cfg.model_copy(update={"rollout_candidates": 1}))
+    one.reset(seed=5)
+    np.testing.assert_array_equal(one.demonstrated_point(), c.points[best[0]])
 
 
 def test_candidate_table_with_scores(half_known: OccupancyGrid) -> None:
