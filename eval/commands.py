@@ -161,9 +161,61 @@ def train(
     )
 
 
+def bench_paired(
+    policies: Annotated[
+        str,
+        typer.Option(
+            help="comma-separated weights files (model.zip) or 'demonstrator' (the env's "
+            "decision.demonstrator); the first is the baseline"
+        ),
+    ],
+    episodes: Annotated[int, typer.Option(min=1, help="held-out starts")] = 200,
+    first_seed: Annotated[int, typer.Option(help="seed of the first start")] = 1000,
+    out: Annotated[
+        Path | None, typer.Option(help="write the result (per-start values too) to this JSON")
+    ] = None,
+    config: Annotated[Path | None, typer.Option("--config", "-c", help="YAML config")] = None,
+) -> None:
+    """Policies on the same held-out starts (fast mode, deterministic): driven path and
+    robot time per start, and each policy's paired difference to the first (mean ±
+    s.e.). The episode is the config's decision section (set
+    decision.episode_done_completeness: 0.93 for the benchmark's 93 %). Prints a markdown
+    table, then one JSON object (without the per-start values) as the last line."""
+    import json
+
+    from maslam.decision.paired import paired_held_out, paired_table
+    from maslam.eval.config import load_config
+
+    cfg = load_config(config)
+    names = [p for p in policies.split(",") if p]
+
+    def progress(name: str, i: int) -> None:
+        if i % 20 == 0 or i == episodes:
+            typer.echo(f"{name}: {i}/{episodes}", err=True)
+
+    res = paired_held_out(
+        names,
+        cfg=cfg.decision,
+        structure=cfg.structure,
+        episodes=episodes,
+        first_seed=first_seed,
+        progress=progress,
+    )
+    if out is not None:
+        out.parent.mkdir(parents=True, exist_ok=True)
+        out.write_text(json.dumps(res, indent=1) + "\n")
+    typer.echo(paired_table(res))
+    brief = {
+        **res,
+        "policies": [{k: v for k, v in p.items() if k != "per_episode"} for p in res["policies"]],
+    }
+    typer.echo(json.dumps(brief))
+
+
 def register(app: typer.Typer, bench_app: typer.Typer) -> None:
     """Add this module's commands to the ``maslam`` app (and its ``bench`` group)."""
     app.command("explore")(explore)
     app.command("train")(train)
+    bench_app.command("paired")(bench_paired)
     for mod in (bench_slam, bench_structure, bench_planning, bench_explore):
         mod.register(app, bench_app)

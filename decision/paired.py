@@ -1,0 +1,179 @@
+"""Paired held-out evaluation of policies in fast mode (``maslam bench paired``).
+
+Every policy runs the same held-out starts (:func:`maslam.decision.train.held_out_worlds`,
+``env.reset(seed=first_seed + i)``), deterministically, with the LSTM state carried
+through each episode. Fast mode repeats exactly, so the per-start difference between two
+policies holds no planner or machine noise, only what their choices do to the rest of
+the run; its mean and standard error say whether one is shorter than the other. This
+resolves differences of a few metres per run with a few hundred starts, which a physics
+batch of 5 seeds per world cannot (docs/decision.md, session 16).
+
+A policy is a weights file (``model.zip`` of ``maslam train``) or the word
+``demonstrator``: the env's own demonstrator (``decision.demonstrator``, e.g. the rule
+boundary-gain or the rollout teacher), stepped with its point.
+
+The episode is the config's (``decision:`` section): with ``episode_done_completeness:
+0.93`` it ends at the benchmark's 93 %. Measured per episode: the driven path
+(``ExploreEnv.path_length_m``, m), the robot time (``ExploreEnv.time_s``, s), the
+decisions, and the completeness at the end.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from collections.abc import Callable, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from maslam.decision.config import DecisionConfig
+from maslam.decision.env import ExploreEnv
+from maslam.decision.errors import DecisionError
+from maslam.decision.train import held_out_worlds
+from maslam.structure.config import StructureParams
+
+log = logging.getLogger(__name__)
+
+DEMONSTRATOR = "demonstrator"
+"""The policy name that runs the env's demonstrator instead of a weights file."""
+
+
+def _episodes(
+    policy: str,
+    env: ExploreEnv,
+    seeds: Sequence[int],
+    progress: Callable[[str, int], None] | None,
+) -> np.ndarray:
+    """(n, 4) float64: path (m), robot time (s), decisions, completeness at the end."""
+    model = None
+    if policy != DEMONSTRATOR:
+        from maslam.decision.masl import load_policy
+
+        model = load_policy(policy, env.observation_space["map"].shape)
+    rows = []
+    for i, seed in enumerate(seeds):
+        obs, _ = env.reset(seed=int(seed))
+        state, start, n = None, np.array([True]), 0
+        while True:
+            if model is None:
+                point = env.demonstrated_point()
+                if point is None:
+                    break
+                action = env.action_for(point)
+            else:
+                action, state = model.predict(
+                    obs, state=state, episode_start=start, deterministic=True
+                )
+                start = np.array([False])
+            obs, _r, terminated, truncated, _info = env.step(action)
+            n += 1
+            if terminated or truncated:
+                break
+        rows.append((env.path_length_m, env.time_s, n, env.completeness))
+        if progress is not None:
+            progress(policy, i + 1)
+    return np.asarray(rows, dtype=np.float64)
+
+
+def _mean_se(x: np.ndarray) -> tuple[float, float]:
+    se = float(np.std(x, ddof=1) / math.sqrt(len(x))) if len(x) > 1 else float("nan")
+    return float(np.mean(x)), se
+
+
+def paired_held_out(
+    policies: Sequence[str | Path],
+    *,
+    cfg: DecisionConfig,
+    structure: StructureParams | None = None,
+    episodes: int = 200,
+    first_seed: int = 1000,
+    progress: Callable[[str, int], None] | None = None,
+) -> dict[str, Any]:
+    """Run every policy on the same ``episodes`` held-out starts; compare to the first.
+
+    Returns ``{"episodes", "first_seed", "policies": [{"policy", "path_m", "time_s",
+    "decisions", "completeness", "per_episode": {"path_m": [...], ...}}],
+    "paired": [{"policy", "baseline", "path_diff_m", "path_diff_se_m", "time_diff_s",
+    "time_diff_se_s", "shorter", "same", "longer"}]}`` (means over the starts; the
+    differences are policy minus baseline, per start). Raises :class:`DecisionError`
+    for no policy, fewer than 1 episode, or a weights file that does not load.
+    """
+    if not policies:
+        raise DecisionError("paired evaluation: no policy given")
+    if episodes < 1:
+        raise DecisionError(f"paired evaluation: episodes must be >= 1, got {episodes}")
+    env = ExploreEnv(cfg, worlds=held_out_worlds(cfg), structure=structure)
+    seeds = [first_seed + i for i in range(episodes)]
+    names = [str(p) for p in policies]
+    runs = {}
+    for name in names:
+        runs[name] = _episodes(name, env, seeds, progress)
+        log.info(
+            "%s: path %.1f m, time %.0f s, %.1f decisions over %d starts",
+            name,
+            runs[name][:, 0].mean(),
+            runs[name][:, 1].mean(),
+            runs[name][:, 2].mean(),
+            episodes,
+        )
+    out: dict[str, Any] = {"episodes": episodes, "first_seed": first_seed, "policies": []}
+    for name in names:
+        r = runs[name]
+        out["policies"].append(
+            {
+                "policy": name,
+                "path_m": float(r[:, 0].mean()),
+                "time_s": float(r[:, 1].mean()),
+                "decisions": float(r[:, 2].mean()),
+                "completeness": float(r[:, 3].mean()),
+                "per_episode": {
+                    "path_m": r[:, 0].tolist(),
+                    "time_s": r[:, 1].tolist(),
+                    "decisions": r[:, 2].astype(int).tolist(),
+                    "completeness": r[:, 3].tolist(),
+                },
+            }
+        )
+    base = names[0]
+    out["paired"] = []
+    for name in names[1:]:
+        dp = runs[name][:, 0] - runs[base][:, 0]
+        dt = runs[name][:, 1] - runs[base][:, 1]
+        mp, sp = _mean_se(dp)
+        mt, st = _mean_se(dt)
+        out["paired"].append(
+            {
+                "policy": name,
+                "baseline": base,
+                "path_diff_m": mp,
+                "path_diff_se_m": sp,
+                "time_diff_s": mt,
+                "time_diff_se_s": st,
+                "shorter": int((dp < -1e-9).sum()),
+                "same": int((np.abs(dp) <= 1e-9).sum()),
+                "longer": int((dp > 1e-9).sum()),
+            }
+        )
+    return out
+
+
+def paired_table(res: dict[str, Any]) -> str:
+    """A markdown table of :func:`paired_held_out`'s result."""
+    lines = [
+        f"{res['episodes']} held-out starts from seed {res['first_seed']}, fast mode",
+        "",
+        "| policy | path (m) | time (s) | decisions | path - first (m, ± s.e.) "
+        "| shorter / same / longer |",
+        "|---|---|---|---|---|---|",
+    ]
+    for i, p in enumerate(res["policies"]):
+        d = res["paired"][i - 1] if i else None
+        diff = f"{d['path_diff_m']:+.1f} ± {d['path_diff_se_m']:.1f}" if d else "(baseline)"
+        counts = f"{d['shorter']} / {d['same']} / {d['longer']}" if d else ""
+        lines.append(
+            f"| {p['policy']} | {p['path_m']:.1f} | {p['time_s']:.0f} | {p['decisions']:.1f} "
+            f"| {diff} | {counts} |"
+        )
+    return "\n".join(lines)
