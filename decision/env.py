@@ -286,6 +286,7 @@ class ExploreEnv(gym.Env):
         points, the one with the shortest rollout (:meth:`rollout_path_m`); one step of
         policy improvement over the rule, with the true world (privileged)."""
         assert self.world is not None
+        self.rollout_costs = None  # set below when there is a choice to make
         cands = self.candidates()
         order = gain_ranking(
             cands, self.robot.ground_truth_pose(), min_view_m2=self.cfg.endgame_min_view_m2
