@@ -49,8 +49,11 @@ def _episodes(
     """(n, 4) float64: path (m), robot time (s), decisions, completeness at the end."""
     model = None
     if policy != DEMONSTRATOR:
+        import torch
+
         from maslam.decision.masl import load_policy
 
+        torch.set_num_threads(env.cfg.torch_threads)
         model = load_policy(policy, env.observation_space["map"].shape)
     rows = []
     for i, seed in enumerate(seeds):
@@ -107,20 +110,18 @@ def paired_held_out(
     env = ExploreEnv(cfg, worlds=held_out_worlds(cfg), structure=structure)
     seeds = [first_seed + i for i in range(episodes)]
     names = [str(p) for p in policies]
-    runs = {}
-    for name in names:
-        runs[name] = _episodes(name, env, seeds, progress)
+    # by position, not by name: the same file may be listed twice (a repeatability check)
+    runs = [_episodes(name, env, seeds, progress) for name in names]
+    out: dict[str, Any] = {"episodes": episodes, "first_seed": first_seed, "policies": []}
+    for name, r in zip(names, runs, strict=True):
         log.info(
             "%s: path %.1f m, time %.0f s, %.1f decisions over %d starts",
             name,
-            runs[name][:, 0].mean(),
-            runs[name][:, 1].mean(),
-            runs[name][:, 2].mean(),
+            r[:, 0].mean(),
+            r[:, 1].mean(),
+            r[:, 2].mean(),
             episodes,
         )
-    out: dict[str, Any] = {"episodes": episodes, "first_seed": first_seed, "policies": []}
-    for name in names:
-        r = runs[name]
         out["policies"].append(
             {
                 "policy": name,
@@ -138,9 +139,9 @@ def paired_held_out(
         )
     base = names[0]
     out["paired"] = []
-    for name in names[1:]:
-        dp = runs[name][:, 0] - runs[base][:, 0]
-        dt = runs[name][:, 1] - runs[base][:, 1]
+    for name, r in zip(names[1:], runs[1:], strict=True):
+        dp = r[:, 0] - runs[0][:, 0]
+        dt = r[:, 1] - runs[0][:, 1]
         mp, sp = _mean_se(dp)
         mt, st = _mean_se(dt)
         out["paired"].append(
