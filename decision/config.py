@@ -222,6 +222,14 @@ class DecisionConfig(StrictModel):
         description="behaviour cloning mirrors each episode at random along x and / or y "
         "every epoch (ours, session 11; the robot-centred window makes it a symmetry)",
     )
+    bc_cost_temperature_m: float = Field(
+        0.0,
+        ge=0,
+        description="candidate head, demonstrations of the rollout demonstrator: > 0 clones "
+        "a soft target, p_k ~ exp(-(c_k - min c) / T) over the points it rolled out (c_k "
+        "their rollout costs, m), instead of its argmin alone, so that a near-tie teaches "
+        "little and a large saving much (ours, session 17); 0: the hard choice",
+    )
     scan_every_m: float = Field(0.5, gt=0, description="fast-mode scan spacing along a path (m)")
     follow_checks: bool = Field(
         True,

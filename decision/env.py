@@ -166,7 +166,10 @@ class ExploreEnv(gym.Env):
         self.world: World | None = None
         self._cands: Candidates | None = None
         self._rows: tuple[NDArray[np.float64], NDArray[np.float32]] | None = None
-        self.rollout_costs: NDArray[np.float64] | None = None  # the last rollout choice's
+        # the last rollout choice: the points rolled out (world [x, y], m; the rule's
+        # ranking) and their costs (m)
+        self.rollout_costs: NDArray[np.float64] | None = None
+        self.rollout_points: NDArray[np.float64] | None = None
         self.step_ms: list[float] = []
         self._squeezed = False  # this step decides with the squeezed footprint
 
@@ -287,6 +290,7 @@ class ExploreEnv(gym.Env):
         policy improvement over the rule, with the true world (privileged)."""
         assert self.world is not None
         self.rollout_costs = None  # set below when there is a choice to make
+        self.rollout_points = None
         cands = self.candidates()
         order = gain_ranking(
             cands, self.robot.ground_truth_pose(), min_view_m2=self.cfg.endgame_min_view_m2
@@ -297,6 +301,7 @@ class ExploreEnv(gym.Env):
             return cands.points[order[0]].copy()
         costs = [self.rollout_path_m(cands.points[i]) for i in order]
         self.rollout_costs = np.asarray(costs, dtype=np.float64)
+        self.rollout_points = cands.points[order].copy()
         return cands.points[order[int(np.argmin(costs))]].copy()
 
     def rollout_path_m(self, point: NDArray[np.float64]) -> float:

@@ -56,7 +56,9 @@ class Demonstrations:
     (the environment's reward, unnormalised). Optional, for the snap loss:
     ``candidates`` ``(T, K, 2)`` float32, the feasible points of L at each step as
     unclipped actions (NaN-padded to the step with most points), and ``choice``
-    ``(T,)`` int64, the index of the demonstrator's point among them.
+    ``(T,)`` int64, the index of the demonstrator's point among them. With the rollout
+    demonstrator also ``costs`` ``(T, K)`` float32: the rollout cost (m) of each point
+    it rolled out (NaN for the others), which a soft cloning target reads.
     """
 
     episodes: list[dict[str, Any]]
@@ -82,6 +84,8 @@ class Demonstrations:
             if "candidates" in e:
                 arrays[f"{i}/candidates"] = np.asarray(e["candidates"], dtype=np.float32)
                 arrays[f"{i}/choice"] = np.asarray(e["choice"], dtype=np.int64)
+            if "costs" in e:
+                arrays[f"{i}/costs"] = np.asarray(e["costs"], dtype=np.float32)
         np.savez_compressed(p, **arrays)
         return p
 
@@ -101,6 +105,8 @@ class Demonstrations:
                     if f"{i}/candidates" in z:
                         e["candidates"] = z[f"{i}/candidates"]
                         e["choice"] = z[f"{i}/choice"]
+                    if f"{i}/costs" in z:
+                        e["costs"] = z[f"{i}/costs"]
                     eps.append(e)
         except (OSError, KeyError, ValueError) as e:
             raise DecisionError(f"{p}: not a demonstrations file ({e})") from e
@@ -129,6 +135,26 @@ def _pad_candidates(per_step: list[NDArray[np.float32]]) -> NDArray[np.float32]:
     return out
 
 
+def _rollout_costs(env: ExploreEnv, feasible: NDArray[np.float64]) -> NDArray[np.float32]:
+    """The rollout demonstrator's costs (m) of its last choice, one per feasible point
+    (NaN for the points it did not roll out, all NaN when it had no choice to make)."""
+    out = np.full(len(feasible), np.nan, dtype=np.float32)
+    if env.rollout_costs is None or env.rollout_points is None or not len(feasible):
+        return out
+    for p, c in zip(env.rollout_points, env.rollout_costs, strict=True):
+        out[int(np.argmin(((feasible - p) ** 2).sum(axis=1)))] = c
+    return out
+
+
+def _pad_costs(per_step: list[NDArray[np.float32]]) -> NDArray[np.float32]:
+    """Stack ``(K_t,)`` arrays into ``(T, max K_t)``, NaN where a step has fewer."""
+    k = max(1, max(len(c) for c in per_step))
+    out = np.full((len(per_step), k), np.nan, dtype=np.float32)
+    for t, c in enumerate(per_step):
+        out[t, : len(c)] = c
+    return out
+
+
 def _collect(
     cfg: DecisionConfig,
     episodes: int,
@@ -150,7 +176,7 @@ def _collect(
     for _ in range(episodes):
         lstm_state = None
         steps: dict[str, list[Any]] = {
-            k: [] for k in ("actions", "rewards", "candidates", "choice")
+            k: [] for k in ("actions", "rewards", "candidates", "choice", "costs")
         }
         seen: dict[str, list[Any]] = {k: [] for k in obs}
         while True:
@@ -167,6 +193,7 @@ def _collect(
             steps["choice"].append(
                 int(np.argmin(((feasible - point) ** 2).sum(axis=1))) if len(feasible) else -1
             )
+            steps["costs"].append(_rollout_costs(env, feasible))
             act = a
             if model is not None:  # DAgger: the learner drives, the demonstrator labels
                 act, lstm_state = model.predict(
@@ -187,6 +214,11 @@ def _collect(
                     "rewards": np.asarray(steps["rewards"], dtype=np.float64),
                     "candidates": _pad_candidates(steps["candidates"]),
                     "choice": np.asarray(steps["choice"], dtype=np.int64),
+                    **(
+                        {"costs": _pad_costs(steps["costs"])}
+                        if cfg.demonstrator == "rollout"
+                        else {}
+                    ),
                 }
             )
         obs, _ = env.reset()
@@ -291,6 +323,37 @@ def _batch_candidates(eps: list[dict[str, Any]], th: Any) -> tuple[Any, Any] | N
     return th.as_tensor(cand.reshape(n * t_max, k, 2)), th.as_tensor(choice.reshape(-1))
 
 
+def _batch_costs(eps: list[dict[str, Any]], k: int) -> NDArray[np.float32]:
+    """The rollout costs ``(n * T, k)`` (m, NaN where a point was not rolled out, on
+    padding and beyond the table's ``k`` rows; a whole step NaN where its cheapest point
+    lies beyond them, as the hard choice is then not scored) of a batch laid out like
+    :func:`_batch`."""
+    t_max = max(len(e["actions"]) for e in eps)
+    out = np.full((len(eps), t_max, k), np.nan, dtype=np.float32)
+    for i, e in enumerate(eps):
+        full = np.asarray(e["costs"], dtype=np.float32)
+        c = full[:, :k].copy()
+        has = np.isfinite(full).any(axis=1)
+        best = np.argmin(np.where(np.isfinite(full), full, np.inf), axis=1)
+        c[has & (best >= k)] = np.nan
+        out[i, : len(c), : c.shape[1]] = c
+    return out.reshape(len(eps) * t_max, k)
+
+
+def soft_cost_targets(costs: NDArray[np.floating], temperature_m: float) -> NDArray[np.float32]:
+    """Soft choices from rollout costs: each row ``p_k ~ exp(-(c_k - min c) / T)`` over
+    its finite costs ``c`` (m; ``T = temperature_m``), 0 where NaN; all-zero rows where
+    fewer than two points were rolled out (no choice to learn from the costs)."""
+    c = np.asarray(costs, dtype=np.float64)
+    ok = np.isfinite(c)
+    lo = np.where(ok, c, np.inf).min(axis=1, keepdims=True)
+    with np.errstate(invalid="ignore"):
+        p = np.where(ok, np.exp(-(c - lo) / float(temperature_m)), 0.0)
+    p[ok.sum(axis=1) < 2] = 0.0
+    s = p.sum(axis=1, keepdims=True)
+    return (p / np.where(s > 0, s, 1.0)).astype(np.float32)
+
+
 def _batch_choice(eps: list[dict[str, Any]], th: Any) -> Any:
     """The demonstrator's choices ``(n * T,)`` of a batch laid out like :func:`_batch`
     (-1 on padding and where a step had no feasible point)."""
@@ -383,6 +446,7 @@ def behaviour_clone(
     snap_scale: float = 0.1,
     snap_mse_weight: float = 0.1,
     flips: bool = False,
+    cost_temperature_m: float = 0.0,
     threads: int | None = None,
     on_epoch: Callable[[int, float, float], None] | None = None,
 ) -> list[dict[str, float]]:
@@ -403,8 +467,11 @@ def behaviour_clone(
     (:class:`~maslam.decision.policy.CandidateLstmPolicy`) by the cross-entropy of its
     logits over the listed feasible points against the demonstrator's choice (reported as
     ``candidate_cross_entropy`` and ``candidate_hit``, the fraction of steps whose argmax
-    is the choice). ``threads``: torch threads while cloning (then restored); cloning
-    runs big batches, unlike inference, so it gains from the cores collection used.
+    is the choice). ``cost_temperature_m > 0`` (candidate head, demonstrations with
+    ``costs``): the target is instead the soft choice :func:`soft_cost_targets` over the
+    points the rollout demonstrator rolled out. ``threads``: torch threads while cloning
+    (then restored); cloning runs big batches, unlike inference, so it gains from the
+    cores collection used.
     """
     import torch as th
     from stable_baselines3.common.policies import BasePolicy
@@ -429,6 +496,16 @@ def behaviour_clone(
             "behaviour cloning: the candidate head needs demonstrations recorded with its "
             "observation (decision.action_head: candidate) and the demonstrator's choice"
         )
+    if cost_temperature_m < 0:
+        raise DecisionError(
+            f"behaviour cloning: cost_temperature_m must be >= 0, got {cost_temperature_m}"
+        )
+    if cost_temperature_m > 0 and (not cand or any("costs" not in e for e in demos.episodes)):
+        raise DecisionError(
+            "behaviour cloning: a soft cost target needs the candidate head and "
+            "demonstrations of the rollout demonstrator (decision.demonstrator: rollout), "
+            "which record each rolled-out point's cost"
+        )
     if kind == "snap" and not snap_scale > 0:
         raise DecisionError(f"behaviour cloning: snap_scale must be > 0, got {snap_scale}")
     threads_before = th.get_num_threads()
@@ -451,6 +528,7 @@ def behaviour_clone(
             snap_scale,
             snap_mse_weight,
             flips,
+            cost_temperature_m,
             on_epoch,
         )
     finally:
@@ -473,6 +551,7 @@ def _clone(
     snap_scale: float,
     snap_mse_weight: float,
     flips: bool,
+    cost_temperature_m: float,
     on_epoch: Callable[[int, float, float], None] | None,
 ) -> list[dict[str, float]]:
     """The epochs of :func:`behaviour_clone` (its checks done)."""
@@ -551,6 +630,19 @@ def _clone(
                 ce = th.nn.functional.cross_entropy(
                     logits, target.clamp(0, logits.shape[1] - 1), reduction="none"
                 )
+                if cost_temperature_m > 0:
+                    soft = th.as_tensor(
+                        soft_cost_targets(_batch_costs(eps, logits.shape[1]), cost_temperature_m)
+                    )
+                    if fe.prior is not None:  # no mass on the points the prior masks out
+                        soft = soft * (fe.prior_logits >= policy_module.PRIOR_MASKED_BELOW)
+                    mass = soft.sum(dim=1, keepdim=True)
+                    has = mass[:, 0] > 0
+                    soft = soft / mass.clamp(min=1e-12)
+                    logp = th.log_softmax(logits, dim=1)
+                    soft_ce = -(soft * logp.clamp(min=-1e4)).sum(dim=1)
+                    # a step the teacher rolled out: its soft choice; else its hard one
+                    ce = th.where(has, soft_ce, ce)
                 a_loss = (ce * w).sum() / w.sum().clamp(min=1.0)
                 with th.no_grad():
                     _, xy = policy.choices(latent_pi)

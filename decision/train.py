@@ -339,6 +339,7 @@ def _warm_start(
             loss=cfg.bc_loss,
             snap_scale=cfg.bc_snap_scale_m / cfg.action_radius_m,
             flips=cfg.bc_flips,
+            cost_temperature_m=cfg.bc_cost_temperature_m,
             threads=max(cfg.torch_threads, workers),
         )
         t_collect += t1 - t0
@@ -357,6 +358,7 @@ def _warm_start(
         **({"demos_file": str(demos_file)} if demos_file is not None else {}),
         "bc_loss": cfg.bc_loss,
         "bc_flips": cfg.bc_flips,
+        "bc_cost_temperature_m": cfg.bc_cost_temperature_m,
         "episodes": len(data.episodes),
         "decisions": data.steps,
         "epochs": epochs,

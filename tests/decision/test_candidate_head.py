@@ -182,3 +182,69 @@ def test_the_explorer_lists_candidates_for_saved_weights(
     plain = MaSlamExplorer(model=mlp, action_frame="robot", observation_window="robot")
     assert plain.max_candidates == 0
     assert "candidates" not in plain.observation(sm, half_known)
+
+
+def test_soft_cost_targets_split_near_ties_and_follow_large_savings() -> None:
+    from maslam.decision.imitation import soft_cost_targets
+
+    nan = np.nan
+    costs = np.array(
+        [
+            [50.0, 51.0, nan, 80.0],  # a near tie, and a point 30 m worse
+            [50.0, nan, nan, nan],  # one point rolled out: no choice to learn
+            [nan, nan, nan, nan],  # none
+            [90.0, 60.0, 61.0, nan],
+        ]
+    )
+    p = soft_cost_targets(costs, 5.0)
+    np.testing.assert_allclose(p[[0, 3]].sum(axis=1), 1.0, rtol=1e-6)
+    np.testing.assert_array_equal(p[1:3], 0.0)
+    assert p[0, 2] == 0.0 and p[3, 3] == 0.0  # not rolled out: no mass
+    np.testing.assert_allclose(p[0, 1] / p[0, 0], np.exp(-1.0 / 5.0), rtol=1e-5)
+    assert p[0, 3] < 1e-2 and p[3, 0] < 1e-2
+    # a cold target is the argmin, a hot one spreads evenly
+    np.testing.assert_allclose(soft_cost_targets(costs, 1e-3)[3], [0, 1, 0, 0], atol=1e-6)
+    np.testing.assert_allclose(
+        soft_cost_targets(costs, 1e6)[0], [1 / 3, 1 / 3, 0, 1 / 3], rtol=1e-4
+    )
+
+
+def test_rollout_demonstrations_record_the_costs_and_clone_softly() -> None:
+    from maslam.decision.imitation import behaviour_clone, collect_demonstrations
+
+    cfg = CFG.model_copy(
+        update={
+            "demonstrator": "rollout",
+            "candidate_scores": True,
+            "rollout_candidates": 3,
+            "rollout_done_completeness": 0.9,
+            "episode_length": 4,
+        }
+    )
+    d = collect_demonstrations(cfg, 2, seed=5)
+    rolled = 0
+    for e in d.episodes:
+        assert e["costs"].shape == e["candidates"].shape[:2]
+        for t, c in enumerate(e["costs"]):
+            ok = np.isfinite(c)
+            if ok.sum() >= 2:  # the teacher's choice is the cheapest rollout
+                rolled += 1
+                assert ok.sum() <= 3 and int(np.nanargmin(c)) == int(e["choice"][t])
+    assert rolled >= 2
+    # the boundary-gain demonstrator records no costs, so there is no soft target
+    plain = collect_demonstrations(CFG, 1, seed=5)
+    assert "costs" not in plain.episodes[0]
+    with pytest.raises(DecisionError, match="soft cost target"):
+        behaviour_clone(_model(), plain, epochs=1, cost_temperature_m=5.0)
+    with pytest.raises(DecisionError, match="cost_temperature_m"):
+        behaviour_clone(_model(), d, epochs=1, cost_temperature_m=-1.0)
+    # a cold soft target is the hard choice; a warm one is another loss
+    kw = {"epochs": 3, "batch_episodes": 2, "learning_rate": 3e-3, "threads": 1}
+    hard = behaviour_clone(_model(), d, **kw)
+    cold = behaviour_clone(_model(), d, cost_temperature_m=1e-4, **kw)
+    warm = behaviour_clone(_model(), d, cost_temperature_m=50.0, **kw)
+    for a, b in zip(hard, cold, strict=True):
+        assert a["candidate_cross_entropy"] == pytest.approx(b["candidate_cross_entropy"], rel=1e-4)
+    assert warm[0]["candidate_cross_entropy"] != pytest.approx(
+        hard[0]["candidate_cross_entropy"], rel=1e-3
+    )

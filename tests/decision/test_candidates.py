@@ -179,6 +179,7 @@ def test_the_rollout_demonstrator_takes_the_shortest_rollout_of_the_rules_best()
     got = env.demonstrated_point()
     np.testing.assert_array_equal(got, c.points[best[int(np.argmin(costs))]])
     np.testing.assert_allclose(env.rollout_costs, costs)
+    np.testing.assert_array_equal(env.rollout_points, c.points[best])
     # with one candidate it is the rule itself
     one = ExploreEnv(cfg.model_copy(update={"rollout_candidates": 1}))
     one.reset(seed=5)
