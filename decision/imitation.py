@@ -173,7 +173,8 @@ def _collect(
         model = load_policy(policy_path, env.observation_space["map"].shape)
     out: list[dict[str, Any]] = []
     obs, _ = env.reset(seed=seed)
-    for _ in range(episodes):
+    t0 = time.perf_counter()
+    for ep in range(episodes):
         lstm_state = None
         steps: dict[str, list[Any]] = {
             k: [] for k in ("actions", "rewards", "candidates", "choice", "costs")
@@ -221,6 +222,15 @@ def _collect(
                     ),
                 }
             )
+        # progress: a teacher's episode takes a minute (the rollouts), a rule's a second
+        log.info(
+            "demonstrations (seed %d): episode %d / %d, %d decisions, %.0f s so far",
+            seed,
+            ep + 1,
+            episodes,
+            len(steps["actions"]),
+            time.perf_counter() - t0,
+        )
         obs, _ = env.reset()
     return out
 

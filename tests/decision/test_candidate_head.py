@@ -209,7 +209,11 @@ def test_soft_cost_targets_split_near_ties_and_follow_large_savings() -> None:
     )
 
 
-def test_rollout_demonstrations_record_the_costs_and_clone_softly() -> None:
+def test_rollout_demonstrations_record_the_costs_and_clone_softly(
+    caplog: pytest.LogCaptureFixture,
+) -> None:
+    import logging
+
     from maslam.decision.imitation import behaviour_clone, collect_demonstrations
 
     cfg = CFG.model_copy(
@@ -221,7 +225,10 @@ def test_rollout_demonstrations_record_the_costs_and_clone_softly() -> None:
             "episode_length": 4,
         }
     )
-    d = collect_demonstrations(cfg, 2, seed=5)
+    with caplog.at_level(logging.INFO, logger="maslam.decision.imitation"):
+        d = collect_demonstrations(cfg, 2, seed=5)
+    # progress per episode (a teacher's episode is slow)
+    assert "episode 1 / 2" in caplog.text and "episode 2 / 2" in caplog.text
     rolled = 0
     for e in d.episodes:
         assert e["costs"].shape == e["candidates"].shape[:2]
