@@ -262,6 +262,14 @@ class DecisionConfig(StrictModel):
                 "action_head 'point' chooses a cell of the structured map's window: it needs "
                 f"action_frame 'map' (got {self.action_frame!r})"
             )
+        if self.bc_cost_temperature_m > 0 and (
+            self.demonstrator != "rollout" or self.action_head != "candidate"
+        ):
+            raise ValueError(
+                "bc_cost_temperature_m > 0 clones the rollout demonstrator's costs into the "
+                "candidate head: it needs demonstrator 'rollout' and action_head 'candidate' "
+                f"(got {self.demonstrator!r}, {self.action_head!r})"
+            )
         if self.bc_loss == "snap" and self.action_frame != "robot":
             raise ValueError(
                 "bc_loss 'snap' compares distances in action units, which are metres / "

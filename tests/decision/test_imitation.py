@@ -383,3 +383,29 @@ def test_a_mirrored_episode_is_the_mirrored_task() -> None:
     rows, cols = np.nonzero(robot)
     f, g = robot.shape
     assert abs(rows.mean() - (f - 1) / 2) <= 0.5 and abs(cols.mean() - (g - 1) / 2) <= 0.5
+
+
+def test_train_clones_the_rollout_teacher_with_a_soft_cost_target(tmp_path: Path) -> None:
+    from maslam.decision.train import train
+
+    cfg = small_training_config(
+        action_head="candidate",
+        action_frame="robot",
+        observation_window="robot",
+        candidate_scores=True,
+        demonstrator="rollout",
+        rollout_candidates=2,
+        rollout_done_completeness=0.9,
+        episode_length=3,
+        bc_cost_temperature_m=5.0,
+    )
+    train(0, tmp_path, seed=0, cfg=cfg, demos=1, bc_epochs=1, checkpoint_every=0)
+    meta = json.loads((tmp_path / "model.json").read_text())
+    assert meta["imitation"]["bc_cost_temperature_m"] == 5.0
+    kept = Demonstrations.load(tmp_path / "demos.npz").episodes[0]
+    assert kept["costs"].shape == kept["candidates"].shape[:2]
+    # the rule records no costs: a soft target for it is refused before any collection
+    with pytest.raises(ValueError, match="bc_cost_temperature_m"):
+        small_training_config(bc_cost_temperature_m=5.0, demonstrator="boundary-gain")
+    with pytest.raises(ValueError, match="bc_cost_temperature_m"):
+        small_training_config(bc_cost_temperature_m=5.0, demonstrator="rollout")  # mlp head
