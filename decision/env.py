@@ -335,27 +335,39 @@ class ExploreEnv(gym.Env):
         find_candidates`): the points of L the AOU can snap to now, nearest first, with
         their approach cells, path costs and views, on the full-footprint costmap; in the
         end-game (``endgame_min_view_m2 > 0``) also the full-resolution frontier's
-        points. The view is computed only when something reads it (the candidate
-        scores, the boundary-gain demonstrator, the end-game)."""
+        points. With ``follow_checks``, when none is feasible but L is not empty (a door
+        the map narrowed), those of the footprint ``SQUEEZE_M`` smaller, through which
+        :meth:`step` squeezes. The view is computed only when something reads it (the
+        candidate scores, the boundary-gain and rollout demonstrators, the end-game)."""
         if self.world is None:
             raise DecisionError("ExploreEnv: candidates need reset() first")
         if self._cands is None:
-            cfg = self.cfg
-            endgame = cfg.endgame_min_view_m2
-            self._cands = find_candidates(
-                self.sm.boundary_points,
-                self.grid,
-                self.robot.ground_truth_pose(),
-                self.state,
-                self._demonstrator_costmap(),
-                approach_m=cfg.approach_m,
-                direct=(lambda: direct_boundary_points(self.grid, self.structure, self.state))
-                if endgame > 0
-                else None,
-                min_view_m2=endgame,
-                view=cfg.candidate_scores or cfg.demonstrator == "boundary-gain" or endgame > 0,
-            )
+            self._cands = self._find_candidates(self._demonstrator_costmap())
+            if not len(self._cands) and len(self.sm.boundary_points) and self.cfg.follow_checks:
+                # shut in by a door the map narrowed: step() then squeezes through (as
+                # the run loop does), so the candidates are those of the squeezed
+                # footprint; else the demonstrator would stop where the robot goes on
+                self._cands = self._find_candidates(self._squeezed_costmap())
         return self._cands
+
+    def _find_candidates(self, cm: Costmap) -> Candidates:
+        cfg = self.cfg
+        endgame = cfg.endgame_min_view_m2
+        return find_candidates(
+            self.sm.boundary_points,
+            self.grid,
+            self.robot.ground_truth_pose(),
+            self.state,
+            cm,
+            approach_m=cfg.approach_m,
+            direct=(lambda: direct_boundary_points(self.grid, self.structure, self.state))
+            if endgame > 0
+            else None,
+            min_view_m2=endgame,
+            view=cfg.candidate_scores
+            or cfg.demonstrator in ("boundary-gain", "rollout")
+            or endgame > 0,
+        )
 
     def feasible_points(self) -> NDArray[np.float64]:
         """The points the AOU can snap to now (world ``(K, 2)`` m), nearest first
@@ -537,11 +549,15 @@ class ExploreEnv(gym.Env):
     def _costmap(self) -> Costmap:
         """The current map inflated for this step's footprint (squeezed or not)."""
         if self._squeezed:
-            return Costmap.from_grid(
-                self.grid, robot_radius_m=self.cfg.robot_radius_m - SQUEEZE_M, margin_m=0.0
-            )
+            return self._squeezed_costmap()
         return Costmap.from_grid(
             self.grid, robot_radius_m=self.cfg.robot_radius_m, margin_m=self.cfg.margin_m
+        )
+
+    def _squeezed_costmap(self) -> Costmap:
+        """The map inflated with the footprint ``SQUEEZE_M`` smaller and no margin."""
+        return Costmap.from_grid(
+            self.grid, robot_radius_m=self.cfg.robot_radius_m - SQUEEZE_M, margin_m=0.0
         )
 
     def _plan(self, cm: Costmap, pose: NDArray[np.float64], goal: NDArray[np.float64]) -> Any:

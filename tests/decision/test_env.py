@@ -125,6 +125,19 @@ def test_follow_checks_squeeze_a_robot_out_of_a_room_with_a_narrow_door() -> Non
             assert info["path_length_m"] > 1.0 and env.robot.ground_truth_pose()[0] > 1.9
         else:
             assert term
+    # the demonstrator sees the door as the step does: with the checks it names a point
+    # of room B (the squeezed footprint's candidates), without them none
+    for checks in (True, False):
+        env = ExploreEnv(worlds=[world], follow_checks=checks, demonstrator="boundary-gain")
+        env.reset(seed=0)
+        point = env.demonstrated_point()
+        assert (point is not None) is checks
+        if checks:
+            assert point[0] > 1.9 and len(env.candidates()) >= 1
+            _, _, _, _, info = env.step(env.action_for(point))
+            # squeezed towards it: into the doorway (x 1.8-1.9 m) from x = 0.9 m
+            assert info["squeezed"] and info["target"] is not None
+            assert info["path_length_m"] > 0.5 and env.robot.ground_truth_pose()[0] > 1.7
 
 
 def test_episode_ends_at_the_decision_limit_or_when_L_is_empty(long_hall: World) -> None:
