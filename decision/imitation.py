@@ -126,10 +126,11 @@ class Demonstrations:
         return out
 
 
-def _pad_candidates(per_step: list[NDArray[np.float32]]) -> NDArray[np.float32]:
-    """Stack ``(K_t, 2)`` arrays into ``(T, max K_t, 2)``, NaN where a step has fewer."""
+def _pad_steps(per_step: list[NDArray[np.float32]], tail: tuple[int, ...]) -> NDArray[np.float32]:
+    """Stack per-step ``(K_t, *tail)`` arrays into ``(T, max K_t, *tail)``, NaN where a
+    step has fewer rows (the candidates ``tail=(2,)``, the rollout costs ``tail=()``)."""
     k = max(1, max(len(c) for c in per_step))
-    out = np.full((len(per_step), k, 2), np.nan, dtype=np.float32)
+    out = np.full((len(per_step), k, *tail), np.nan, dtype=np.float32)
     for t, c in enumerate(per_step):
         out[t, : len(c)] = c
     return out
@@ -143,15 +144,6 @@ def _rollout_costs(env: ExploreEnv, feasible: NDArray[np.float64]) -> NDArray[np
         return out
     for p, c in zip(env.rollout_points, env.rollout_costs, strict=True):
         out[int(np.argmin(((feasible - p) ** 2).sum(axis=1)))] = c
-    return out
-
-
-def _pad_costs(per_step: list[NDArray[np.float32]]) -> NDArray[np.float32]:
-    """Stack ``(K_t,)`` arrays into ``(T, max K_t)``, NaN where a step has fewer."""
-    k = max(1, max(len(c) for c in per_step))
-    out = np.full((len(per_step), k), np.nan, dtype=np.float32)
-    for t, c in enumerate(per_step):
-        out[t, : len(c)] = c
     return out
 
 
@@ -194,7 +186,8 @@ def _collect(
             steps["choice"].append(
                 int(np.argmin(((feasible - point) ** 2).sum(axis=1))) if len(feasible) else -1
             )
-            steps["costs"].append(_rollout_costs(env, feasible))
+            if cfg.demonstrator == "rollout":
+                steps["costs"].append(_rollout_costs(env, feasible))
             act = a
             if model is not None:  # DAgger: the learner drives, the demonstrator labels
                 act, lstm_state = model.predict(
@@ -213,10 +206,10 @@ def _collect(
                     "obs": {k: np.stack(v).astype(np.float32) for k, v in seen.items()},
                     "actions": np.stack(steps["actions"]).astype(np.float32),
                     "rewards": np.asarray(steps["rewards"], dtype=np.float64),
-                    "candidates": _pad_candidates(steps["candidates"]),
+                    "candidates": _pad_steps(steps["candidates"], (2,)),
                     "choice": np.asarray(steps["choice"], dtype=np.int64),
                     **(
-                        {"costs": _pad_costs(steps["costs"])}
+                        {"costs": _pad_steps(steps["costs"], ())}
                         if cfg.demonstrator == "rollout"
                         else {}
                     ),
