@@ -16,6 +16,12 @@ The episode is the config's (``decision:`` section): with ``episode_done_complet
 0.93`` it ends at the benchmark's 93 %. Measured per episode: the driven path
 (``ExploreEnv.path_length_m``, m), the robot time (``ExploreEnv.time_s``, s), the
 decisions, and the completeness at the end.
+
+A start where a policy stops short of ``episode_done_completeness`` (L ran empty) has a
+shorter path for it, not a better one. So with a done completeness set, each paired
+entry also gives the difference over the starts that *both* policies finished
+(``both_done``, ``path_diff_done_m``, ...), the number to read when the two finish
+different starts.
 """
 
 from __future__ import annotations
@@ -85,6 +91,55 @@ def _mean_se(x: np.ndarray) -> tuple[float, float]:
     return float(np.mean(x)), se
 
 
+def paired_entry(
+    name: str,
+    base: str,
+    r: np.ndarray,
+    r0: np.ndarray,
+    done_at: float | None,
+) -> dict[str, Any]:
+    """One policy's per-start rows ``r`` against the baseline's ``r0`` (both ``(n, 4)``:
+    path m, time s, decisions, completeness): the mean paired differences (policy minus
+    baseline) with their standard errors and the shorter / same / longer counts; with
+    ``done_at`` (the episode's done completeness) also the same over the starts both
+    reached it (``both_done``, ``path_diff_done_m``, ``path_ratio_done``, ...; NaN when
+    there is none)."""
+    dp = r[:, 0] - r0[:, 0]
+    dt = r[:, 1] - r0[:, 1]
+    mp, sp = _mean_se(dp)
+    mt, st = _mean_se(dt)
+    entry: dict[str, Any] = {
+        "policy": name,
+        "baseline": base,
+        "path_diff_m": mp,
+        "path_diff_se_m": sp,
+        "time_diff_s": mt,
+        "time_diff_se_s": st,
+        "shorter": int((dp < -1e-9).sum()),
+        "same": int((np.abs(dp) <= 1e-9).sum()),
+        "longer": int((dp > 1e-9).sum()),
+    }
+    if done_at is not None:
+        both = (r[:, 3] >= done_at - 1e-9) & (r0[:, 3] >= done_at - 1e-9)
+        mpd, spd = _mean_se(dp[both]) if both.any() else (float("nan"), float("nan"))
+        mtd, std = _mean_se(dt[both]) if both.any() else (float("nan"), float("nan"))
+        entry.update(
+            {
+                "done": int((r[:, 3] >= done_at - 1e-9).sum()),
+                "baseline_done": int((r0[:, 3] >= done_at - 1e-9).sum()),
+                "both_done": int(both.sum()),
+                "path_diff_done_m": mpd,
+                "path_diff_done_se_m": spd,
+                "time_diff_done_s": mtd,
+                "time_diff_done_se_s": std,
+                "path_ratio_done": float(r[both, 0].sum() / r0[both, 0].sum())
+                if both.any()
+                else float("nan"),
+            }
+        )
+    return entry
+
+
 def paired_held_out(
     policies: Sequence[str | Path],
     *,
@@ -99,8 +154,9 @@ def paired_held_out(
     Returns ``{"episodes", "first_seed", "policies": [{"policy", "path_m", "time_s",
     "decisions", "completeness", "per_episode": {"path_m": [...], ...}}],
     "paired": [{"policy", "baseline", "path_diff_m", "path_diff_se_m", "time_diff_s",
-    "time_diff_se_s", "shorter", "same", "longer"}]}`` (means over the starts; the
-    differences are policy minus baseline, per start). Raises :class:`DecisionError`
+    "time_diff_se_s", "shorter", "same", "longer", ...}]}`` (means over the starts; the
+    differences are policy minus baseline, per start; with ``cfg.episode_done_completeness``
+    also over the starts both finished: :func:`paired_entry`). Raises :class:`DecisionError`
     for no policy, fewer than 1 episode, or a weights file that does not load.
     """
     if not policies:
@@ -140,23 +196,7 @@ def paired_held_out(
     base = names[0]
     out["paired"] = []
     for name, r in zip(names[1:], runs[1:], strict=True):
-        dp = r[:, 0] - runs[0][:, 0]
-        dt = r[:, 1] - runs[0][:, 1]
-        mp, sp = _mean_se(dp)
-        mt, st = _mean_se(dt)
-        out["paired"].append(
-            {
-                "policy": name,
-                "baseline": base,
-                "path_diff_m": mp,
-                "path_diff_se_m": sp,
-                "time_diff_s": mt,
-                "time_diff_se_s": st,
-                "shorter": int((dp < -1e-9).sum()),
-                "same": int((np.abs(dp) <= 1e-9).sum()),
-                "longer": int((dp > 1e-9).sum()),
-            }
-        )
+        out["paired"].append(paired_entry(name, base, r, runs[0], cfg.episode_done_completeness))
     return out
 
 
@@ -176,5 +216,16 @@ def paired_table(res: dict[str, Any]) -> str:
         lines.append(
             f"| {p['policy']} | {p['path_m']:.1f} | {p['time_s']:.0f} | {p['decisions']:.1f} "
             f"| {diff} | {counts} |"
+        )
+    for d in res["paired"]:
+        if "both_done" not in d:
+            continue
+        lines.append("")
+        lines.append(
+            f"{d['policy']} against {d['baseline']}: done {d['done']} / {res['episodes']} "
+            f"against {d['baseline_done']}; on the {d['both_done']} both finished, path "
+            f"{d['path_diff_done_m']:+.1f} ± {d['path_diff_done_se_m']:.1f} m "
+            f"({d['path_ratio_done']:.3f}x), time {d['time_diff_done_s']:+.0f} ± "
+            f"{d['time_diff_done_se_s']:.0f} s"
         )
     return "\n".join(lines)

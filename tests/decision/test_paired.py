@@ -10,7 +10,7 @@ import pytest
 from _decision_grids import small_training_config
 
 from maslam.decision.errors import DecisionError
-from maslam.decision.paired import DEMONSTRATOR, paired_held_out, paired_table
+from maslam.decision.paired import DEMONSTRATOR, paired_entry, paired_held_out, paired_table
 
 
 def _weights(tmp_path: Path, cfg) -> Path:
@@ -64,3 +64,35 @@ def test_paired_evaluation_errors(tmp_path: Path) -> None:
         paired_held_out([DEMONSTRATOR], cfg=cfg, episodes=0)
     with pytest.raises(DecisionError, match=r"missing\.zip"):
         paired_held_out([tmp_path / "missing.zip"], cfg=cfg, episodes=1)
+
+
+def test_a_start_one_policy_stops_short_of_is_left_out_of_the_done_difference() -> None:
+    # rows: path m, time s, decisions, completeness; the policy stops short on start 1
+    base = np.array([[100.0, 300.0, 20, 0.93], [90.0, 280.0, 18, 0.95], [80.0, 250.0, 15, 0.94]])
+    pol = np.array([[90.0, 270.0, 19, 0.94], [20.0, 60.0, 5, 0.40], [84.0, 262.0, 16, 0.93]])
+    e = paired_entry("p", "b", pol, base, 0.93)
+    # over all starts the short stop looks like a 70 m saving
+    assert e["path_diff_m"] == pytest.approx((-10 - 70 + 4) / 3)
+    assert (e["done"], e["baseline_done"], e["both_done"]) == (2, 3, 2)
+    assert e["path_diff_done_m"] == pytest.approx((-10 + 4) / 2)
+    assert e["path_diff_done_se_m"] == pytest.approx(np.std([-10, 4], ddof=1) / np.sqrt(2))
+    assert e["time_diff_done_s"] == pytest.approx((-30 + 12) / 2)
+    assert e["path_ratio_done"] == pytest.approx(174 / 180)
+    # none finished by both: NaN, not a number from nothing
+    none = paired_entry("p", "b", pol[1:2], base[1:2], 0.93)
+    assert none["both_done"] == 0 and np.isnan(none["path_diff_done_m"])
+    # without a done completeness there is nothing to restrict to
+    assert "both_done" not in paired_entry("p", "b", pol, base, None)
+
+
+def test_the_table_reports_the_starts_both_finished(tmp_path: Path) -> None:
+    cfg = small_training_config(
+        episode_length=4, demonstrator="boundary-gain", episode_done_completeness=0.3
+    )
+    res = paired_held_out([DEMONSTRATOR, DEMONSTRATOR], cfg=cfg, episodes=2, first_seed=7)
+    d = res["paired"][0]
+    done = [c >= 0.3 for c in res["policies"][0]["per_episode"]["completeness"]]
+    assert sum(done) == 2  # the rule gets there in a decision, so both starts count
+    assert d["both_done"] == d["done"] == d["baseline_done"] == 2
+    assert d["path_diff_done_m"] == 0.0 and d["path_ratio_done"] == 1.0
+    assert "on the 2 both finished" in paired_table(res)
