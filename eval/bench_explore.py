@@ -18,8 +18,12 @@ Afterwards :func:`aggregate` summarises per world and method: runs, failures (ru
 never reached 93 % of the explorable area), mean and population standard deviation of
 the time (s, robot time) and path length (m) to 93 % over the runs that reached it,
 collisions summed over all runs, and for every method but the first (the baseline) the
-ratio of its mean to the baseline's mean on the same world. ``OUT/summary.json`` holds
-everything (arguments, per-run values, the aggregate), ``OUT/results.md`` the table.
+ratio of its mean to the baseline's mean on the same world. :func:`paired_ratios` adds
+the ratio seed by seed (each run against the baseline's run of the same world and seed)
+with its mean and standard error, which says how much a batch's verdict rests on its
+seeds. ``OUT/summary.json`` holds everything (arguments, per-run values, the aggregate,
+the paired ratios), ``OUT/results.md`` both tables and ``OUT/ratios.png`` the paired
+ratios (with more than one method).
 """
 
 from __future__ import annotations
@@ -312,6 +316,115 @@ def aggregate(
     }
 
 
+def paired_ratios(
+    runs: Sequence[Mapping[str, Any]],
+    *,
+    methods: Sequence[str] | None = None,
+    worlds: Sequence[str] | None = None,
+) -> dict[str, dict[str, dict[str, Any]]]:
+    """Per world and method but the baseline (the first of ``methods``): the ratio of each
+    run's time and path length to 93 % to the baseline's run of the same world and seed.
+
+    Only seeds where both runs reached 93 % count. Each cell: ``seeds``, ``time_ratio`` and
+    ``length_ratio`` (lists, one value per seed), their means (``*_mean``) and standard
+    errors of the mean (``*_se``, sample std / sqrt(n); None below two seeds). The
+    aggregate's ratio of means says how the totals compare; these say how much the
+    comparison moves from seed to seed. Pure: reads nothing but its arguments.
+    """
+    method_order = list(methods) if methods else list(dict.fromkeys(r["method"] for r in runs))
+    world_order = list(worlds) if worlds else list(dict.fromkeys(r["world"] for r in runs))
+    if not method_order:
+        raise EvalError("paired_ratios: no runs and no methods")
+    baseline = method_order[0]
+
+    def reached(r: Mapping[str, Any]) -> bool:
+        return r.get("time_to_93_s") is not None and r.get("length_to_93_m") is not None
+
+    out: dict[str, dict[str, dict[str, Any]]] = {}
+    for w in world_order:
+        base = {r["seed"]: r for r in runs if r["world"] == w and r["method"] == baseline}
+        cells: dict[str, dict[str, Any]] = {}
+        for meth in method_order[1:]:
+            seeds, tr, lr = [], [], []
+            for r in runs:
+                b = base.get(r["seed"])
+                if r["world"] != w or r["method"] != meth or b is None:
+                    continue
+                if not (reached(r) and reached(b)):
+                    continue
+                if float(b["time_to_93_s"]) <= 0 or float(b["length_to_93_m"]) <= 0:
+                    continue
+                seeds.append(int(r["seed"]))
+                tr.append(float(r["time_to_93_s"]) / float(b["time_to_93_s"]))
+                lr.append(float(r["length_to_93_m"]) / float(b["length_to_93_m"]))
+            cell: dict[str, Any] = {"seeds": seeds, "time_ratio": tr, "length_ratio": lr}
+            for key, vals in (("time_ratio", tr), ("length_ratio", lr)):
+                a = np.asarray(vals, dtype=np.float64)
+                cell[f"{key}_mean"] = float(a.mean()) if a.size else None
+                cell[f"{key}_se"] = float(a.std(ddof=1) / math.sqrt(a.size)) if a.size > 1 else None
+            cells[meth] = cell
+        out[w] = cells
+    return out
+
+
+def plot_ratios(
+    paired: Mapping[str, Mapping[str, Mapping[str, Any]]],
+    path: Path,
+    *,
+    baseline: str,
+    title: str = "",
+    margins: tuple[float, float] | None = (0.85, 0.90),
+) -> Path:
+    """Per-seed time and length ratios to ``baseline`` (dots) and their mean ± s.e.
+    (bars), one column per world, one colour per method; PNG at ``path``.
+
+    ``margins``: (time, length) lines to draw, default the paper's headline (0.85x time,
+    0.90x length); None draws only the parity line at 1.
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    worlds = list(paired)
+    methods = list(dict.fromkeys(m for cells in paired.values() for m in cells))
+    fig, axes = plt.subplots(1, 2, figsize=(10.0, 4.0), dpi=120, sharey=False)
+    colours = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+    width = 0.8 / max(1, len(methods))
+    for ax, key, label, margin in (
+        (axes[0], "time_ratio", "time to 93 %", None if margins is None else margins[0]),
+        (axes[1], "length_ratio", "path length to 93 %", None if margins is None else margins[1]),
+    ):
+        for j, meth in enumerate(methods):
+            c = colours[j % len(colours)]
+            for i, w in enumerate(worlds):
+                cell = paired[w].get(meth)
+                if not cell or not cell[key]:
+                    continue
+                x = i - 0.4 + width * (j + 0.5)
+                vals = np.asarray(cell[key], dtype=np.float64)
+                jitter = np.linspace(-0.25, 0.25, vals.size) * width if vals.size > 1 else [0.0]
+                ax.plot(x + np.asarray(jitter), vals, "o", ms=3, color=c, alpha=0.45)
+                se = cell[f"{key}_se"] or 0.0
+                ax.errorbar(
+                    x, cell[f"{key}_mean"], yerr=se, fmt="s", ms=6, color=c, capsize=4,
+                    label=meth if i == 0 else None,
+                )  # fmt: skip
+        ax.axhline(1.0, color="k", lw=0.8)
+        if margin is not None:
+            ax.axhline(margin, color="tab:red", lw=0.8, ls="--", label=f"margin {margin:.2f}x")
+        ax.set_xticks(range(len(worlds)), worlds)
+        ax.set_ylabel(f"{label}, ratio to {baseline} (same seed)")
+        ax.grid(True, axis="y", alpha=0.3)
+        ax.legend(fontsize=7)
+    fig.suptitle(title or f"per-seed ratios to {baseline}: dots; mean ± s.e.: squares", fontsize=9)
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path)
+    plt.close(fig)
+    return path
+
+
 def _fmt_mean(mean: float | None, std: float | None, digits: int) -> str:
     if mean is None:
         return "—"
@@ -591,6 +704,7 @@ def run_bench_explore(
         done = _execute(specs, todo, records, cfg, mode, limit_s, workers, done)
     runs = [r for r in records if r is not None]
     agg = aggregate(runs, methods=methods, worlds=labels)
+    paired = paired_ratios(runs, methods=methods, worlds=labels)
     summary = {
         "bench": "explore",
         "args": {
@@ -608,9 +722,18 @@ def run_bench_explore(
         "wall_s": time.perf_counter() - t0,
         "runs": runs,
         "aggregate": agg,
+        "paired": paired,
     }
     write_summary(out / "summary.json", _json_safe(summary))
     (out / "results.md").write_text(results_markdown(summary))
+    if len(methods) > 1:
+        plot_ratios(
+            paired,
+            out / "ratios.png",
+            baseline=methods[0],
+            title=f"{mode} mode, {len(seeds)} seed(s) per world: per-seed ratios to "
+            f"{methods[0]} (dots), mean ± s.e. (squares)",
+        )
     return summary
 
 
@@ -717,7 +840,34 @@ def results_markdown(summary: Mapping[str, Any]) -> str:
         f"did not; ratios: the method's mean over {agg['baseline']}'s on the same world"
         + (" (all: the worlds' runs pooled)" if agg.get("overall") else "")
         + "; collisions: all runs.\n"
+        + paired_table(summary.get("paired") or {}, agg["baseline"])
     )
+
+
+def paired_table(paired: Mapping[str, Mapping[str, Mapping[str, Any]]], baseline: str) -> str:
+    """The markdown table of :func:`paired_ratios` ("" when there is nothing to pair)."""
+    rows = [
+        f"| {w} | {m} | {len(c['seeds'])} | {_fmt_se(c, 'time_ratio')} | "
+        f"{_fmt_se(c, 'length_ratio')} |"
+        for w, cells in paired.items()
+        for m, c in cells.items()
+    ]
+    if not rows:
+        return ""
+    return (
+        f"\nPer-seed ratios to {baseline} (each run over {baseline}'s run of the same world "
+        "and seed, seeds where both reached 93 %), mean ± standard error:\n\n"
+        "| world | method | seeds | time ratio | length ratio |\n|---|---|---|---|---|\n"
+        + "\n".join(rows)
+        + "\n"
+    )
+
+
+def _fmt_se(cell: Mapping[str, Any], key: str) -> str:
+    mean, se = cell.get(f"{key}_mean"), cell.get(f"{key}_se")
+    if mean is None:
+        return "—"
+    return f"{mean:.2f}" if se is None else f"{mean:.2f} ± {se:.2f}"
 
 
 # ---------------------------------------------------------------------- CLI

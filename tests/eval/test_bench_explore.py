@@ -14,9 +14,12 @@ from maslam.eval.bench_explore import (
     _run_one,
     aggregate,
     check_methods,
+    paired_ratios,
+    paired_table,
     parse_names,
     parse_seeds,
     plan_runs,
+    plot_ratios,
     results_table,
 )
 from maslam.eval.errors import EvalError
@@ -91,6 +94,40 @@ def test_aggregate_baseline_failed_everywhere_gives_no_ratio(runs):
     assert "| env2 | frontier | 4 | 1 | 200 ± 82 | 40.0 ± 16.3 | baseline |" in table
     assert "| all | ma-slam | 3 |" in table
     json.dumps(agg, allow_nan=False)  # strict JSON
+
+
+def test_paired_ratios_pair_by_seed_and_skip_unfinished(runs):
+    p = paired_ratios(runs, methods=["frontier", "ma-slam"], worlds=["env2", "env3"])
+    c = p["env2"]["ma-slam"]
+    # seed 0: 150 / 100 s, 30 / 20 m; seed 1: 250 / 200 s, 50 / 40 m
+    assert c["seeds"] == [0, 1]
+    assert c["time_ratio"] == pytest.approx([1.5, 1.25])
+    assert c["length_ratio"] == pytest.approx([1.5, 1.25])
+    assert c["time_ratio_mean"] == pytest.approx(1.375)
+    assert c["time_ratio_se"] == pytest.approx(np.std([1.5, 1.25], ddof=1) / np.sqrt(2))
+    # the ratio of means (1.0) and the mean of the per-seed ratios differ: both are kept
+    agg = aggregate(runs, methods=["frontier", "ma-slam"])
+    assert agg["table"]["env2"]["ma-slam"]["time_ratio"] == pytest.approx(1.0)
+    # env3: the baseline never reached 93 %, so there is nothing to pair
+    e3 = p["env3"]["ma-slam"]
+    assert e3["seeds"] == [] and e3["time_ratio_mean"] is None and e3["time_ratio_se"] is None
+    assert "frontier" not in p["env2"]  # the baseline has no cell of its own
+    one = paired_ratios([m("env4", "a", 0, 10.0, 2.0), m("env4", "b", 0, 5.0, 3.0)])
+    assert one["env4"]["b"]["time_ratio_mean"] == pytest.approx(0.5)
+    assert one["env4"]["b"]["length_ratio_se"] is None  # one seed: no standard error
+    table = paired_table(p, "frontier")
+    assert "| env2 | ma-slam | 2 | 1.38 ± 0.12 | 1.38 ± 0.12 |" in table
+    assert "| env3 | ma-slam | 0 | — | — |" in table
+    assert paired_table({}, "frontier") == ""
+    json.dumps(p, allow_nan=False)
+
+
+def test_plot_ratios_writes_a_png(runs, tmp_path):
+    p = paired_ratios(runs, methods=["frontier", "ma-slam"])
+    out = plot_ratios(p, tmp_path / "fig" / "ratios.png", baseline="frontier")
+    assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    bare = plot_ratios(p, tmp_path / "bare.png", baseline="frontier", margins=None)
+    assert bare.stat().st_size > 0
 
 
 def test_aggregate_orders_by_first_appearance():
