@@ -266,6 +266,20 @@ def _add_ratios(rows: dict[str, dict[str, Any]], baseline: str) -> None:
         row["length_ratio"] = _ratio(row["length_to_93_m_mean"], base["length_to_93_m_mean"])
 
 
+def _orders(
+    runs: Sequence[Mapping[str, Any]],
+    methods: Sequence[str] | None,
+    worlds: Sequence[str] | None,
+    what: str,
+) -> tuple[list[str], list[str]]:
+    """The methods and worlds as given, else in the order they first appear in ``runs``."""
+    method_order = list(methods) if methods else list(dict.fromkeys(r["method"] for r in runs))
+    world_order = list(worlds) if worlds else list(dict.fromkeys(r["world"] for r in runs))
+    if not method_order:
+        raise EvalError(f"{what}: no runs and no methods")
+    return method_order, world_order
+
+
 def aggregate(
     runs: Sequence[Mapping[str, Any]],
     *,
@@ -286,10 +300,7 @@ def aggregate(
     ``overall`` pools all worlds' runs per method the same way (only with several
     worlds). Pure: reads nothing but its arguments.
     """
-    method_order = list(methods) if methods else list(dict.fromkeys(r["method"] for r in runs))
-    world_order = list(worlds) if worlds else list(dict.fromkeys(r["world"] for r in runs))
-    if not method_order:
-        raise EvalError("aggregate: no runs and no methods")
+    method_order, world_order = _orders(runs, methods, worlds, "aggregate")
     baseline = method_order[0]
     table: dict[str, dict[str, dict[str, Any]]] = {}
     for w in world_order:
@@ -331,10 +342,7 @@ def paired_ratios(
     aggregate's ratio of means says how the totals compare; these say how much the
     comparison moves from seed to seed. Pure: reads nothing but its arguments.
     """
-    method_order = list(methods) if methods else list(dict.fromkeys(r["method"] for r in runs))
-    world_order = list(worlds) if worlds else list(dict.fromkeys(r["world"] for r in runs))
-    if not method_order:
-        raise EvalError("paired_ratios: no runs and no methods")
+    method_order, world_order = _orders(runs, methods, worlds, "paired_ratios")
     baseline = method_order[0]
 
     def reached(r: Mapping[str, Any]) -> bool:
@@ -376,7 +384,8 @@ def plot_ratios(
     margins: tuple[float, float] | None = (0.85, 0.90),
 ) -> Path:
     """Per-seed time and length ratios to ``baseline`` (dots) and their mean ± s.e.
-    (bars), one column per world, one colour per method; PNG at ``path``.
+    (squares with error bars), one group per world, one colour per method; PNG at
+    ``path``. ``paired``: :func:`paired_ratios`'s result.
 
     ``margins``: (time, length) lines to draw, default the paper's headline (0.85x time,
     0.90x length); None draws only the parity line at 1.

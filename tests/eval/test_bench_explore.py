@@ -252,6 +252,21 @@ def test_tiny_run_end_to_end_and_resume(tmp_path):
     assert json.loads(again.stdout.strip().splitlines()[-1]) == last
 
 
+def test_two_methods_write_the_paired_table_and_figure(tmp_path):
+    out = tmp_path / "bench"
+    args = ("--worlds", "env4", "--seeds", "0", "--mode", "fast", "--max-time", "5")
+    r = bench(out, *args, "--methods", "frontier,boundary-gain")
+    assert r.returncode == 0, r.stderr[-2000:]
+    summary = json.loads((out / "summary.json").read_text())
+    cell = summary["paired"]["env4"]["boundary-gain"]
+    assert cell["seeds"] == [] and cell["length_ratio_mean"] is None  # 5 s: neither at 93 %
+    assert "| env4 | boundary-gain | 0 | — | — |" in (out / "results.md").read_text()
+    assert (out / "ratios.png").read_bytes()[:4] == b"\x89PNG"
+    one = tmp_path / "one"
+    assert bench(one, *args, "--methods", "frontier").returncode == 0
+    assert not (one / "ratios.png").exists()  # nothing to compare with one method
+
+
 @pytest.mark.parametrize(
     "args,needle",
     [
