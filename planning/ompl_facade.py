@@ -17,6 +17,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from maslam.planning import _kernels
 from maslam.planning.costmap import Costmap
 from maslam.planning.errors import PlanningError
 
@@ -68,11 +69,15 @@ class _Context:
         self._valid = valid
         self.ss.setStateValidityChecker(valid)
         si = self.ss.getSpaceInformation()
-        segment_valid = cm.segment_valid_local
+        # The edge check holds the traversability array, not the costmap: the costmap's
+        # cache holds this context, and a cycle through OMPL's C++ objects (which Python's
+        # collector cannot see into) would keep them all alive to interpreter exit, where
+        # nanobind reports them as leaks.
+        walk_clear = _kernels.walk_clear
 
         class _EdgeValidator(ob.MotionValidator):
             def checkMotion(self, s1: Any, s2: Any, *rest: Any) -> bool:
-                return bool(segment_valid((s1[0], s1[1]), (s2[0], s2[1])))
+                return bool(walk_clear(trav, s1[0] / res, s1[1] / res, s2[0] / res, s2[1] / res))
 
         self.mv = _EdgeValidator(si)
         si.setMotionValidator(self.mv)

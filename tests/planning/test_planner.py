@@ -187,3 +187,24 @@ def test_push_spacing_moves_straight_edges_away_from_a_door_jamb():
     # less of the path runs inside the comfort band, and never closer than before
     assert (c1 < near).mean() < 0.8 * (c0 < near).mean()
     assert c1.min() >= c0.min() - 1e-9
+
+
+@pytest.mark.parametrize("planner", OMPL_PLANNERS)
+def test_ompl_objects_freed_before_exit(planner):
+    """Plans on costmaps that go out of scope leave no OMPL objects alive at interpreter
+    exit (a reference cycle through the C++ side made nanobind print leak reports)."""
+    import subprocess
+    import sys
+
+    code = (
+        "import gc, numpy as np\n"
+        "from maslam.planning import plan\n"
+        "from maslam.slam.grid import OccupancyGrid\n"
+        "d = np.zeros((100, 100), np.int8); d[40:60, 50] = 100\n"
+        "for k in range(3):\n"
+        "    g = OccupancyGrid(d, 0.1, np.zeros(3))\n"
+        f"    r = plan(g, (1.0, 5.0, 0.0), (9.0, 5.0), planner={planner!r}, time_budget_s=0.1)\n"
+        "    assert r.ok, r.reason\n"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert "leaked" not in out.stderr, out.stderr[-2000:]
