@@ -522,9 +522,13 @@ def dumps(obj: Any, **kwargs: Any) -> str:
 
 
 # ---------------------------------------------------------------------- running
-def _read_done(spec: RunSpec, mode: str, max_time_s: float) -> dict[str, Any] | None:
+def _read_done(
+    spec: RunSpec, mode: str, max_time_s: float, stop_at: float | None = None
+) -> dict[str, Any] | None:
     """The finished run's metrics, or None when it has to run (no metrics.json, or a
-    partial one). A finished run with other settings raises :class:`EvalError`."""
+    partial one). A finished run with other settings raises :class:`EvalError`; one
+    that ran past ``stop_at`` (or to its end) serves a benchmark that stops there, not
+    the other way round."""
     path = spec.out / "metrics.json"
     if not path.is_file():
         return None
@@ -540,10 +544,14 @@ def _read_done(spec: RunSpec, mode: str, max_time_s: float) -> dict[str, Any] | 
     marker = spec.out / "bench.json"
     if marker.is_file():
         try:
-            found["max_time_s"] = json.loads(marker.read_text()).get("max_time_s")
+            found_marker = json.loads(marker.read_text())
         except (OSError, ValueError):
-            found["max_time_s"] = None
+            found_marker = {}
+        found["max_time_s"] = found_marker.get("max_time_s")
         want["max_time_s"] = max_time_s
+        ran_to = found_marker.get("stop_at_completeness")
+        if ran_to is not None and (stop_at is None or ran_to < stop_at):
+            found["stop_at_completeness"], want["stop_at_completeness"] = ran_to, stop_at
     if found != want:
         diff = ", ".join(
             f"{k} {found[k]!r} (wanted {want[k]!r})" for k in want if found[k] != want[k]
@@ -647,13 +655,17 @@ def run_bench_explore(
     max_time_s: float | None = None,
     resume: bool = True,
     config: str | Path | None = None,
+    stop_at: float | None = None,
 ) -> dict[str, Any]:
     """Run (or resume) the benchmark; write ``OUT/summary.json`` and ``OUT/results.md``
     and return the summary (``aggregate`` is :func:`aggregate`'s result).
 
     ``max_time_s``: robot-time limit of each run (s; default ``eval.max_time_s`` of the
-    config). ``config``: the YAML file (then the ``MASLAM__*`` environment) every run
-    starts from, as ``maslam explore --config``.
+    config). ``stop_at``: end each run at this completeness (``eval.stop_at_completeness``;
+    at least the config's upper coverage threshold, 0.93, whose time and length the
+    benchmark measures); a benchmark to 93 % then takes about half the wall time of one
+    that runs to the limit. ``config``: the YAML file (then the ``MASLAM__*``
+    environment) every run starts from, as ``maslam explore --config``.
     """
     from maslam.eval.config import load_config
     from maslam.eval.rundir import prepare_run_dir
@@ -673,6 +685,17 @@ def run_bench_explore(
     env = dict(os.environ)
     env.setdefault(RAY_THREADS_ENV, "1")
     cfg = load_config(config, env=env)
+    if stop_at is not None:
+        cfg = cfg.model_copy(
+            update={"eval": cfg.eval.model_copy(update={"stop_at_completeness": stop_at})}
+        )
+    stop_at = cfg.eval.stop_at_completeness
+    top = max(cfg.eval.coverage_thresholds)
+    if stop_at is not None and not top <= stop_at <= 1.0:
+        raise EvalError(
+            f"--stop-at must lie in [{top}, 1] (the benchmark measures time and length to "
+            f"{100 * top:.0f} %), got {stop_at}"
+        )
     limit_s = float(max_time_s or cfg.eval.max_time_s)
     out = Path(out)
     old_cfg = out / "config.yaml"
@@ -696,7 +719,7 @@ def run_bench_explore(
     )
     if resume:  # read everything first: a run with other settings stops us here
         for i, spec in enumerate(specs):
-            metrics = _read_done(spec, mode, limit_s)
+            metrics = _read_done(spec, mode, limit_s, stop_at)
             if metrics is not None:
                 records[i] = _record(spec, metrics, resumed=True)
                 done += 1
@@ -710,7 +733,7 @@ def run_bench_explore(
             n,
             min(workers, len(todo)),
         )
-        done = _execute(specs, todo, records, cfg, mode, limit_s, workers, done)
+        done = _execute(specs, todo, records, cfg, mode, limit_s, workers, done, stop_at)
     runs = [r for r in records if r is not None]
     agg = aggregate(runs, methods=methods, worlds=labels)
     paired = paired_ratios(runs, methods=methods, worlds=labels)
@@ -724,6 +747,7 @@ def run_bench_explore(
             "workers": workers,
             "out": str(out),
             "max_time_s": limit_s,
+            "stop_at_completeness": stop_at,
             "resume": resume,
             "config": None if config is None else str(config),
             "ray_threads": cfg.sim.ray_threads,
@@ -755,6 +779,7 @@ def _execute(
     limit_s: float,
     workers: int,
     done: int,
+    stop_at: float | None = None,
 ) -> int:
     """Run ``specs[i]`` for ``i`` in ``todo`` in worker processes, filling ``records``.
 
@@ -808,7 +833,15 @@ def _execute(
                     continue
                 if not metrics.get("partial"):
                     (spec.out / "bench.json").write_text(
-                        dumps({"mode": mode, "max_time_s": limit_s, "world": spec.world}) + "\n"
+                        dumps(
+                            {
+                                "mode": mode,
+                                "max_time_s": limit_s,
+                                "stop_at_completeness": stop_at,
+                                "world": spec.world,
+                            }
+                        )
+                        + "\n"
                     )
                     done += 1
                     records[i] = _record(spec, metrics, resumed=False)
@@ -843,7 +876,12 @@ def results_markdown(summary: Mapping[str, Any]) -> str:
         "# maslam bench explore\n\n"
         f"Mode {a['mode']}, worlds {', '.join(a['worlds'])}, seeds {', '.join(map(str, seeds))}, "
         f"methods {', '.join(a['methods'])}, robot-time limit {a['max_time_s']:.0f} s, "
-        f"{a['workers']} worker(s), sim.ray_threads {a['ray_threads']}.\n\n"
+        + (
+            f"each run ended at {100 * a['stop_at_completeness']:.1f} % completeness, "
+            if a.get("stop_at_completeness")
+            else ""
+        )
+        + f"{a['workers']} worker(s), sim.ray_threads {a['ray_threads']}.\n\n"
         + results_table(agg)
         + f"\nMeans and population stds over the runs that reached 93 %; failures: runs that "
         f"did not; ratios: the method's mean over {agg['baseline']}'s on the same world"
@@ -904,6 +942,13 @@ def register(app: typer.Typer, bench_app: typer.Typer) -> None:
         max_time: Annotated[
             float | None, typer.Option(help="robot-time limit of each run (s)")
         ] = None,
+        stop_at: Annotated[
+            float | None,
+            typer.Option(
+                help="end each run at this completeness (>= 0.93, e.g. 0.93: about half "
+                "the wall time); default: run to the natural stop or the time limit"
+            ),
+        ] = None,
         resume: Annotated[
             bool,
             typer.Option(
@@ -928,6 +973,7 @@ def register(app: typer.Typer, bench_app: typer.Typer) -> None:
             max_time_s=max_time,
             resume=resume,
             config=config,
+            stop_at=stop_at,
         )
         typer.echo(results_table(summary["aggregate"]), nl=False)
         typer.echo(dumps(compact_aggregate(summary["aggregate"], mode=mode)))

@@ -13,6 +13,7 @@ from typing import Annotated
 import typer
 
 from maslam.eval import bench_explore, bench_planning, bench_slam, bench_structure
+from maslam.eval.errors import EvalError
 
 
 def explore(
@@ -24,6 +25,13 @@ def explore(
     out: Annotated[Path | None, typer.Option(help="output folder")] = None,
     mode: Annotated[str, typer.Option(help="physics or fast")] = "physics",
     max_time: Annotated[float | None, typer.Option(help="robot-time limit (s)")] = None,
+    stop_at: Annotated[
+        float | None,
+        typer.Option(
+            help="end the run once this completeness is reached, in (0, 1], e.g. 0.93 "
+            "(eval.stop_at_completeness)",
+        ),
+    ] = None,
     resolution: Annotated[
         float | None, typer.Option(help="m/px for image or .npy floor plans")
     ] = None,
@@ -49,6 +57,12 @@ def explore(
                 "sim": cfg.sim.model_copy(update={"robot_radius_m": robot_radius}),
                 "planning": cfg.planning.model_copy(update={"robot_radius_m": robot_radius}),
             }
+        )
+    if stop_at is not None:
+        if not 0.0 < stop_at <= 1.0:
+            raise EvalError(f"--stop-at must lie in (0, 1], got {stop_at}")
+        cfg = cfg.model_copy(
+            update={"eval": cfg.eval.model_copy(update={"stop_at_completeness": stop_at})}
         )
     out = out or Path("runs") / f"explore-{Path(world).stem}-{method}-{seed}"
     metrics = run_explore_command(

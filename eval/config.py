@@ -30,6 +30,14 @@ class EvalConfig(StrictModel):
         (0.75, 0.93), description="'mostly' and 'essentially' completed fractions"
     )
     max_time_s: float = Field(1800.0, gt=0, description="robot-time limit of one run")
+    stop_at_completeness: float | None = Field(
+        None,
+        gt=0,
+        le=1,
+        description="end a run once its completeness (explored share of the explorable "
+        "area, from the ground truth) reaches this fraction; a benchmark that measures "
+        "time to 93 % need not run further. None: run to the natural stop or max_time_s",
+    )
     explore_margin_m: float = Field(
         0.15,
         ge=0,

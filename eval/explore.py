@@ -381,7 +381,12 @@ class ExplorationRun:
         self.state.exclude(target)
 
     def _done_by_coverage(self, cov: float) -> bool:
-        return self.stop_coverage is not None and cov >= self.stop_coverage
+        """Whether the run ends here: ``stop_coverage`` set and reached (the reason goes
+        into the record)."""
+        if self.stop_coverage is None or cov < self.stop_coverage:
+            return False
+        self.record.stop_reason = f"stop at {100 * self.stop_coverage:.1f} % completeness"
+        return True
 
     # --------------------------------------------------------------------- runs
     def _on_sigint(self, signum: int, frame: Any) -> None:

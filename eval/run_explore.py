@@ -104,6 +104,7 @@ def run_explore_command(
         mode=mode,
         seed=seed,
         max_time_s=max_time_s or cfg.eval.max_time_s,
+        stop_coverage=cfg.eval.stop_at_completeness,
         control_rate_hz=p.control_rate_hz,
         limits=Limits(v_max=p.v_max, a_max=p.a_max, j_max=p.j_max, w_max=p.w_max),
         plan_time_budget_s=p.time_budget_s,

@@ -218,6 +218,27 @@ def test_resume_skips_partial_and_refuses_other_settings(tmp_path):
         _read_done(spec, "fast", 1800.0)
 
 
+def test_resume_accepts_runs_that_went_at_least_as_far(tmp_path):
+    spec = RunSpec("env4", "env4", "frontier", 0, tmp_path)
+    rec = {"method": "frontier", "seed": 0, "mode": "fast", "partial": False}
+    (tmp_path / "metrics.json").write_text(json.dumps(rec))
+
+    def marker(stop):
+        body = {"mode": "fast", "max_time_s": 5.0, "stop_at_completeness": stop}
+        (tmp_path / "bench.json").write_text(json.dumps(body))
+
+    marker(None)  # ran to the limit: serves any stop
+    assert _read_done(spec, "fast", 5.0, 0.93)["seed"] == 0
+    assert _read_done(spec, "fast", 5.0, None)["seed"] == 0
+    marker(0.95)
+    assert _read_done(spec, "fast", 5.0, 0.93)["seed"] == 0
+    with pytest.raises(EvalError, match=r"stop_at_completeness 0\.95"):
+        _read_done(spec, "fast", 5.0, 0.97)
+    marker(0.93)  # stopped early: not a run to the limit
+    with pytest.raises(EvalError, match="stop_at_completeness"):
+        _read_done(spec, "fast", 5.0, None)
+
+
 def bench(out: Path, *extra: str) -> subprocess.CompletedProcess:
     cmd = [*MASLAM, "bench", "explore", "--out", str(out), *extra]
     return subprocess.run(cmd, capture_output=True, text=True, timeout=300)
@@ -273,6 +294,7 @@ def test_two_methods_write_the_paired_table_and_figure(tmp_path):
         (["--worlds", "env2,env9"], "env1, env2, env3, env4"),
         (["--methods", "frontier,nope"], "frontier"),
         (["--workers", "0"], "--workers"),
+        (["--stop-at", "0.5"], "--stop-at"),
     ],
 )
 def test_bad_input_is_one_line(tmp_path, args, needle):

@@ -255,3 +255,21 @@ def test_ma_slam_runs_with_the_structure_of_its_weights_and_records_it(small_wor
         # the frame of the shipped weights' sidecar, not the config's default "map"
         assert recorded["decision"]["action_frame"] == side["decision_config"]["action_frame"]
         assert recorded["decision"]["action_frame"] != cfg.decision.action_frame
+
+
+def test_stop_at_ends_the_run_at_that_completeness(small_world, run_a, tmp_path):
+    import yaml
+
+    full = json.loads((run_a / "metrics.json").read_text())
+    r = explore(small_world, tmp_path, "--stop-at", "0.75")
+    assert r.returncode == 0, r.stderr[-2000:]
+    m = json.loads((tmp_path / "metrics.json").read_text())
+    assert m["stop_reason"] == "stop at 75.0 % completeness" and not m["natural_stop"]
+    assert 0.75 <= m["stop_completeness"] < full["stop_completeness"]
+    assert m["stop_time_s"] < full["stop_time_s"]
+    # fast mode repeats exactly: the same run up to the stop
+    assert m["time_to_75_s"] == full["time_to_75_s"] and m["time_to_93_s"] is None
+    cfg = yaml.safe_load((tmp_path / "config.yaml").read_text())
+    assert cfg["eval"]["stop_at_completeness"] == 0.75  # the run directory records it
+    bad = explore(small_world, tmp_path / "b", "--stop-at", "1.5")
+    assert bad.returncode != 0 and "stop-at" in bad.stderr
