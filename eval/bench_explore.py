@@ -36,6 +36,7 @@ import re
 import signal
 import sys
 import time
+import warnings
 from collections.abc import Mapping, Sequence
 from concurrent.futures import Future, ProcessPoolExecutor, as_completed
 from dataclasses import dataclass
@@ -80,6 +81,12 @@ RUN_KEYS = (
     "ate_rmse_m",
     "wall_s",
 )
+
+#: completeness levels at which each run's record keeps the time and path length
+#: (``summary.json``'s ``reach``, the figure ``reach.png``)
+REACH_LEVELS = (*(round(0.05 * k, 2) for k in range(1, 19)), 0.93)
+#: the levels of the table in ``results.md``
+TABLE_LEVELS = (0.25, 0.5, 0.75, 0.85, 0.9, 0.93)
 
 
 @dataclass(frozen=True)
@@ -278,6 +285,136 @@ def _orders(
     if not method_order:
         raise EvalError(f"{what}: no runs and no methods")
     return method_order, world_order
+
+
+def reach_levels(
+    coverage_csv: str | Path, levels: Sequence[float] = REACH_LEVELS
+) -> list[list[float | None]] | None:
+    """``[level, time_s, length_m]`` per completeness level: the robot time (s) and path
+    length (m) of the first sample of a run's ``coverage.csv`` (columns ``time_s``,
+    ``length_m``, ``coverage``) at or above the level; ``[level, None, None]`` where the
+    run never reached it. None when the file is missing or unreadable."""
+    try:
+        a = np.loadtxt(coverage_csv, delimiter=",", skiprows=1, ndmin=2)
+    except (OSError, ValueError):
+        return None
+    out: list[list[float | None]] = []
+    for q in levels:
+        hit = np.nonzero(a[:, 2] >= q)[0] if a.size else np.zeros(0, dtype=int)
+        k = int(hit[0]) if hit.size else -1
+        out.append([float(q), float(a[k, 0]), float(a[k, 1])] if k >= 0 else [float(q), None, None])
+    return out
+
+
+def reach_table(
+    runs: Sequence[Mapping[str, Any]],
+    *,
+    methods: Sequence[str] | None = None,
+    worlds: Sequence[str] | None = None,
+    levels: Sequence[float] = TABLE_LEVELS,
+) -> dict[str, dict[str, dict[str, dict[str, Any]]]]:
+    """Per world, method and completeness level (key ``f"{level:.2f}"``): ``n`` (runs
+    that reached the level), ``time_s_mean`` and ``length_m_mean`` over them (None when
+    none did). Reads each run's ``reach`` (:func:`reach_levels`); runs without it count
+    as not reaching any level. Where along the run a method gains or loses against the
+    baseline: the benchmark's 93 % numbers are the last column. Pure."""
+    method_order, world_order = _orders(runs, methods, worlds, "reach_table")
+    table: dict[str, dict[str, dict[str, dict[str, Any]]]] = {}
+    for w in world_order:
+        table[w] = {}
+        for m in method_order:
+            cells: dict[str, dict[str, Any]] = {}
+            group = [r for r in runs if r["world"] == w and r["method"] == m]
+            for q in levels:
+                hits = []
+                for r in group:
+                    row = next((x for x in r.get("reach") or () if abs(x[0] - q) < 1e-9), None)
+                    if row is not None and row[1] is not None:
+                        hits.append(row[1:])
+                a = np.asarray(hits, dtype=np.float64).reshape(-1, 2)
+                cells[f"{q:.2f}"] = {
+                    "n": len(a),
+                    "time_s_mean": float(a[:, 0].mean()) if len(a) else None,
+                    "length_m_mean": float(a[:, 1].mean()) if len(a) else None,
+                }
+            table[w][m] = cells
+    return table
+
+
+def reach_markdown(table: Mapping[str, Mapping[str, Mapping[str, Mapping[str, Any]]]]) -> str:
+    """:func:`reach_table` as markdown: one row per world and method, one column per
+    level, each cell ``length m / time s`` (the mean over the runs that got there)."""
+    levels = list(next(iter(next(iter(table.values())).values())).keys()) if table else []
+    head = "| world | method | " + " | ".join(f"{100 * float(q):.0f} %" for q in levels) + " |\n"
+    lines = [head, "|---|---|" + "---|" * len(levels) + "\n"]
+    for w, rows in table.items():
+        for m, cells in rows.items():
+            vals = []
+            for q in levels:
+                c = cells[q]
+                if c["length_m_mean"] is None:
+                    vals.append("—")
+                else:
+                    vals.append(f"{c['length_m_mean']:.0f} m / {c['time_s_mean']:.0f} s")
+            lines.append(f"| {w} | {m} | " + " | ".join(vals) + " |\n")
+    return "".join(lines)
+
+
+def plot_reach(
+    runs: Sequence[Mapping[str, Any]],
+    path: Path,
+    *,
+    methods: Sequence[str] | None = None,
+    worlds: Sequence[str] | None = None,
+    title: str = "",
+) -> Path:
+    """Mean path length (top row) and robot time (bottom row) to each completeness level,
+    one column per world, one line per method; a level's mean is over the runs that
+    reached it (drawn while at least half of them did). PNG at ``path``."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    method_order, world_order = _orders(runs, methods, worlds, "plot_reach")
+    ncol = len(world_order)
+    fig, axes = plt.subplots(
+        2, ncol, figsize=(3.6 * ncol + 0.6, 6.0), dpi=120, squeeze=False, sharex=True
+    )
+    colours = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+    for i, w in enumerate(world_order):
+        for j, m in enumerate(method_order):
+            group = [r.get("reach") for r in runs if r["world"] == w and r["method"] == m]
+            group = [g for g in group if g]
+            if not group:
+                continue
+            lv = np.array([x[0] for x in group[0]])
+            vals = np.array(
+                [[[np.nan if x[1] is None else x[1], np.nan if x[2] is None else x[2]]
+                  for x in g] for g in group],
+                dtype=np.float64,
+            )  # fmt: skip
+            enough = np.isfinite(vals[:, :, 0]).sum(axis=0) >= max(1, len(group) / 2)
+            with warnings.catch_warnings():  # a level no run reached: nan, not drawn
+                warnings.simplefilter("ignore", RuntimeWarning)
+                mean = np.nanmean(vals, axis=0)
+            for row, k, unit in ((0, 1, "path length to it (m)"), (1, 0, "robot time to it (s)")):
+                ax = axes[row, i]
+                ax.plot(
+                    100 * lv[enough], mean[enough, k], "o-", ms=3, color=colours[j % len(colours)],
+                    label=f"{m} ({len(group)})" if row == 0 else None,
+                )  # fmt: skip
+                ax.set_ylabel(unit if i == 0 else "")
+                ax.grid(True, alpha=0.3)
+        axes[0, i].set_title(w, fontsize=9)
+        axes[1, i].set_xlabel("completeness (%)")
+        axes[0, i].legend(fontsize=7)
+    fig.suptitle(title or "mean time and path length to each completeness", fontsize=9)
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path)
+    plt.close(fig)
+    return path
 
 
 def aggregate(
@@ -627,6 +764,7 @@ def _record(spec: RunSpec, metrics: Mapping[str, Any], resumed: bool) -> dict[st
     rec.update(world=spec.label, method=spec.method, seed=spec.seed)
     rec["resumed"] = resumed
     rec["dir"] = str(spec.out)
+    rec["reach"] = reach_levels(spec.out / "coverage.csv")
     return rec
 
 
@@ -737,6 +875,7 @@ def run_bench_explore(
     runs = [r for r in records if r is not None]
     agg = aggregate(runs, methods=methods, worlds=labels)
     paired = paired_ratios(runs, methods=methods, worlds=labels)
+    reach = reach_table(runs, methods=methods, worlds=labels)
     summary = {
         "bench": "explore",
         "args": {
@@ -756,9 +895,18 @@ def run_bench_explore(
         "runs": runs,
         "aggregate": agg,
         "paired": paired,
+        "reach": reach,
     }
     write_summary(out / "summary.json", _json_safe(summary))
     (out / "results.md").write_text(results_markdown(summary))
+    plot_reach(
+        runs,
+        out / "reach.png",
+        methods=methods,
+        worlds=labels,
+        title=f"{mode} mode: mean path length and robot time to each completeness "
+        "(runs in brackets)",
+    )
     if len(methods) > 1:
         plot_ratios(
             paired,
@@ -888,6 +1036,13 @@ def results_markdown(summary: Mapping[str, Any]) -> str:
         + (" (all: the worlds' runs pooled)" if agg.get("overall") else "")
         + "; collisions: all runs.\n"
         + paired_table(summary.get("paired") or {}, agg["baseline"])
+        + (
+            "\nPath length and robot time to each completeness, mean over the runs that "
+            "reached it (`reach.png` draws the same at 5 % steps):\n\n"
+            + reach_markdown(summary["reach"])
+            if summary.get("reach")
+            else ""
+        )
     )
 
 

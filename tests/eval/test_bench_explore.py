@@ -20,6 +20,10 @@ from maslam.eval.bench_explore import (
     parse_seeds,
     plan_runs,
     plot_ratios,
+    plot_reach,
+    reach_levels,
+    reach_markdown,
+    reach_table,
     results_table,
 )
 from maslam.eval.errors import EvalError
@@ -128,6 +132,64 @@ def test_plot_ratios_writes_a_png(runs, tmp_path):
     assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     bare = plot_ratios(p, tmp_path / "bare.png", baseline="frontier", margins=None)
     assert bare.stat().st_size > 0
+
+
+def write_coverage(path, rows):
+    path.parent.mkdir(parents=True, exist_ok=True)
+    body = "".join(f"{t},{length},{c}\n" for t, length, c in rows)
+    path.write_text("time_s,length_m,coverage\n" + body)
+    return path
+
+
+def test_reach_levels_take_the_first_sample_at_or_above(tmp_path):
+    csv = write_coverage(
+        tmp_path / "coverage.csv",
+        [(0.1, 0.0, 0.1), (5.0, 2.0, 0.3), (9.0, 4.0, 0.52), (12.0, 6.0, 0.49), (20.0, 9.0, 0.8)],
+    )
+    got = reach_levels(csv, levels=(0.1, 0.3, 0.5, 0.75, 0.93))
+    assert got == [
+        [0.1, 0.1, 0.0],
+        [0.3, 5.0, 2.0],
+        [0.5, 9.0, 4.0],  # the first crossing, not the dip after it
+        [0.75, 20.0, 9.0],
+        [0.93, None, None],  # never reached
+    ]
+    assert reach_levels(tmp_path / "missing.csv") is None
+
+
+def test_reach_table_means_over_the_runs_that_reached_a_level():
+    def rec(method, seed, reach):
+        return {"world": "env2", "method": method, "seed": seed, "reach": reach}
+
+    runs = [
+        rec("frontier", 0, [[0.5, 100.0, 20.0], [0.93, 300.0, 60.0]]),
+        rec("frontier", 1, [[0.5, 200.0, 40.0], [0.93, None, None]]),
+        rec("ma-slam", 0, [[0.5, 50.0, 10.0], [0.93, 150.0, 30.0]]),
+        rec("ma-slam", 1, None),  # no coverage.csv: reaches nothing
+    ]
+    t = reach_table(runs, levels=(0.5, 0.93))
+    f, m = t["env2"]["frontier"], t["env2"]["ma-slam"]
+    assert f["0.50"] == {"n": 2, "time_s_mean": 150.0, "length_m_mean": 30.0}
+    assert f["0.93"] == {"n": 1, "time_s_mean": 300.0, "length_m_mean": 60.0}
+    assert m["0.50"]["n"] == 1 and m["0.93"]["length_m_mean"] == 30.0
+    md = reach_markdown(t)
+    assert "| world | method | 50 % | 93 % |" in md
+    assert "| env2 | frontier | 30 m / 150 s | 60 m / 300 s |" in md
+    empty = reach_table([rec("frontier", 0, [[0.5, None, None]])], levels=(0.5,))
+    assert empty["env2"]["frontier"]["0.50"] == {"n": 0, "time_s_mean": None, "length_m_mean": None}
+    assert "| env2 | frontier | — |" in reach_markdown(empty)
+
+
+def test_plot_reach_writes_a_png(tmp_path):
+    reach = [[q, 100 * q, 20 * q] for q in (0.25, 0.5, 0.75, 0.93)]
+    runs = [
+        {"world": w, "method": meth, "seed": 0, "reach": reach}
+        for w in ("env2", "env3")
+        for meth in ("frontier", "ma-slam")
+    ]
+    runs.append({"world": "env3", "method": "ma-slam", "seed": 1, "reach": None})
+    path = plot_reach(runs, tmp_path / "r" / "reach.png")
+    assert path.read_bytes()[:4] == b"\x89PNG"
 
 
 def test_aggregate_orders_by_first_appearance():
@@ -283,6 +345,13 @@ def test_two_methods_write_the_paired_table_and_figure(tmp_path):
     assert cell["seeds"] == [] and cell["length_ratio_mean"] is None  # 5 s: neither at 93 %
     assert "| env4 | boundary-gain | 0 | — | — |" in (out / "results.md").read_text()
     assert (out / "ratios.png").read_bytes()[:4] == b"\x89PNG"
+    assert (out / "reach.png").read_bytes()[:4] == b"\x89PNG"
+    early = summary["reach"]["env4"]["frontier"]["0.25"]
+    run = next(r for r in summary["runs"] if r["method"] == "frontier")
+    first = next(x for x in run["reach"] if x[0] == 0.05)
+    assert first[1] is not None and 0 < first[1] <= 5.0  # 5 % within the 5 s it ran
+    assert early["n"] == (1 if run["stop_completeness"] >= 0.25 else 0)
+    assert "Path length and robot time to each completeness" in (out / "results.md").read_text()
     one = tmp_path / "one"
     assert bench(one, *args, "--methods", "frontier").returncode == 0
     assert not (one / "ratios.png").exists()  # nothing to compare with one method
