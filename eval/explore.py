@@ -30,7 +30,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
-from numpy.typing import NDArray
+from numpy.typing import ArrayLike, NDArray
 
 from maslam.decision.explorer import (
     FACE_MIN_TURN_RAD,
@@ -84,10 +84,28 @@ class RunRecord:
     wall_s: float = 0.0
     stop_reason: str = ""
     frames: list[NDArray[np.uint8]] = field(default_factory=list)
+    # one row per followed path (PATH_COLUMNS): where it started and ended, its target,
+    # its planned length and how it ended (an outcome above, or run_end for the path
+    # under way when the run stopped); SLAM-frame metres, robot seconds
+    paths: list[tuple[float | str, ...]] = field(default_factory=list)
 
 
-def _count(record: RunRecord, outcome: str) -> None:
-    record.outcomes[outcome] = record.outcomes.get(outcome, 0) + 1
+#: the columns of ``paths.csv`` (one row per followed path; positions in the SLAM frame,
+#: metres; times robot seconds; lengths driven metres since the start of the run)
+PATH_COLUMNS = (
+    "start_time_s",
+    "start_length_m",
+    "start_x_m",
+    "start_y_m",
+    "target_x_m",
+    "target_y_m",
+    "planned_m",
+    "end_time_s",
+    "end_length_m",
+    "end_x_m",
+    "end_y_m",
+    "outcome",
+)
 
 
 class ExplorationRun:
@@ -137,6 +155,7 @@ class ExplorationRun:
             raise EvalError(f"mode must be physics or fast, got {mode!r}")
         self.world = world
         self.explorer = explorer
+        self._path_row: tuple[float, ...] | None = None  # the paths.csv row under way
         self.robot = robot
         self.slam = slam
         self.mode = mode
@@ -288,6 +307,7 @@ class ExplorationRun:
             if res.ok and res.path is not None and len(res.path) >= 2:
                 self.record.targets.append(np.asarray(decision.target, dtype=np.float64))
                 self._look_at = decision.look_at
+                self._open_path(pose, decision.target, res.path)
                 return np.asarray(decision.target, dtype=np.float64), res.path
             log.debug("target %s unreachable (%s)", decision.target, res.reason)
             self.record.unreachable += 1
@@ -295,6 +315,35 @@ class ExplorationRun:
             failures += 1
         self.record.stop_reason = "too many planning failures"
         return None
+
+    def _open_path(self, pose: FloatArray, target: ArrayLike, path: FloatArray) -> None:
+        """Start the ``paths.csv`` row of a path about to be followed."""
+        if self._path_row is not None:  # not expected: the previous one had no outcome
+            self._close_path("replaced")
+        t = np.asarray(target, dtype=np.float64)
+        planned = float(np.sum(np.linalg.norm(np.diff(np.asarray(path)[:, :2], axis=0), axis=1)))
+        self._path_row = (
+            self.time_s,
+            self.record.length_m,
+            float(pose[0]),
+            float(pose[1]),
+            float(t[0]),
+            float(t[1]),
+            planned,
+        )
+
+    def _close_path(self, outcome: str) -> None:
+        if self._path_row is None:
+            return
+        p = self.pose_estimate()
+        end = (self.time_s, self.record.length_m, float(p[0]), float(p[1]), outcome)
+        self.record.paths.append(self._path_row + end)
+        self._path_row = None
+
+    def _outcome(self, outcome: str) -> None:
+        """Count how the followed path ended, and close its ``paths.csv`` row."""
+        self.record.outcomes[outcome] = self.record.outcomes.get(outcome, 0) + 1
+        self._close_path(outcome)
 
     def _remember_blockers(self, points: FloatArray) -> None:
         """Keep scan points (SLAM frame) that blocked a path, for the next plans."""
@@ -429,6 +478,7 @@ class ExplorationRun:
         self.record.wall_s = time.perf_counter() - t_wall
         if not self.record.stop_reason:
             self.record.stop_reason = "natural stop" if self.record.natural_stop else "time limit"
+        self._close_path("run_end")
         return self.record
 
     def _start(self) -> None:
@@ -484,13 +534,13 @@ class ExplorationRun:
                     outcome = "target_explored"
                     break
             if outcome == "blocked_replan":
-                _count(self.record, outcome)
+                self._outcome(outcome)
                 replans += 1
                 if replans > 3:
                     self._give_up(target)
                     replans = 0
                 continue
-            _count(self.record, outcome or ("arrived" if completed else "stopped_short"))
+            self._outcome(outcome or ("arrived" if completed else "stopped_short"))
             if not completed and moved_m < 0.05:
                 # Blocked at once (touching close to a wall): do not pick this target
                 # again, and make room before the next path.
@@ -602,7 +652,7 @@ class ExplorationRun:
                 # The latest scan in the SLAM frame, for the follower's blockage check.
                 scan_world = pose2.transform_points(self._est_scan, scans[-1].points())
             if cmd.status in ("arrived", "failed", "timeout", "blocked_replan"):
-                _count(self.record, cmd.status)
+                self._outcome(cmd.status)
             if cmd.status in ("arrived", "failed", "timeout"):
                 if cmd.status == "arrived":
                     self.explorer_reached(target)
@@ -627,7 +677,7 @@ class ExplorationRun:
                 if self._done_by_coverage(cov):
                     return
                 if target is not None and not self._target_still_useful(grid, target):
-                    _count(self.record, "target_explored")
+                    self._outcome("target_explored")
                     self.robot.apply_command(0.0, 0.0)
                     self.explorer_reached(target)
                     follower = None
@@ -691,8 +741,9 @@ def summarise(
 def write_outputs(
     out: Any, record: RunRecord, slam: SlamPipeline, world: World, metrics: dict[str, Any]
 ) -> list[Any]:
-    """Write metrics.json, map.{pgm,yaml,png}, both TUM trajectories, coverage.png (and
-    run.gif when frames were recorded) into the folder ``out``. Every file is complete on
+    """Write metrics.json, map.{pgm,yaml,png}, both TUM trajectories, coverage.{png,csv},
+    paths.csv (:data:`PATH_COLUMNS`; and run.gif when frames were recorded) into the
+    folder ``out``. Every file is complete on
     its own (written atomically), so a partial run still leaves valid files."""
     from pathlib import Path
 
@@ -722,6 +773,12 @@ def write_outputs(
         fmt="%.6f",
     )
     files.append(csv)
+    paths_csv = out / "paths.csv"
+    rows = [",".join(PATH_COLUMNS)]
+    for r in record.paths:
+        rows.append(",".join(f"{v:.3f}" if isinstance(v, float) else str(v) for v in r))
+    paths_csv.write_text("\n".join(rows) + "\n")
+    files.append(paths_csv)
     if record.frames:
         files.append(_write_gif(out / "run.gif", record.frames))
     files.append(write_summary(out / "metrics.json", metrics))

@@ -273,3 +273,30 @@ def test_stop_at_ends_the_run_at_that_completeness(small_world, run_a, tmp_path)
     assert cfg["eval"]["stop_at_completeness"] == 0.75  # the run directory records it
     bad = explore(small_world, tmp_path / "b", "--stop-at", "1.5")
     assert bad.returncode != 0 and "stop-at" in bad.stderr
+
+
+def test_paths_csv_has_a_row_per_followed_path(run_a):
+    import csv
+
+    from maslam.eval.explore import PATH_COLUMNS
+
+    m = json.loads((run_a / "metrics.json").read_text())
+    with (run_a / "paths.csv").open() as f:
+        reader = csv.DictReader(f)
+        assert tuple(reader.fieldnames) == PATH_COLUMNS
+        rows = list(reader)
+    outcomes = [r["outcome"] for r in rows]
+    # every counted outcome has its row; the path under way at the stop ends as run_end
+    for k, n in m["path_outcomes"].items():
+        assert outcomes.count(k) == n
+    assert len(rows) - sum(m["path_outcomes"].values()) == outcomes.count("run_end") <= 1
+    num = np.array([[float(r[c]) for c in PATH_COLUMNS[:-1]] for r in rows])
+    start_t, start_l, end_t, end_l = num[:, 0], num[:, 1], num[:, 7], num[:, 8]
+    assert np.all(end_t >= start_t) and np.all(end_l >= start_l - 1e-6)
+    assert np.all(start_t[1:] >= end_t[:-1] - 1e-6)  # one after the other
+    assert np.all(num[:, 6] > 0)  # planned lengths
+    assert end_l[-1] <= m["stop_length_m"] + 1e-3
+    arrived = np.array([o == "arrived" for o in outcomes])
+    # an arrival ends at its target (fast mode follows the path exactly; SLAM frame)
+    gap = np.hypot(num[arrived, 9] - num[arrived, 4], num[arrived, 10] - num[arrived, 5])
+    assert arrived.any() and np.median(gap) < 0.3
