@@ -742,9 +742,9 @@ def write_outputs(
     out: Any, record: RunRecord, slam: SlamPipeline, world: World, metrics: dict[str, Any]
 ) -> list[Any]:
     """Write metrics.json, map.{pgm,yaml,png}, both TUM trajectories, coverage.{png,csv},
-    paths.csv (:data:`PATH_COLUMNS`; and run.gif when frames were recorded) into the
-    folder ``out``. Every file is complete on
-    its own (written atomically), so a partial run still leaves valid files."""
+    paths.csv (:data:`PATH_COLUMNS`) and run.gif when frames were recorded into the
+    folder ``out``. Every file is complete on its own, so a partial run still leaves
+    valid files."""
     from pathlib import Path
 
     from maslam.slam.writers import write_map, write_summary, write_tum

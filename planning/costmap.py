@@ -59,6 +59,24 @@ def _clearance(occupied: NDArray[np.bool_], resolution: float) -> NDArray[np.flo
     return clearance
 
 
+def segment_clear(
+    traversable: NDArray[np.bool_], resolution: float, a: ArrayLike, b: ArrayLike
+) -> bool:
+    """Whether every cell of the boolean mask ``traversable`` (resolution m/cell, grid
+    frame with its origin at the mask's corner) on the segment ``a -> b`` (m) is true:
+    :meth:`Costmap.segment_valid_local` without the costmap (for callbacks that must not
+    hold it, such as OMPL's motion validator)."""
+    return bool(
+        _kernels.walk_clear(
+            traversable,
+            float(a[0]) / resolution,
+            float(a[1]) / resolution,
+            float(b[0]) / resolution,
+            float(b[1]) / resolution,
+        )
+    )
+
+
 @dataclass(eq=False)
 class Costmap:
     """An :class:`OccupancyGrid` with its clearance field and traversable mask.
@@ -226,16 +244,7 @@ class Costmap:
         the same cells as :meth:`segment_cells_local`; a segment through a grid corner
         also needs the two cells beside that corner.
         """
-        res = self.resolution
-        return bool(
-            _kernels.walk_clear(
-                self.traversable,
-                float(a[0]) / res,
-                float(a[1]) / res,
-                float(b[0]) / res,
-                float(b[1]) / res,
-            )
-        )
+        return segment_clear(self.traversable, self.resolution, a, b)
 
     def segment_valid(self, a: ArrayLike, b: ArrayLike) -> bool:
         """Whether every cell on the world segment ``a -> b`` (m) is traversable."""

@@ -17,8 +17,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from maslam.planning import _kernels
-from maslam.planning.costmap import Costmap
+from maslam.planning.costmap import Costmap, segment_clear
 from maslam.planning.errors import PlanningError
 
 log = logging.getLogger(__name__)
@@ -69,15 +68,14 @@ class _Context:
         self._valid = valid
         self.ss.setStateValidityChecker(valid)
         si = self.ss.getSpaceInformation()
+
         # The edge check holds the traversability array, not the costmap: the costmap's
         # cache holds this context, and a cycle through OMPL's C++ objects (which Python's
         # collector cannot see into) would keep them all alive to interpreter exit, where
         # nanobind reports them as leaks.
-        walk_clear = _kernels.walk_clear
-
         class _EdgeValidator(ob.MotionValidator):
             def checkMotion(self, s1: Any, s2: Any, *rest: Any) -> bool:
-                return bool(walk_clear(trav, s1[0] / res, s1[1] / res, s2[0] / res, s2[1] / res))
+                return segment_clear(trav, res, (s1[0], s1[1]), (s2[0], s2[1]))
 
         self.mv = _EdgeValidator(si)
         si.setMotionValidator(self.mv)
