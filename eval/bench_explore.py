@@ -801,9 +801,10 @@ def run_bench_explore(
     ``max_time_s``: robot-time limit of each run (s; default ``eval.max_time_s`` of the
     config). ``stop_at``: end each run at this completeness (``eval.stop_at_completeness``;
     at least the config's upper coverage threshold, 0.93, whose time and length the
-    benchmark measures); a benchmark to 93 % then takes about half the wall time of one
-    that runs to the limit. ``config``: the YAML file (then the ``MASLAM__*``
-    environment) every run starts from, as ``maslam explore --config``.
+    benchmark measures); a benchmark to 93 % then takes a fraction of the wall time of
+    one that runs to the limit (the issue-8 batch of 135 physics runs: 16 min, not 56).
+    ``config``: the YAML file (then the ``MASLAM__*`` environment) every run starts
+    from, as ``maslam explore --config``.
     """
     from maslam.eval.config import load_config
     from maslam.eval.rundir import prepare_run_dir
@@ -1100,8 +1101,8 @@ def register(app: typer.Typer, bench_app: typer.Typer) -> None:
         stop_at: Annotated[
             float | None,
             typer.Option(
-                help="end each run at this completeness (>= 0.93, e.g. 0.93: about half "
-                "the wall time); default: run to the natural stop or the time limit"
+                help="end each run at this completeness (>= 0.93, e.g. 0.93: a fraction "
+                "of the wall time); default: run to the natural stop or the time limit"
             ),
         ] = None,
         resume: Annotated[
