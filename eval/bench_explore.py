@@ -408,7 +408,8 @@ def plot_reach(
                 ax.grid(True, alpha=0.3)
         axes[0, i].set_title(w, fontsize=9)
         axes[1, i].set_xlabel("completeness (%)")
-        axes[0, i].legend(fontsize=7)
+        if axes[0, i].get_legend_handles_labels()[0]:
+            axes[0, i].legend(fontsize=7)
     fig.suptitle(title or "mean time and path length to each completeness", fontsize=9)
     fig.tight_layout()
     path.parent.mkdir(parents=True, exist_ok=True)

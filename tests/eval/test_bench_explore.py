@@ -3,6 +3,7 @@
 import json
 import subprocess
 import sys
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -188,7 +189,10 @@ def test_plot_reach_writes_a_png(tmp_path):
         for meth in ("frontier", "ma-slam")
     ]
     runs.append({"world": "env3", "method": "ma-slam", "seed": 1, "reach": None})
-    path = plot_reach(runs, tmp_path / "r" / "reach.png")
+    runs.append({"world": "env4", "method": "frontier", "seed": 0, "reach": None})
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # a world without data: an empty panel, no warning
+        path = plot_reach(runs, tmp_path / "r" / "reach.png")
     assert path.read_bytes()[:4] == b"\x89PNG"
 
 
