@@ -294,16 +294,15 @@ def reach_levels(
     length (m) of the first sample of a run's ``coverage.csv`` (columns ``time_s``,
     ``length_m``, ``coverage``) at or above the level; ``[level, None, None]`` where the
     run never reached it. None when the file is missing or unreadable."""
+    from maslam.eval.coverage import CoverageLog
+
     try:
-        a = np.loadtxt(coverage_csv, delimiter=",", skiprows=1, ndmin=2)
+        a = np.loadtxt(coverage_csv, delimiter=",", skiprows=1, ndmin=2).reshape(-1, 3)
     except (OSError, ValueError):
         return None
-    out: list[list[float | None]] = []
-    for q in levels:
-        hit = np.nonzero(a[:, 2] >= q)[0] if a.size else np.zeros(0, dtype=int)
-        k = int(hit[0]) if hit.size else -1
-        out.append([float(q), float(a[k, 0]), float(a[k, 1])] if k >= 0 else [float(q), None, None])
-    return out
+    # the same first crossing as metrics.json's time_to_93_s / length_to_93_m
+    log_ = CoverageLog(a[:, 0].tolist(), a[:, 1].tolist(), a[:, 2].tolist())
+    return [[float(q), *log_.first_reaching(q)] for q in levels]
 
 
 def reach_table(

@@ -40,7 +40,7 @@ from maslam.decision.explorer import (
 )
 from maslam.eval.coverage import CoverageLog, CoverageScorer
 from maslam.eval.errors import EvalError
-from maslam.planning import Follower, Limits, plan, smooth
+from maslam.planning import Follower, Limits, plan, polyline_length, smooth
 from maslam.planning.follower import blocked_clearance, polyline_blockers
 from maslam.sim.worlds import World
 from maslam.slam import pose2
@@ -85,8 +85,9 @@ class RunRecord:
     stop_reason: str = ""
     frames: list[NDArray[np.uint8]] = field(default_factory=list)
     # one row per followed path (PATH_COLUMNS): where it started and ended, its target,
-    # its planned length and how it ended (an outcome above, or run_end for the path
-    # under way when the run stopped); SLAM-frame metres, robot seconds
+    # its planned length and how it ended (an outcome above; run_end for the path under
+    # way when the run stopped; replaced, never expected, for a path that got no outcome
+    # before the next one started); SLAM-frame metres, robot seconds
     paths: list[tuple[float | str, ...]] = field(default_factory=list)
 
 
@@ -321,7 +322,7 @@ class ExplorationRun:
         if self._path_row is not None:  # not expected: the previous one had no outcome
             self._close_path("replaced")
         t = np.asarray(target, dtype=np.float64)
-        planned = float(np.sum(np.linalg.norm(np.diff(np.asarray(path)[:, :2], axis=0), axis=1)))
+        planned = polyline_length(np.asarray(path)[:, :2])
         self._path_row = (
             self.time_s,
             self.record.length_m,
