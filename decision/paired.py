@@ -51,8 +51,11 @@ def _episodes(
     env: ExploreEnv,
     seeds: Sequence[int],
     progress: Callable[[str, int], None] | None,
+    agreement: bool = False,
 ) -> np.ndarray:
-    """(n, 4) float64: path (m), robot time (s), decisions, completeness at the end."""
+    """(n, 5) float64: path (m), robot time (s), decisions, completeness at the end, and
+    (with ``agreement``, else NaN) the share of the policy's decisions that chose the
+    demonstrator's point in the state the policy reached (1 for the demonstrator)."""
     model = None
     if policy != DEMONSTRATOR:
         import torch
@@ -64,26 +67,39 @@ def _episodes(
     rows = []
     for i, seed in enumerate(seeds):
         obs, _ = env.reset(seed=int(seed))
-        state, start, n = None, np.array([True]), 0
+        state, start, n, same = None, np.array([True]), 0, 0
         while True:
             if model is None:
                 point = env.demonstrated_point()
                 if point is None:
                     break
                 action = env.action_for(point)
+                same += 1
             else:
                 action, state = model.predict(
                     obs, state=state, episode_start=start, deterministic=True
                 )
                 start = np.array([False])
+                if agreement:
+                    demo = env.demonstrated_point()
+                    if demo is not None and np.allclose(
+                        np.asarray(action).reshape(-1), env.action_for(demo), atol=1e-6
+                    ):
+                        same += 1
             obs, _r, terminated, truncated, _info = env.step(action)
             n += 1
             if terminated or truncated:
                 break
-        rows.append((env.path_length_m, env.time_s, n, env.completeness))
+        agree = same / n if (n and (agreement or model is None)) else float("nan")
+        rows.append((env.path_length_m, env.time_s, n, env.completeness, agree))
         if progress is not None:
             progress(policy, i + 1)
     return np.asarray(rows, dtype=np.float64)
+
+
+def _or_none(x: float) -> float | None:
+    """``None`` for NaN (a value not measured), so that the result stays plain JSON."""
+    return None if math.isnan(x) else x
 
 
 def _mean_se(x: np.ndarray) -> tuple[float, float]:
@@ -148,8 +164,13 @@ def paired_held_out(
     episodes: int = 200,
     first_seed: int = 1000,
     progress: Callable[[str, int], None] | None = None,
+    agreement: bool = False,
 ) -> dict[str, Any]:
     """Run every policy on the same ``episodes`` held-out starts; compare to the first.
+
+    ``agreement``: also ask the demonstrator at each of a policy's decisions and report
+    the share of decisions in which the policy chose its point (``"agreement"``, the
+    mean over starts; NaN without it), which costs one demonstrator decision per step.
 
     Returns ``{"episodes", "first_seed", "policies": [{"policy", "path_m", "time_s",
     "decisions", "completeness", "per_episode": {"path_m": [...], ...}}],
@@ -167,7 +188,7 @@ def paired_held_out(
     seeds = [first_seed + i for i in range(episodes)]
     names = [str(p) for p in policies]
     # by position, not by name: the same file may be listed twice (a repeatability check)
-    runs = [_episodes(name, env, seeds, progress) for name in names]
+    runs = [_episodes(name, env, seeds, progress, agreement) for name in names]
     out: dict[str, Any] = {"episodes": episodes, "first_seed": first_seed, "policies": []}
     for name, r in zip(names, runs, strict=True):
         log.info(
@@ -185,11 +206,13 @@ def paired_held_out(
                 "time_s": float(r[:, 1].mean()),
                 "decisions": float(r[:, 2].mean()),
                 "completeness": float(r[:, 3].mean()),
+                "agreement": _or_none(float(r[:, 4].mean())),
                 "per_episode": {
                     "path_m": r[:, 0].tolist(),
                     "time_s": r[:, 1].tolist(),
                     "decisions": r[:, 2].astype(int).tolist(),
                     "completeness": r[:, 3].tolist(),
+                    "agreement": [_or_none(a) for a in r[:, 4].tolist()],
                 },
             }
         )
@@ -205,17 +228,19 @@ def paired_table(res: dict[str, Any]) -> str:
     lines = [
         f"{res['episodes']} held-out starts from seed {res['first_seed']}, fast mode",
         "",
-        "| policy | path (m) | time (s) | decisions | path - first (m, ± s.e.) "
-        "| shorter / same / longer |",
-        "|---|---|---|---|---|---|",
+        "| policy | path (m) | time (s) | decisions | agreement with the demonstrator "
+        "| path - first (m, ± s.e.) | shorter / same / longer |",
+        "|---|---|---|---|---|---|---|",
     ]
     for i, p in enumerate(res["policies"]):
         d = res["paired"][i - 1] if i else None
         diff = f"{d['path_diff_m']:+.1f} ± {d['path_diff_se_m']:.1f}" if d else "(baseline)"
         counts = f"{d['shorter']} / {d['same']} / {d['longer']}" if d else ""
+        agree = p.get("agreement")
+        agree_s = f"{agree:.3f}" if agree is not None else ""
         lines.append(
             f"| {p['policy']} | {p['path_m']:.1f} | {p['time_s']:.0f} | {p['decisions']:.1f} "
-            f"| {diff} | {counts} |"
+            f"| {agree_s} | {diff} | {counts} |"
         )
     for d in res["paired"]:
         if "both_done" not in d:

@@ -189,6 +189,13 @@ def bench_paired(
         Path | None, typer.Option(help="write the result (per-start values too) to this JSON")
     ] = None,
     config: Annotated[Path | None, typer.Option("--config", "-c", help="YAML config")] = None,
+    agreement: Annotated[
+        bool,
+        typer.Option(
+            help="also report how often each policy chose the demonstrator's point in the "
+            "states it reached (one demonstrator decision more per step)"
+        ),
+    ] = False,
 ) -> None:
     """Policies on the same held-out starts (fast mode, deterministic): driven path and
     robot time per start, and each policy's paired difference to the first (mean ±
@@ -214,6 +221,7 @@ def bench_paired(
         episodes=episodes,
         first_seed=first_seed,
         progress=progress,
+        agreement=agreement,
     )
     if out is not None:
         out.parent.mkdir(parents=True, exist_ok=True)

@@ -84,6 +84,15 @@ class EvalConfig(StrictModel):
         description="pure-pursuit lookahead (m) on paths planned with a fallback margin "
         "(a shorter one cuts corners less in tight doors)",
     )
+    explore_retire_view_fraction: float = Field(
+        0.0,
+        ge=0,
+        lt=1,
+        description="also retire a target on the way (re-decide) once the unknown area "
+        "visible from it has fallen below this fraction of what it was when chosen (the "
+        "view it was chosen for has mostly been seen); 0: only when no unknown cell is "
+        "left within 1 m of it (ours, session 22)",
+    )
 
 
 class MaslamConfig(StrictModel):

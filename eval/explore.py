@@ -32,6 +32,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from maslam.decision.candidates import visible_unknown_m2
 from maslam.decision.explorer import (
     FACE_MIN_TURN_RAD,
     RETIRE_RADIUS_M,
@@ -151,6 +152,7 @@ class ExplorationRun:
         trapped_fraction: float = 0.1,
         squeeze_frontier_m: float = 2.0,
         structure: StructureParams | None = None,
+        retire_view_fraction: float = 0.0,
     ) -> None:
         if mode not in ("physics", "fast"):
             raise EvalError(f"mode must be physics or fast, got {mode!r}")
@@ -167,6 +169,12 @@ class ExplorationRun:
         # a target whose surroundings (this radius) hold no unknown cell is retired on
         # the way: checked every recheck period (physics) or path part (fast)
         self.retire_radius_m = float(retire_radius_m)
+        # ... or once the unknown area visible from it has fallen below this fraction of
+        # its area when chosen (0: off)
+        if not 0.0 <= retire_view_fraction < 1.0:
+            raise EvalError(f"retire_view_fraction must be in [0, 1), got {retire_view_fraction}")
+        self.retire_view_fraction = float(retire_view_fraction)
+        self._target_view0_m2 = 0.0  # the current target's visible unknown area when chosen
         if not fast_check_every_m > 0:
             raise EvalError(f"fast_check_every_m must be > 0 m, got {fast_check_every_m}")
         self.fast_check_every_m = float(fast_check_every_m)
@@ -308,6 +316,8 @@ class ExplorationRun:
             if res.ok and res.path is not None and len(res.path) >= 2:
                 self.record.targets.append(np.asarray(decision.target, dtype=np.float64))
                 self._look_at = decision.look_at
+                if self.retire_view_fraction > 0:
+                    self._target_view0_m2 = self._target_view_m2(grid, decision.target)
                 self._open_path(pose, decision.target, res.path)
                 return np.asarray(decision.target, dtype=np.float64), res.path
             log.debug("target %s unreachable (%s)", decision.target, res.reason)
@@ -600,9 +610,20 @@ class ExplorationRun:
         if reached is not None:
             reached(target)
 
+    def _target_view_m2(self, grid: OccupancyGrid, target: ArrayLike) -> float:
+        """The unknown area (m^2) a 360-degree lidar would see from ``target`` (map m)."""
+        return float(visible_unknown_m2(grid, np.asarray(target, dtype=np.float64)[:2])[0])
+
     def _target_still_useful(self, grid: OccupancyGrid, target: FloatArray) -> bool:
-        """True while unknown cells remain within ~1 m of the target."""
-        return unknown_near(grid, target, self.retire_radius_m)
+        """True while unknown cells remain within ~1 m of the target and (with
+        ``retire_view_fraction``) the unknown area visible from it is at least that
+        fraction of what it was when the target was chosen."""
+        if not unknown_near(grid, target, self.retire_radius_m):
+            return False
+        if self.retire_view_fraction > 0 and self._target_view0_m2 > 0:
+            now = self._target_view_m2(grid, target)
+            return now >= self.retire_view_fraction * self._target_view0_m2
+        return True
 
     def _run_physics(self) -> None:
         follower: Follower | None = None

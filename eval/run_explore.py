@@ -120,6 +120,7 @@ def run_explore_command(
         tight_speed_mps=cfg.eval.explore_tight_speed_mps,
         tight_lookahead_m=cfg.eval.explore_tight_lookahead_m,
         push_spacing_m=cfg.eval.explore_push_spacing_m,
+        retire_view_fraction=cfg.eval.explore_retire_view_fraction,
         frame_every_s=10.0 if gif else None,
         progress=progress,
         structure=cfg.structure,

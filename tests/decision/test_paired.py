@@ -56,6 +56,34 @@ def test_a_policy_paired_with_itself_differs_by_nothing(tmp_path: Path) -> None:
     json.dumps(res)  # plain JSON types only
 
 
+def test_agreement_with_the_demonstrator_is_measured_on_request(tmp_path: Path) -> None:
+    base = {
+        "episode_length": 4,
+        "demonstrator": "boundary-gain",
+        "action_head": "candidate",
+        "action_frame": "robot",
+        "observation_window": "robot",
+        "max_candidates": 16,
+        "candidate_scores": True,
+        "endgame_min_view_m2": 2.0,
+    }
+    prior_cfg = small_training_config(**base, candidate_prior_m=1.0)  # untrained: the rule
+    for sub in ("prior", "plain"):
+        (tmp_path / sub).mkdir()
+    prior = _weights(tmp_path / "prior", prior_cfg)
+    plain = _weights(tmp_path / "plain", small_training_config(**base))
+    res = paired_held_out([DEMONSTRATOR, prior], cfg=prior_cfg, episodes=2, agreement=True)
+    rule, net = res["policies"]
+    assert rule["agreement"] == 1.0 and net["agreement"] == 1.0
+    assert res["paired"][0]["path_diff_m"] == 0.0  # the rule in the network drives the same
+    res = paired_held_out([plain], cfg=small_training_config(**base), episodes=2, agreement=True)
+    assert 0.0 <= res["policies"][0]["agreement"] < 1.0  # an untrained scorer is not the rule
+    res = paired_held_out([plain], cfg=small_training_config(**base), episodes=1)
+    assert res["policies"][0]["agreement"] is None  # not measured
+    assert "agreement" in paired_table(res)
+    json.dumps(res)
+
+
 def test_paired_evaluation_errors(tmp_path: Path) -> None:
     cfg = small_training_config()
     with pytest.raises(DecisionError, match="no policy"):

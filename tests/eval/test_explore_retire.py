@@ -192,3 +192,57 @@ def test_remembered_blockers_never_shut_the_robot_in():
     assert got is not None and run.record.unreachable == 0
     target, path = got
     np.testing.assert_allclose(path[-1], target, atol=0.1)
+
+
+class _SliverSlam(_Slam):
+    """After ``known_after_m`` only a sliver of the unknown strip is left, within 1 m of
+    the target: its surroundings still hold unknown cells, but it shows almost nothing."""
+
+    def __init__(self, robot: "_Robot", known_after_m: float) -> None:
+        super().__init__(robot, known_after_m)
+        data = _room(False).data.copy()
+        data[round(1.5 / RES) : round(1.7 / RES), round(5.5 / RES) : round(5.6 / RES)] = -1
+        self.after = OccupancyGrid(data, RES, np.zeros(3))
+
+
+def test_a_target_whose_view_was_seen_is_retired_with_the_view_fraction():
+    def run_with(fraction: float):
+        robot = _Robot()
+        run = ExplorationRun(
+            generate_office(1, target_area_m2=40, flavour="rooms"),
+            _OneTarget(),
+            robot,
+            _SliverSlam(robot, 1.0),
+            mode="fast",
+            planner="grid",
+            squeeze_m=0.0,
+            retire_view_fraction=fraction,
+        )
+        run._est_scan = robot.pose.copy()
+        run._odom_scan = robot.pose.copy()
+        run._run_fast()
+        return run, robot
+
+    assert unknown_near(_SliverSlam(_Robot(), 0.0).grid(), np.array([4.8, 1.6]), 1.0)
+    run, robot = run_with(0.3)
+    assert run._target_view0_m2 > 1.0  # the strip, seen from the target
+    assert run.record.outcomes == {"target_explored": 1} and robot.distance_m == 1.0
+    run, robot = run_with(0.0)  # off: the sliver keeps the target to the end
+    assert run.record.outcomes == {"arrived": 1} and robot.distance_m > 3.5
+
+
+def test_retire_view_fraction_is_checked():
+    import pytest
+
+    from maslam.eval.errors import EvalError
+
+    robot = _Robot()
+    with pytest.raises(EvalError, match="retire_view_fraction"):
+        ExplorationRun(
+            generate_office(1, target_area_m2=40, flavour="rooms"),
+            _OneTarget(),
+            robot,
+            _Slam(robot, 1.0),
+            mode="fast",
+            retire_view_fraction=1.0,
+        )
