@@ -148,14 +148,6 @@ class DecisionConfig(StrictModel):
         "rows sharing its action, and the env aims at that row; ours, session 15); a "
         "deterministic choice is the argmax row either way",
     )
-    residual_decay: float = Field(
-        0.0,
-        ge=0,
-        description="candidate head with the rule's prior: decoupled (AdamW) weight decay "
-        "on the parameters that move the policy away from the prior (the residual's "
-        "output layer, the LSTM query, the prior's log-scale), whose zero is the prior "
-        "itself, so PPO's fine-tune is held near the rule (ours, session 22); 0: none",
-    )
     endgame_min_view_m2: float = Field(
         0.0,
         ge=0,

@@ -404,30 +404,10 @@ class _ChoiceLstmPolicy(RecurrentMultiInputActorCriticPolicy):
         # candidate_sampling: categorical); None: Gaussian noise around the mean point
         self.row_choice: RowChoiceDistribution | None = None
 
-    def anchored_parameters(self) -> list[nn.Parameter]:
-        """Parameters whose zero is the policy's prior (none without one)."""
-        return []
-
     def _rebuild_optimizer(self) -> None:
         # the parent built its optimizer before the subclass's own layers existed
-        decay = float(getattr(self, "residual_decay", 0.0))
-        anchored = self.anchored_parameters() if decay > 0 else []
-        if not anchored:
-            self.optimizer = self.optimizer_class(
-                self.parameters(), lr=self._lr0, **self.optimizer_kwargs
-            )
-            return
-        # decoupled weight decay pulls only the anchored parameters towards zero, i.e.
-        # the policy towards its prior (decision.residual_decay)
-        ids = {id(p) for p in anchored}
-        rest = [p for p in self.parameters() if id(p) not in ids]
-        self.optimizer = torch.optim.AdamW(
-            [
-                {"params": rest, "weight_decay": 0.0},
-                {"params": anchored, "weight_decay": decay},
-            ],
-            lr=self._lr0,
-            **{k: v for k, v in self.optimizer_kwargs.items() if k != "weight_decay"},
+        self.optimizer = self.optimizer_class(
+            self.parameters(), lr=self._lr0, **self.optimizer_kwargs
         )
 
     def _build(self, lr_schedule: Any) -> None:
@@ -529,11 +509,8 @@ class CandidateLstmPolicy(_ChoiceLstmPolicy):
     (:class:`RowChoiceDistribution`) instead of Gaussian noise around the expected point.
     """
 
-    def __init__(
-        self, *args: Any, categorical: bool = False, residual_decay: float = 0.0, **kwargs: Any
-    ) -> None:
+    def __init__(self, *args: Any, categorical: bool = False, **kwargs: Any) -> None:
         super().__init__(*args, **kwargs)
-        self.residual_decay = float(residual_decay)
         if categorical:
             self.row_choice = RowChoiceDistribution()
         fe = self.features_extractor
@@ -551,14 +528,6 @@ class CandidateLstmPolicy(_ChoiceLstmPolicy):
         nn.init.zeros_(self.query.weight)
         nn.init.zeros_(self.query.bias)
         self._rebuild_optimizer()
-
-    def anchored_parameters(self) -> list[nn.Parameter]:
-        """With the rule's prior: the residual's output layer, the LSTM query and the
-        prior's log-scale, all zero in the untrained policy, which is then the prior."""
-        fe = self.features_extractor
-        if fe.prior is None:
-            return []
-        return [*self.score[2].parameters(), *self.query.parameters(), fe.prior_log_scale]
 
     def candidate_logits(self, latent_pi: torch.Tensor) -> torch.Tensor:
         """Per-candidate logits ``(B, K)`` (padding rows ``-1e9``) for the actor latent of
@@ -629,11 +598,6 @@ def policy_kwargs(cfg: DecisionConfig | None = None) -> dict[str, Any]:
             **(
                 {"categorical": True}
                 if cfg.action_head == "candidate" and cfg.candidate_sampling == "categorical"
-                else {}
-            ),
-            **(
-                {"residual_decay": cfg.residual_decay}
-                if cfg.action_head == "candidate" and cfg.residual_decay > 0
                 else {}
             ),
         }

@@ -322,48 +322,6 @@ def test_the_rule_prior_starts_the_candidate_head_at_the_rule() -> None:
         )
 
 
-def test_residual_decay_pulls_only_the_residual_back_to_the_prior() -> None:
-    torch = pytest.importorskip("torch")
-    from stable_baselines3.common.vec_env import DummyVecEnv
-
-    from maslam.decision.env import ExploreEnv
-    from maslam.decision.policy import make_model
-
-    cfg = small_training_config(
-        action_head="candidate",
-        action_frame="robot",
-        observation_window="robot",
-        max_candidates=8,
-        candidate_scores=True,
-        candidate_prior_m=1.0,
-        residual_decay=5.0,
-        learning_rate=1e-2,
-    )
-    model = make_model(DummyVecEnv([lambda: ExploreEnv(cfg)]), cfg, seed=0)
-    pol = model.policy
-    anchored = pol.anchored_parameters()
-    assert len(anchored) == 5  # the residual's output weight and bias, the query's, the scale
-    groups = pol.optimizer.param_groups
-    assert [g["weight_decay"] for g in groups] == [0.0, 5.0]
-    assert {id(p) for p in groups[1]["params"]} == {id(p) for p in anchored}
-    other = pol.score[0].weight
-    with torch.no_grad():
-        for p in [*anchored, other]:
-            p.fill_(1.0)
-    for _ in range(3):  # no gradient: only the decay moves parameters
-        pol.optimizer.zero_grad()
-        for p in pol.parameters():
-            p.grad = torch.zeros_like(p)
-        pol.optimizer.step()
-    assert all(float(p.detach().abs().max()) < 0.9 for p in anchored)
-    assert float(other.detach().abs().min()) == 1.0
-    # without the option (or without the prior) the optimizer is sb3's, one group
-    plain = make_model(
-        DummyVecEnv([lambda: ExploreEnv(cfg)]), cfg.model_copy(update={"residual_decay": 0.0})
-    )
-    assert len(plain.policy.optimizer.param_groups) == 1
-
-
 def test_the_rule_prior_is_fixed_and_applies_the_rule_filters() -> None:
     torch = pytest.importorskip("torch")
     from maslam.decision.env import ExploreEnv
