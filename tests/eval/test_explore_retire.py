@@ -93,18 +93,21 @@ class _OneTarget:
         self.reached.append(np.asarray(target).copy())
 
 
-def _run(known_after_m: float):
+def _run(known_after_m: float, slam: type = _Slam, **kwargs: object):
+    """One fast-mode run of :class:`_OneTarget` on ``slam``'s map (``kwargs`` go to
+    :class:`ExplorationRun`)."""
     robot = _Robot()
     explorer = _OneTarget()
     run = ExplorationRun(
         generate_office(1, target_area_m2=40, flavour="rooms"),
         explorer,
         robot,
-        _Slam(robot, known_after_m),
+        slam(robot, known_after_m),
         mode="fast",
         planner="grid",
         squeeze_m=0.0,
         fast_check_every_m=0.5,
+        **kwargs,
     )
     run._est_scan = robot.pose.copy()
     run._odom_scan = robot.pose.copy()
@@ -206,28 +209,11 @@ class _SliverSlam(_Slam):
 
 
 def test_a_target_whose_view_was_seen_is_retired_with_the_view_fraction():
-    def run_with(fraction: float):
-        robot = _Robot()
-        run = ExplorationRun(
-            generate_office(1, target_area_m2=40, flavour="rooms"),
-            _OneTarget(),
-            robot,
-            _SliverSlam(robot, 1.0),
-            mode="fast",
-            planner="grid",
-            squeeze_m=0.0,
-            retire_view_fraction=fraction,
-        )
-        run._est_scan = robot.pose.copy()
-        run._odom_scan = robot.pose.copy()
-        run._run_fast()
-        return run, robot
-
     assert unknown_near(_SliverSlam(_Robot(), 0.0).grid(), np.array([4.8, 1.6]), 1.0)
-    run, robot = run_with(0.3)
+    run, robot, _ = _run(1.0, _SliverSlam, retire_view_fraction=0.3)
     assert run._target_view0_m2 > 1.0  # the strip, seen from the target
     assert run.record.outcomes == {"target_explored": 1} and robot.distance_m == 1.0
-    run, robot = run_with(0.0)  # off: the sliver keeps the target to the end
+    run, robot, _ = _run(1.0, _SliverSlam)  # off: the sliver keeps the target to the end
     assert run.record.outcomes == {"arrived": 1} and robot.distance_m > 3.5
 
 
