@@ -148,6 +148,13 @@ class DecisionConfig(StrictModel):
         "rows sharing its action, and the env aims at that row; ours, session 15); a "
         "deterministic choice is the argmax row either way",
     )
+    entropy_reference: Literal["uniform", "prior"] = Field(
+        "uniform",
+        description="what PPO's entropy bonus (ent_coef) is measured against: uniform "
+        "(the usual entropy) or prior (candidate head with candidate_prior_m and "
+        "categorical sampling: the bonus is -KL(policy || the rule's prior), so ent_coef "
+        "weighs a KL hold on the policy's output; ours, session 23)",
+    )
     endgame_min_view_m2: float = Field(
         0.0,
         ge=0,

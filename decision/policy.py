@@ -283,6 +283,7 @@ class CandidateMapFeatures(MapFeatures):
         self.prior_min_view_m2 = float(prior_min_view_m2)
         self.init_prior()
         self.prior_logits: torch.Tensor | None = None
+        self.prior_anchor: torch.Tensor | None = None
         self.candidates: tuple[torch.Tensor, torch.Tensor, torch.Tensor] | None = None
 
     def init_prior(self) -> None:
@@ -315,7 +316,10 @@ class CandidateMapFeatures(MapFeatures):
             if self.prior_min_view_m2 > 0:
                 big = keep & (table[..., 6] >= self.prior_min_view_m2)
                 keep = torch.where(big.any(dim=1, keepdim=True), big, keep)
-            pl = pl + torch.where(valid & ~keep, PRIOR_FILTER_LOGIT, 0.0)
+            mask = torch.where(valid & ~keep, PRIOR_FILTER_LOGIT, 0.0)
+            # the rule itself (the initial sharpness, no gradient): what a KL hold is to
+            self.prior_anchor = (self.prior(extra[..., 4:6]).squeeze(-1) + mask).detach()
+            pl = pl + mask
             self.prior_logits = pl
         self.candidates = (torch.cat([feat, extra], dim=-1), table[..., 4] > 0.5, xy)
         return flat
@@ -329,22 +333,27 @@ class RowChoiceDistribution(Distribution):
     argmax row's. The log-probability of an action is that of the rows whose action it
     is (within :data:`ROW_MATCH_TOL`; two rows clipped onto the same box point share
     it), so PPO's ratio is the categorical one while the env keeps its Box action
-    space. The entropy is the categorical entropy over the rows.
+    space. The entropy is the categorical entropy over the rows; with a ``reference``
+    (B, N) of logits passed to :meth:`proba_distribution` it is the entropy relative to
+    that distribution, ``-KL(self || reference)`` (nats, <= 0), so that PPO's entropy
+    bonus becomes a KL hold towards the reference.
     """
 
     def __init__(self) -> None:
         super().__init__()
         self.logits: torch.Tensor | None = None
         self.xy: torch.Tensor | None = None
+        self.reference: torch.Tensor | None = None
 
     def proba_distribution_net(self, *args: Any, **kwargs: Any) -> Any:
         raise NotImplementedError("the row choice has no layer of its own")
 
     def proba_distribution(  # type: ignore[override]
-        self, logits: torch.Tensor, xy: torch.Tensor
+        self, logits: torch.Tensor, xy: torch.Tensor, reference: torch.Tensor | None = None
     ) -> RowChoiceDistribution:
         self.logits = torch.log_softmax(logits, dim=1)
         self.xy = xy
+        self.reference = None if reference is None else torch.log_softmax(reference, dim=1)
         self.distribution = torch.distributions.Categorical(logits=self.logits)
         return self
 
@@ -362,7 +371,13 @@ class RowChoiceDistribution(Distribution):
         return torch.logsumexp(self.logits.masked_fill(~match, -torch.inf), dim=1)
 
     def entropy(self) -> torch.Tensor:
-        return self.distribution.entropy()
+        if self.reference is None:
+            return self.distribution.entropy()
+        assert self.logits is not None
+        p = self.logits.exp()
+        # rows of zero probability (padding) add nothing, whatever their logits
+        kl = torch.where(p > 0, p * (self.logits - self.reference), 0.0).sum(dim=1)
+        return -kl
 
     def sample(self) -> torch.Tensor:
         return self._pick(self.distribution.sample())
@@ -419,6 +434,11 @@ class _ChoiceLstmPolicy(RecurrentMultiInputActorCriticPolicy):
         features just extracted."""
         raise NotImplementedError
 
+    def reference_logits(self) -> torch.Tensor | None:
+        """Logits ``(B, N)`` of the distribution the entropy bonus is measured against
+        for the features just extracted (categorical sampling only); ``None``: uniform."""
+        return None
+
     def _get_action_dist_from_latent(self, latent_pi: torch.Tensor) -> Any:
         logits, xy = self.choices(latent_pi)
         if xy.dim() == 2:
@@ -428,7 +448,7 @@ class _ChoiceLstmPolicy(RecurrentMultiInputActorCriticPolicy):
             self.last_choice = pick.detach()
             mean = xy[torch.arange(len(logits)), pick]
         elif self.row_choice is not None:
-            return self.row_choice.proba_distribution(logits, xy)
+            return self.row_choice.proba_distribution(logits, xy, self.reference_logits())
         else:
             mean = torch.einsum("bn,bnk->bk", torch.softmax(logits, dim=1), xy)
         return self.action_dist.proba_distribution(mean, self.log_std)
@@ -509,13 +529,21 @@ class CandidateLstmPolicy(_ChoiceLstmPolicy):
     (:class:`RowChoiceDistribution`) instead of Gaussian noise around the expected point.
     """
 
-    def __init__(self, *args: Any, categorical: bool = False, **kwargs: Any) -> None:
+    def __init__(
+        self, *args: Any, categorical: bool = False, prior_entropy: bool = False, **kwargs: Any
+    ) -> None:
         super().__init__(*args, **kwargs)
         if categorical:
             self.row_choice = RowChoiceDistribution()
         fe = self.features_extractor
         if not isinstance(fe, CandidateMapFeatures) or not self.share_features_extractor:
             raise DecisionError("CandidateLstmPolicy needs a shared CandidateMapFeatures extractor")
+        if prior_entropy and (fe.prior is None or not categorical):
+            raise DecisionError(
+                "entropy_reference: prior needs the rule's prior (candidate_prior_m > 0, "
+                "candidate_scores) and candidate_sampling: categorical"
+            )
+        self.prior_entropy = bool(prior_entropy)
         d = fe.candidate_dim
         fe.init_prior()  # sb3 re-initialised it with the other layers
         self.score = nn.Sequential(nn.Linear(d, 32), nn.ReLU(), nn.Linear(32, 1))
@@ -547,6 +575,15 @@ class CandidateLstmPolicy(_ChoiceLstmPolicy):
         )
         return torch.where(valid, s, torch.full_like(s, _MASKED))
 
+    def reference_logits(self) -> torch.Tensor | None:
+        """With ``prior_entropy``: the rule's prior (its initial sharpness, filters
+        included; padding rows masked), so PPO's entropy bonus is ``-KL(policy || rule)``."""
+        fe = self.features_extractor
+        if not self.prior_entropy or fe.prior_anchor is None or fe.candidates is None:
+            return None
+        valid = fe.candidates[1]
+        return torch.where(valid, fe.prior_anchor, torch.full_like(fe.prior_anchor, _MASKED))
+
     def choices(self, latent_pi: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         logits = self.candidate_logits(latent_pi)
         _, valid, xy = self.features_extractor.candidates
@@ -556,6 +593,10 @@ class CandidateLstmPolicy(_ChoiceLstmPolicy):
 def policy_kwargs(cfg: DecisionConfig | None = None) -> dict[str, Any]:
     """``policy_kwargs`` for ``RecurrentPPO("MultiInputLstmPolicy", ...)``."""
     cfg = cfg if cfg is not None else DecisionConfig()
+    if cfg.entropy_reference == "prior" and cfg.action_head != "candidate":
+        raise DecisionError(
+            "entropy_reference: prior needs action_head: candidate with the rule's prior"
+        )
     if cfg.action_head in ("candidate", "point"):
         # the heads that choose among points: Gaussian noise around the expected point
         extractor: dict[str, Any] = (
@@ -598,6 +639,11 @@ def policy_kwargs(cfg: DecisionConfig | None = None) -> dict[str, Any]:
             **(
                 {"categorical": True}
                 if cfg.action_head == "candidate" and cfg.candidate_sampling == "categorical"
+                else {}
+            ),
+            **(
+                {"prior_entropy": True}
+                if cfg.action_head == "candidate" and cfg.entropy_reference == "prior"
                 else {}
             ),
         }

@@ -450,3 +450,71 @@ def test_categorical_sampling_draws_listed_rows_and_the_env_aims_at_them() -> No
     _, _, _, _, info = env.step(rows[far])
     np.testing.assert_allclose(info["raw_target"], point)
     assert env.listed_point(np.array([5.0, 5.0])) is None
+
+
+def test_entropy_relative_to_the_prior_is_a_kl_hold() -> None:
+    """``entropy_reference: prior``: the distribution's entropy is -KL(policy || rule),
+    zero for the untrained residual, negative once the residual departs, and PPO's
+    entropy term then carries that KL (its logged entropy loss is the KL, >= 0)."""
+    pytest.importorskip("torch")
+    import torch
+    from stable_baselines3.common.vec_env import DummyVecEnv
+
+    from maslam.decision.env import ExploreEnv
+    from maslam.decision.policy import RowChoiceDistribution, make_model
+
+    cfg = _scored_config(
+        candidate_sampling="categorical",
+        candidate_prior_m=1.0,
+        entropy_reference="prior",
+        ent_coef=1.0,
+        max_candidates=16,
+    )
+    model = make_model(DummyVecEnv([lambda: ExploreEnv(cfg)]), cfg, seed=0)
+    policy = model.policy
+    obs, _ = ExploreEnv(cfg).reset(seed=4)
+    obs_t, _ = policy.obs_to_tensor(obs)
+    states = tuple(torch.zeros(1, 1, policy.lstm_actor.hidden_size) for _ in range(2))
+
+    def dist() -> RowChoiceDistribution:
+        feats = policy.extract_features(obs_t)
+        latent, _ = policy._process_sequence(feats, states, torch.ones(1), policy.lstm_actor)
+        d = policy._get_action_dist_from_latent(policy.mlp_extractor.forward_actor(latent))
+        assert isinstance(d, RowChoiceDistribution) and d.reference is not None
+        return d
+
+    with torch.no_grad():
+        assert int(obs["candidates"][:, 4].sum()) >= 3
+        assert float(dist().entropy()) == pytest.approx(0.0, abs=1e-6)  # the rule itself
+        torch.manual_seed(1)
+        policy.score[2].weight.normal_(0.0, 3.0)  # a residual that departs from the rule
+        d = dist()
+        p, q = d.logits.exp()[0], d.reference.exp()[0]
+        keep = p > 0
+        want = float((p[keep] * (p[keep] / q[keep]).log()).sum())
+        assert want > 1e-3
+        assert float(d.entropy()) == pytest.approx(-want, rel=1e-4)
+    model.learn(32)
+    assert model.logger.name_to_value["train/entropy_loss"] > 0.0
+    # the usual entropy instead: the loss is minus a (positive) entropy
+    plain = make_model(
+        DummyVecEnv([lambda: ExploreEnv(cfg)]),
+        cfg.model_copy(update={"entropy_reference": "uniform"}),
+        seed=0,
+    )
+    with torch.no_grad():
+        plain.policy.score[2].weight.normal_(0.0, 3.0)
+    plain.learn(32)
+    assert plain.logger.name_to_value["train/entropy_loss"] < 0.0
+
+
+def test_entropy_relative_to_the_prior_needs_the_prior() -> None:
+    pytest.importorskip("torch")
+    from stable_baselines3.common.vec_env import DummyVecEnv
+
+    from maslam.decision.env import ExploreEnv
+    from maslam.decision.policy import make_model
+
+    cfg = _scored_config(candidate_sampling="categorical", entropy_reference="prior")
+    with pytest.raises(DecisionError, match="entropy_reference: prior"):
+        make_model(DummyVecEnv([lambda: ExploreEnv(cfg)]), cfg, seed=0)
