@@ -30,7 +30,7 @@ def run_bench_decision(
     weights: str | Path | None = None,
     untrained: bool = False,
     seed: int = 0,
-    planner: str = "rrtconnect",
+    planner: str = "grid",
     time_budget_s: float = 0.05,
 ) -> dict[str, Any]:
     """Time ``decisions_per_world`` decisions on each world; returns the JSON summary.

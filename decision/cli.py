@@ -31,9 +31,17 @@ def register(app: typer.Typer, bench_app: typer.Typer) -> None:
             bool, typer.Option("--untrained", help="time a freshly initialised policy")
         ] = False,
         seed: Annotated[int, typer.Option(help="seed of the episodes and the planner")] = 0,
+        planner: Annotated[
+            str,
+            typer.Option(help="global planner timed with the decision (the loop's default: grid)"),
+        ] = "grid",
     ) -> None:
         """Latency of one ma-slam decision (structured map + policy + AOU + global plan),
         one core; the last line is one JSON object."""
+        from maslam.planning.planner import PLANNER_NAMES
+
+        if planner not in PLANNER_NAMES:
+            raise typer.BadParameter(f"one of {', '.join(PLANNER_NAMES)}", param_hint="--planner")
         from maslam.decision.bench import run_bench_decision
 
         res = run_bench_decision(
@@ -42,5 +50,6 @@ def register(app: typer.Typer, bench_app: typer.Typer) -> None:
             weights=weights,
             untrained=untrained,
             seed=seed,
+            planner=planner,
         )
         typer.echo(json.dumps(res))

@@ -1,4 +1,5 @@
-"""``maslam bench planning``: the global planner against the grid search on env1..env4.
+"""``maslam bench planning``: the global planner against the grid search on env1..env4
+(or on saved maps, e.g. the SLAM maps of exploration runs).
 
 For each world: the ground-truth grid is inflated once (robot radius + margin), then
 ``--pairs`` random start/goal pairs (seeded; both in the start's traversable component,
@@ -33,8 +34,10 @@ def run_bench(
     import numpy as np
 
     from maslam.eval.config import load_config
+    from maslam.eval.errors import EvalError
     from maslam.planning import Costmap, grid_shortest_path, plan, polyline_length
     from maslam.sim.worlds import load_world
+    from maslam.slam.grid import OccupancyGrid
 
     cfg = load_config().planning
     rows: list[dict] = []
@@ -44,19 +47,27 @@ def run_bench(
     all_gms: list[float] = []
     all_gratio: list[float] = []
     for wi, name in enumerate(worlds):
-        w = load_world(name)
+        from_file = name.endswith((".yaml", ".yml"))
+        w = None if from_file else load_world(name)
+        g = OccupancyGrid.load(name) if w is None else w.grid
         cm = Costmap.from_grid(
-            w.grid,
+            g,
             robot_radius_m=cfg.robot_radius_m,
             margin_m=cfg.inflation_margin_m,
             unknown_traversable=cfg.unknown_traversable,
         )
-        g = w.grid
-        s_ij = g.world_to_cell(w.start[None, :2])[0]
-        if not cm.cells_traversable(s_ij[None])[0]:
-            near = cm.nearest_traversable()
-            s_ij = np.array([near[1, s_ij[1], s_ij[0]], near[0, s_ij[1], s_ij[0]]])
-        comp = cm.labels == cm.labels[s_ij[1], s_ij[0]]
+        if w is None:  # a saved map (a SLAM run's map.yaml): its largest free component
+            sizes = np.bincount(cm.labels.ravel())
+            sizes[0] = 0
+            if sizes.max(initial=0) == 0:
+                raise EvalError(f"{name}: no traversable cell at this footprint")
+            comp = cm.labels == int(np.argmax(sizes))
+        else:
+            s_ij = g.world_to_cell(w.start[None, :2])[0]
+            if not cm.cells_traversable(s_ij[None])[0]:
+                near = cm.nearest_traversable()
+                s_ij = np.array([near[1, s_ij[1], s_ij[0]], near[0, s_ij[1], s_ij[0]]])
+            comp = cm.labels == cm.labels[s_ij[1], s_ij[0]]
         jj, ii = np.nonzero(comp)
         rng = np.random.default_rng(seed + 1000 * wi)
         kw = {
@@ -147,9 +158,13 @@ def register(app: typer.Typer, bench_app: typer.Typer) -> None:
 
     @bench_app.command("planning")
     def bench_planning(
-        worlds: Annotated[str, typer.Option(help="comma-separated world names")] = (
-            "env1,env2,env3,env4"
-        ),
+        worlds: Annotated[
+            str,
+            typer.Option(
+                help="comma-separated world names or saved maps (a run's map.yaml: its "
+                "largest free component)"
+            ),
+        ] = "env1,env2,env3,env4",
         pairs: Annotated[int, typer.Option(help="start/goal pairs per world")] = 100,
         seed: Annotated[int, typer.Option(help="seed of the pairs and of OMPL")] = 0,
         planner: Annotated[

@@ -186,9 +186,10 @@ class ExplorationRun:
         self.limits = limits or Limits(v_max=0.45)
         self.plan_budget = plan_time_budget_s
         self.lookahead_m = lookahead_m
-        # OMPL's sampling cannot be re-seeded per query; fast mode (training, tests,
-        # determinism) uses the deterministic grid planner unless told otherwise.
-        self.planner = planner or ("grid" if mode == "fast" else "rrtconnect")
+        # The deterministic grid planner unless told otherwise, in both modes: OMPL's
+        # sampling cannot be re-seeded per query, and on SLAM maps its paths were longer
+        # (docs/explore.md, "The grid planner in physics mode").
+        self.planner = planner or "grid"
         self.robot_radius_m = robot_radius_m
         self.margin_m = inflation_margin_m
         if any(not m >= 0 for m in fallback_margins_m):

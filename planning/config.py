@@ -12,7 +12,12 @@ from maslam.slam.config import StrictModel
 
 class PlanningConfig(StrictModel):
     # ------------------------------------------------------------- global planner
-    planner: str = Field("rrtconnect", description="rrtconnect, prmstar, bitstar, rrtstar, grid")
+    planner: str = Field(
+        "grid",
+        description="the exploration loop's planner in physics mode: grid (the string-pulled "
+        "Dijkstra search: shortest, deterministic; default since session 23), rrtconnect, "
+        "prmstar, bitstar, rrtstar (OMPL; plan() itself defaults to rrtconnect)",
+    )
     time_budget_s: float = Field(0.05, gt=0, description="OMPL solve time budget")
     robot_radius_m: float = Field(0.25, gt=0, description="footprint radius used for inflation")
     inflation_margin_m: float = Field(
