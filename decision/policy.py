@@ -309,7 +309,7 @@ class CandidateMapFeatures(MapFeatures):
             cols += [table[..., 5] / 10.0, table[..., 6] / 100.0]
         extra = torch.stack(cols, dim=-1)
         if self.prior is not None:
-            pl = self.prior(extra[..., 4:6]).squeeze(-1) * self.prior_log_scale.exp()
+            rule = self.prior(extra[..., 4:6]).squeeze(-1)  # fixed weights: no gradient
             valid = table[..., 4] > 0.5
             keep = valid & (table[..., 5] >= PRIOR_MIN_PATH_M)
             keep = torch.where(keep.any(dim=1, keepdim=True), keep, valid)
@@ -317,10 +317,9 @@ class CandidateMapFeatures(MapFeatures):
                 big = keep & (table[..., 6] >= self.prior_min_view_m2)
                 keep = torch.where(big.any(dim=1, keepdim=True), big, keep)
             mask = torch.where(valid & ~keep, PRIOR_FILTER_LOGIT, 0.0)
-            # the rule itself (the initial sharpness, no gradient): what a KL hold is to
-            self.prior_anchor = (self.prior(extra[..., 4:6]).squeeze(-1) + mask).detach()
-            pl = pl + mask
-            self.prior_logits = pl
+            # the rule at its initial sharpness: what a KL hold holds the policy to
+            self.prior_anchor = (rule + mask).detach()
+            self.prior_logits = rule * self.prior_log_scale.exp() + mask
         self.candidates = (torch.cat([feat, extra], dim=-1), table[..., 4] > 0.5, xy)
         return flat
 
