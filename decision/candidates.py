@@ -13,6 +13,13 @@ structured map's density screening keeps the big frontiers and can drop the door
 a whole unexplored room, so near the end only small remnants of L are left, and a
 trip to one uncovers nothing (``docs/decision.md``, session 13).
 
+**Stand-ins** (``repair_m > 0``, ours, session 24): a point of L lies at the centre of
+its boundary ROI, which can be more than ``approach_m`` from every reachable cell while
+the frontier it stands for is within reach (a room seen through a door the map drew
+narrow). Such an infeasible point is replaced by the nearest feasible point of the
+full-resolution L within ``repair_m``, so the region it marks stays a candidate instead of
+waiting for the end-game (``docs/decision.md``, session 24).
+
 The rule ``boundary-gain`` (:func:`gain_choice`), the training env's demonstrator and
 the candidate head's observation table all read the same :class:`Candidates`.
 
@@ -28,6 +35,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from maslam.decision.aou import approach_point, feasible_mask, reachable_mask
+from maslam.decision.errors import DecisionError
 from maslam.decision.frontier import path_cost_field
 from maslam.planning.costmap import Costmap
 from maslam.sim.raycast import GridRaycaster
@@ -77,7 +85,8 @@ class Candidates:
     m); ``path_m`` ``(K,)``: path cost from the robot to the approach cell (m; the
     straight-line distance when the robot has no path field); ``view_m2`` ``(K,)``: the
     unknown area visible from the approach cell (m^2; zeros when not computed);
-    ``direct`` ``(K,)``: the point comes from the full-resolution L (the end-game).
+    ``direct`` ``(K,)``: the point comes from the full-resolution L (the end-game, or a
+    stand-in for an infeasible point of L, ``repair_m``).
     """
 
     points: NDArray[np.float64]
@@ -137,6 +146,7 @@ def find_candidates(
     view: bool = True,
     range_m: float = 8.0,
     rays: int = 120,
+    repair_m: float = 0.0,
 ) -> Candidates:
     """The candidates of one decision (see the module).
 
@@ -147,13 +157,29 @@ def find_candidates(
     it, called only when needed), added when no point of L is feasible, or
     (``min_view_m2 > 0``) when none shows ``min_view_m2`` m^2 of unknown area.
     ``view=False`` skips the view (``view_m2`` zeros; then ``min_view_m2`` is not
-    applied). ``range_m``, ``rays``: the view's lidar.
+    applied). ``range_m``, ``rays``: the view's lidar. ``repair_m`` (m; 0: off, needs
+    ``direct``): an infeasible point of L is replaced by the nearest feasible point of the
+    full-resolution L within this distance (flagged ``direct``; see the module).
     """
+    if not repair_m >= 0:
+        raise DecisionError(f"repair_m must be >= 0 m, got {repair_m}")
     pose = np.asarray(pose, dtype=np.float64).reshape(3)
     reach = reachable if reachable is not None else reachable_mask(cm, pose)
     cost = path_cost_field(cm, pose)
     found: list[tuple[NDArray[np.float64], ...]] = []
-    sets: list[object] = [boundary] if direct is None else [boundary, direct]
+    full: list[NDArray[np.float64]] = []
+
+    def full_l() -> NDArray[np.float64]:  # the full-resolution L, computed at most once
+        if not full:
+            got = direct() if callable(direct) else direct
+            full.append(np.asarray(got, dtype=np.float64).reshape(-1, 2))
+        return full[0]
+
+    def feasible(pts: NDArray[np.float64]) -> NDArray[np.bool_]:
+        return feasible_mask(pts, grid, exclusion, reachable=reach, approach_m=approach_m)
+
+    stand_ins = np.zeros((0, 2))
+    sets: list[object] = [boundary] if direct is None else [boundary, full_l]
     for n, got in enumerate(sets):
         if n > 0 and found:
             big = view and min_view_m2 > 0 and bool((found[0][3] >= min_view_m2).any())
@@ -162,7 +188,16 @@ def find_candidates(
         pts = np.asarray(got() if callable(got) else got, dtype=np.float64).reshape(-1, 2)
         if len(pts) == 0:
             continue
-        pts = pts[feasible_mask(pts, grid, exclusion, reachable=reach, approach_m=approach_m)]
+        ok = feasible(pts)
+        if n > 0 and len(stand_ins):  # the end-game's set: without the stand-ins again
+            ok &= ~(pts[:, None, :] == stand_ins[None, :, :]).all(axis=2).any(axis=1)
+        flag = np.full(int(ok.sum()), n > 0)
+        if n == 0 and repair_m > 0 and direct is not None and not ok.all():
+            stand_ins = _stand_ins(pts[~ok], full_l(), feasible, repair_m)
+            pts = np.vstack([pts[ok], stand_ins])
+            flag = np.r_[flag, np.ones(len(stand_ins), dtype=bool)]
+        else:
+            pts = pts[ok]
         if len(pts) == 0:
             continue
         goals, c = approach_costs(pts, grid, reach, cost, approach_m)
@@ -171,7 +206,7 @@ def find_candidates(
             if view
             else np.zeros(len(pts))
         )
-        found.append((pts, goals, c, v, np.full(len(pts), n > 0)))
+        found.append((pts, goals, c, v, flag))
     if not found:
         return Candidates.empty()
     pts, goals, c, v, d = (np.concatenate(col) for col in zip(*found, strict=True))
@@ -179,6 +214,26 @@ def find_candidates(
         c = np.hypot(*(goals - pose[:2]).T)
     order = np.argsort(np.hypot(*(pts - pose[:2]).T), kind="stable")
     return Candidates(pts[order], goals[order], c[order], v[order], d[order].astype(bool))
+
+
+def _stand_ins(
+    infeasible: NDArray[np.float64],
+    full: NDArray[np.float64],
+    feasible: Callable[[NDArray[np.float64]], NDArray[np.bool_]],
+    repair_m: float,
+) -> NDArray[np.float64]:
+    """For the infeasible points of L ``(K, 2)``: the nearest feasible point of the
+    full-resolution L ``full`` within ``repair_m`` (m) of each, each point once, in the
+    order of ``full``."""
+    if len(infeasible) == 0 or len(full) == 0:
+        return np.zeros((0, 2))
+    full = full[feasible(full)]
+    if len(full) == 0:
+        return np.zeros((0, 2))
+    dist = np.hypot(*(infeasible[:, None, :] - full[None, :, :]).transpose(2, 0, 1))
+    j = np.argmin(dist, axis=1)
+    j = np.unique(j[dist[np.arange(len(j)), j] <= repair_m])
+    return full[j]
 
 
 def gain_ranking(

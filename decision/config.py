@@ -162,6 +162,14 @@ class DecisionConfig(StrictModel):
         "this much unknown area (m^2), the full-resolution frontier's points join L as "
         "candidates (the AOU's, the demonstrator's, the candidate table's); 0: off",
     )
+    boundary_repair_m: float = Field(
+        0.0,
+        ge=0,
+        description="stand-ins (ours, session 24): a point of L that is not feasible (no "
+        "reachable cell within approach_m of its ROI centre) is replaced by the nearest "
+        "feasible point of the full-resolution frontier's L within this distance (m), for "
+        "the candidates of the env, of ma-slam and of boundary-gain; 0: off",
+    )
     point_channels: int = Field(8, ge=4, description="point head: per-cell embedding width")
     point_log_std: float = Field(
         -2.0, description="point head: initial log std of the Gaussian action noise"

@@ -353,6 +353,7 @@ class ExploreEnv(gym.Env):
     def _find_candidates(self, cm: Costmap) -> Candidates:
         cfg = self.cfg
         endgame = cfg.endgame_min_view_m2
+        repair = cfg.boundary_repair_m
         return find_candidates(
             self.sm.boundary_points,
             self.grid,
@@ -361,12 +362,13 @@ class ExploreEnv(gym.Env):
             cm,
             approach_m=cfg.approach_m,
             direct=(lambda: direct_boundary_points(self.grid, self.structure, self.state))
-            if endgame > 0
+            if endgame > 0 or repair > 0
             else None,
             min_view_m2=endgame,
             view=cfg.candidate_scores
             or cfg.demonstrator in ("boundary-gain", "rollout")
             or endgame > 0,
+            repair_m=repair,
         )
 
     def feasible_points(self) -> NDArray[np.float64]:

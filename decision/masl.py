@@ -247,11 +247,16 @@ class MaSlamExplorer(BoundaryTargetBook):
         window_scale: int = 2,
         aou_refine_m: float = 0.0,
         endgame_min_view_m2: float | None = None,
+        boundary_repair_m: float = 0.0,
         **_: Any,
     ) -> None:
         if not aou_refine_m >= 0:
             raise DecisionError(f"aou_refine_m must be >= 0 m, got {aou_refine_m}")
         self.aou_refine_m = float(aou_refine_m)
+        if not boundary_repair_m >= 0:
+            raise DecisionError(f"boundary_repair_m must be >= 0 m, got {boundary_repair_m}")
+        #: stand-ins for L's infeasible points (``decision.boundary_repair_m``; 0: off)
+        self.boundary_repair_m = float(boundary_repair_m)
         self.structure = structure if structure is not None else StructureParams()
         self.weights = Path(weights) if weights is not None else DEFAULT_WEIGHTS
         from_file = model is None
@@ -470,8 +475,9 @@ class MaSlamExplorer(BoundaryTargetBook):
         cm = Costmap.from_grid(grid, robot_radius_m=self.robot_radius_m, margin_m=self.margin_m)
         reach = reachable_mask(cm, pose)
         endgame = self.endgame_min_view_m2
+        repair = self.boundary_repair_m
         cands = None
-        if self.max_candidates or endgame > 0:
+        if self.max_candidates or endgame > 0 or repair > 0:
             cands = find_candidates(
                 boundary,
                 grid,
@@ -481,10 +487,11 @@ class MaSlamExplorer(BoundaryTargetBook):
                 reachable=reach,
                 approach_m=self.approach_m,
                 direct=(lambda: direct_boundary_points(grid, state.params, state))
-                if endgame > 0 and not fallback and self.direct_fallback
+                if (endgame > 0 or repair > 0) and not fallback and self.direct_fallback
                 else None,
                 min_view_m2=endgame,
                 view=self.candidate_scores or endgame > 0,
+                repair_m=repair,
             )
         self.last_candidates = cands
         obs = self.observation(sm, grid, cands)

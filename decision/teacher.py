@@ -31,6 +31,7 @@ from maslam.decision.candidates import (
     gain_choice,
     visible_unknown_m2,
 )
+from maslam.decision.errors import DecisionError
 from maslam.decision.explorer import Decision, register_explorer
 from maslam.decision.frontier import path_cost_field
 from maslam.decision.masl import BoundaryTargetBook
@@ -267,7 +268,9 @@ class BoundaryGainExplorer(NearestBoundaryExplorer):
     The end-game (``min_view_m2``, session 13): when no feasible point of L shows that
     much unknown area, the full-resolution frontier's points join the candidates
     (:func:`maslam.decision.candidates.find_candidates`), and points that show it are
-    preferred. ``min_view_m2=0`` is the session-10 rule. See ``docs/decision.md``.
+    preferred. ``min_view_m2=0`` is the session-10 rule. ``repair_m`` (m; 0: off): stand-ins
+    for L's infeasible points (:func:`maslam.decision.candidates.find_candidates`; the
+    loops pass ``decision.boundary_repair_m``). See ``docs/decision.md``.
     """
 
     name = "boundary-gain"
@@ -279,10 +282,14 @@ class BoundaryGainExplorer(NearestBoundaryExplorer):
         range_m: float = 8.0,
         rays: int = 120,
         min_view_m2: float = 2.0,
+        repair_m: float = 0.0,
         structure: StructureParams | None = None,
         **kwargs: Any,
     ) -> None:
+        if not repair_m >= 0:
+            raise DecisionError(f"repair_m must be >= 0 m, got {repair_m}")
         self.gain_scale = gain_scale
+        self.repair_m = repair_m
         self.range_m = range_m
         self.rays = rays
         self.min_view_m2 = min_view_m2
@@ -330,6 +337,7 @@ class BoundaryGainExplorer(NearestBoundaryExplorer):
             min_view_m2=self.min_view_m2,
             range_m=self.range_m,
             rays=self.rays,
+            repair_m=self.repair_m,
         )
 
     def decide(

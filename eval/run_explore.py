@@ -82,7 +82,10 @@ def run_explore_command(
             explorable_area_m2=w.explorable_area_m2,
             aou=cfg.decision.aou,
             aou_refine_m=cfg.decision.aou_refine_m,
+            boundary_repair_m=cfg.decision.boundary_repair_m,
         )
+    elif explorer_accepts(method, "repair_m"):
+        kwargs["repair_m"] = cfg.decision.boundary_repair_m
     if explorer_accepts(method, "structure"):
         # the structured map the explorer builds follows the config's structure section
         kwargs["structure"] = cfg.structure

@@ -127,6 +127,72 @@ def test_the_endgame_adds_the_full_resolution_points_when_L_shows_too_little() -
     assert cands(0.0).direct.all() and len(cands(0.0)) == 1
 
 
+def test_stand_ins_replace_the_infeasible_points_of_L() -> None:
+    """An ROI-centre point of L beyond reach (1.3 m into the unknown) gives way to the
+    nearest feasible full-resolution point within ``repair_m``; feasible points stay."""
+    grid = half_known_grid()
+    cm = Costmap.from_grid(grid, robot_radius_m=0.25)
+    state = StructureState()
+    deep, near = np.array([6.3, 2.0]), np.array([3.0, 1.5])
+    boundary = np.vstack([near, deep])
+    # the full-resolution L: two frontier points, the first nearer the deep point
+    direct = np.array([[4.9, 2.1], [4.9, 3.6], [9.0, 2.0]])
+
+    def cands(repair_m: float, **kw: object) -> Candidates:
+        return find_candidates(
+            boundary, grid, POSE, state, cm, direct=direct, repair_m=repair_m, range_m=3.0, **kw
+        )
+
+    # off: the deep point is simply dropped
+    np.testing.assert_array_equal(cands(0.0).points, near[None])
+    # on: its stand-in is the nearest feasible frontier point, flagged as full-resolution
+    # and in the AOU's snap set
+    got = cands(2.5)
+    np.testing.assert_array_equal(got.points, np.vstack([near, direct[0]]))
+    assert got.direct.tolist() == [False, True]
+    assert any(np.allclose(p, direct[0]) for p in got.snap_set(boundary))
+    # feasible points keep their costs and views; the stand-in gets its own
+    off = cands(0.0)
+    assert got.path_m[0] == off.path_m[0] and got.view_m2[0] == off.view_m2[0]
+    assert got.view_m2[1] > 0
+    # too short a reach: nothing to stand in (the frontier is 1.4 m from the deep point)
+    np.testing.assert_array_equal(cands(1.0).points, near[None])
+    # a point in Q cannot stand in: the next nearest does (2.1 m away), if within reach
+    state.exclude(direct[0])
+    np.testing.assert_array_equal(cands(2.5).points, np.vstack([near, direct[1]]))
+    np.testing.assert_array_equal(cands(2.0).points, near[None])
+    with pytest.raises(DecisionError, match="repair_m"):
+        cands(-1.0)
+
+
+def test_the_rule_and_the_env_take_the_stand_ins(monkeypatch) -> None:
+    """boundary-gain and the env pass ``repair_m`` / ``decision.boundary_repair_m`` on."""
+    from maslam.decision.teacher import BoundaryGainExplorer
+
+    assert BoundaryGainExplorer(repair_m=2.5).repair_m == 2.5
+    with pytest.raises(DecisionError, match="repair_m"):
+        BoundaryGainExplorer(repair_m=-0.5)
+    cfg = small_training_config(boundary_repair_m=2.5, demonstrator="boundary-gain")
+    from maslam.decision.env import ExploreEnv
+
+    env = ExploreEnv(cfg)
+    env.reset(seed=3)
+    calls: list[float] = []
+    import maslam.decision.env as env_module
+
+    real = env_module.find_candidates
+
+    def spy(*args: object, **kw: object) -> Candidates:
+        calls.append(float(kw["repair_m"]))
+        assert kw["direct"] is not None  # the full-resolution L is there to stand in
+        return real(*args, **kw)
+
+    monkeypatch.setattr(env_module, "find_candidates", spy)
+    env._cands = None
+    env.candidates()
+    assert calls and calls[0] == 2.5
+
+
 def test_gain_choice_trades_path_against_view() -> None:
     goals = np.array([[2.0, 2.0], [6.0, 2.0], [4.0, 2.0], [1.05, 2.0]])
     c = Candidates(
