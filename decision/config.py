@@ -188,7 +188,9 @@ class DecisionConfig(StrictModel):
     env1_probability: float = Field(
         0.25, ge=0, le=1, description="chance an episode uses env1 (else a generated office)"
     )
-    demonstrator: Literal["nearest-boundary", "boundary-score", "boundary-gain", "rollout"] = Field(
+    demonstrator: Literal[
+        "nearest-boundary", "boundary-score", "boundary-gain", "rollout", "branch"
+    ] = Field(
         "nearest-boundary",
         description="who demonstrates (imitation, warm-up decisions): the feasible "
         "point of L nearest by path, the one with the best explore_lite score (3 x path "
@@ -197,7 +199,18 @@ class DecisionConfig(StrictModel):
         "(m, m^2; the boundary-gain explorer's rule), or rollout: of boundary-gain's "
         "rollout_candidates best points, the one from which boundary-gain, rolled out "
         "in a copy of the env (the true world: a privileged teacher), drives the "
-        "shortest path to rollout_done_completeness (ours, session 16)",
+        "shortest path to rollout_done_completeness (ours, session 16), or branch: "
+        "boundary-gain, except that a candidate within branch_radius_m of path whose "
+        "unexplored region of the true world is a separate branch of at least "
+        "branch_min_m2, not the largest, goes first (privileged; ours, session 24)",
+    )
+    branch_radius_m: float = Field(
+        6.0,
+        gt=0,
+        description="branch demonstrator: path cost (m) within which a smaller branch goes first",
+    )
+    branch_min_m2: float = Field(
+        4.0, ge=0, description="branch demonstrator: the smallest branch (m^2) that counts"
     )
     rollout_candidates: int = Field(
         4, ge=1, description="rollout demonstrator: boundary-gain's best points it tries"

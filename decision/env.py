@@ -64,7 +64,13 @@ from maslam.decision.aou import (
     approach_point,
     reachable_mask,
 )
-from maslam.decision.candidates import Candidates, find_candidates, gain_choice, gain_ranking
+from maslam.decision.candidates import (
+    Candidates,
+    branch_choice,
+    find_candidates,
+    gain_choice,
+    gain_ranking,
+)
 from maslam.decision.config import DecisionConfig
 from maslam.decision.errors import DecisionError
 from maslam.decision.explorer import FACE_MIN_TURN_RAD, unknown_near
@@ -269,6 +275,18 @@ class ExploreEnv(gym.Env):
                 cands, self.robot.ground_truth_pose(), min_view_m2=self.cfg.endgame_min_view_m2
             )
             return None if k is None else cands.points[k].copy()
+        if self.cfg.demonstrator == "branch":
+            cands = self.candidates()
+            k = branch_choice(
+                cands,
+                self.robot.ground_truth_pose(),
+                self.world.explorable_mask & ~self.mapper.touched,
+                self.world.grid,
+                radius_m=self.cfg.branch_radius_m,
+                min_area_m2=self.cfg.branch_min_m2,
+                min_view_m2=self.cfg.endgame_min_view_m2,
+            )
+            return None if k is None else cands.points[k].copy()
         cm = self._demonstrator_costmap()
         score: dict[str, Any] = {}
         if self.cfg.demonstrator == "boundary-score":
@@ -366,7 +384,7 @@ class ExploreEnv(gym.Env):
             else None,
             min_view_m2=endgame,
             view=cfg.candidate_scores
-            or cfg.demonstrator in ("boundary-gain", "rollout")
+            or cfg.demonstrator in ("boundary-gain", "rollout", "branch")
             or endgame > 0,
             repair_m=repair,
         )

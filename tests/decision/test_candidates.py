@@ -193,6 +193,44 @@ def test_the_rule_and_the_env_take_the_stand_ins(monkeypatch) -> None:
     assert calls and calls[0] == 2.5
 
 
+def test_the_branch_rule_leaves_the_largest_branch_for_last() -> None:
+    """Privileged rule ``branch``: a nearby separate branch of enough area goes before the
+    rule's choice in the largest branch; too far, too small, or seen already: the rule."""
+    from maslam.decision.candidates import branch_choice
+
+    grid = OccupancyGrid(np.zeros((100, 100), dtype=np.int8), 0.1, (0.0, 0.0, 0.0))
+    big = np.zeros((100, 100), dtype=bool)
+    big[:, 60:] = True  # x 6-10 m: 40 m^2, the largest branch
+    room = np.zeros_like(big)
+    room[0:25, 0:20] = True  # x 0-2, y 0-2.5 m: 5 m^2
+    tiny = np.zeros_like(big)
+    tiny[80:90, 0:10] = True  # 1 m^2
+    pts = np.array([[6.0, 5.0], [2.0, 1.0], [1.0, 8.5]])
+    cands = Candidates(
+        pts, pts.copy(), np.array([2.0, 4.0, 3.0]), np.array([40.0, 5.0, 1.0]), np.zeros(3, bool)
+    )
+    pose = np.array([4.0, 5.0, 0.0])
+    unexplored = big | room | tiny
+    assert gain_choice(cands, pose) == 0  # the rule: into the largest branch
+    assert branch_choice(cands, pose, unexplored, grid) == 1  # the room first
+    assert branch_choice(cands, pose, unexplored, grid, radius_m=3.0) == 0  # room too far
+    assert branch_choice(cands, pose, unexplored, grid, min_area_m2=6.0) == 0  # too small
+    assert branch_choice(cands, pose, big | tiny, grid) == 0  # the room is seen already
+    assert branch_choice(Candidates.empty(), pose, unexplored, grid) is None
+    with pytest.raises(DecisionError, match="shape"):
+        branch_choice(cands, pose, unexplored[:50], grid)
+
+
+def test_the_env_demonstrates_the_branch_rule() -> None:
+    from maslam.decision.env import ExploreEnv
+
+    env = ExploreEnv(small_training_config(demonstrator="branch"))
+    env.reset(seed=2)
+    point = env.demonstrated_point()
+    assert point is not None
+    assert np.isclose(np.hypot(*(env.candidates().points - point).T), 0).any()
+
+
 def test_gain_choice_trades_path_against_view() -> None:
     goals = np.array([[2.0, 2.0], [6.0, 2.0], [4.0, 2.0], [1.05, 2.0]])
     c = Candidates(
