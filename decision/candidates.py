@@ -33,6 +33,7 @@ from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
+from scipy import ndimage
 
 from maslam.decision.aou import approach_point, feasible_mask, reachable_mask
 from maslam.decision.errors import DecisionError
@@ -308,8 +309,6 @@ def branch_choice(
     the true world, so it is a teacher and a measure of what knowing the unseen layout
     is worth, not an explorer.
     """
-    from scipy import ndimage
-
     order = gain_ranking(cands, pose, gain_scale=gain_scale, min_view_m2=min_view_m2)
     if len(order) == 0:
         return None
