@@ -32,11 +32,13 @@ def run_bench_decision(
     seed: int = 0,
     planner: str = "grid",
     time_budget_s: float = 0.05,
+    branch_model: str | Path | None = None,
 ) -> dict[str, Any]:
     """Time ``decisions_per_world`` decisions on each world; returns the JSON summary.
 
     ``untrained``: a freshly initialised policy instead of the weights (same network,
-    same cost; for a checkout without shipped weights).
+    same cost; for a checkout without shipped weights). ``branch_model``: the learned
+    branch test timed with it (``"shipped"`` or a file; ``decision.branch_model``).
     """
     import torch
     from threadpoolctl import threadpool_limits
@@ -53,7 +55,7 @@ def run_bench_decision(
         from maslam.decision.policy import make_model
 
         model = make_model(ExploreEnv(cfg, worlds=[worlds[0]]), cfg, seed=seed)
-    explorer = MaSlamExplorer(weights=weights, model=model)
+    explorer = MaSlamExplorer(weights=weights, model=model, branch_model=branch_model or None)
     # the maps are driven in the frame, window and L the policy was trained with
     cfg = cfg.model_copy(update=explorer.decision_fields())
     total: list[float] = []
@@ -118,6 +120,8 @@ def run_bench_decision(
         "decision_ms_mean_per_world": per_world,
         "aou_fire_rate": round(explorer.aou.fire_rate, 3),
         "planner": planner,
+        "branch_model": None if explorer.branch_model is None else str(explorer.branch_model.path),
+        "branch_firsts": int(explorer.branch_firsts),
         "threads": 1,
         "target": {"decision_ms_p95": "<= 100"},
     }

@@ -285,6 +285,74 @@ def gain_choice(
     return int(order[0]) if len(order) else None
 
 
+def true_branches(
+    cands: Candidates,
+    unexplored: NDArray[np.bool_],
+    grid: OccupancyGrid,
+    *,
+    min_area_m2: float = 4.0,
+    reach_m: float = 1.0,
+) -> NDArray[np.bool_]:
+    """``(K,)`` bool, privileged: the candidates whose unexplored region of the true world
+    is a side branch. ``unexplored`` ``(H, W)`` on ``grid``'s cells: the free cells of the
+    true world not yet seen. Its 8-connected components are the branches; a candidate
+    belongs to the one with most cells within ``reach_m`` (m) of its point. A side branch
+    is at least ``min_area_m2`` (m^2) and not the largest branch of any candidate. The
+    labels of :mod:`maslam.decision.branch`'s learned test."""
+    mask = np.asarray(unexplored, dtype=bool)
+    if mask.shape != (grid.height, grid.width):
+        raise DecisionError(
+            f"unexplored mask has shape {mask.shape}, the grid {(grid.height, grid.width)}"
+        )
+    out = np.zeros(len(cands), dtype=bool)
+    if len(cands) == 0:
+        return out
+    lab, n = ndimage.label(mask, structure=np.ones((3, 3), dtype=bool))
+    if n <= 1:
+        return out
+    area = np.bincount(lab.ravel(), minlength=n + 1).astype(np.float64) * grid.cell_area_m2
+    area[0] = 0.0
+    r = max(1, round(reach_m / grid.resolution))
+    comp = np.zeros(len(cands), dtype=np.int64)
+    for i, ij in enumerate(grid.world_to_cell(cands.points)):
+        x0, y0 = int(ij[0]), int(ij[1])
+        win = lab[max(0, y0 - r) : y0 + r + 1, max(0, x0 - r) : x0 + r + 1]
+        ids = win[win > 0]
+        if len(ids):
+            comp[i] = int(np.bincount(ids).argmax())
+    if not comp.any():
+        return out
+    largest = comp[int(np.argmax(area[comp]))]
+    return (comp > 0) & (comp != largest) & (area[comp] >= min_area_m2)
+
+
+def marked_choice(
+    cands: Candidates,
+    pose: NDArray[np.float64],
+    marked: NDArray[np.bool_] | None,
+    *,
+    radius_m: float = 6.0,
+    gain_scale: float = 0.1,
+    min_view_m2: float = 0.0,
+) -> int | None:
+    """Boundary-gain with side branches first: of the rule's ranking
+    (:func:`gain_ranking`), the first candidate that is ``marked`` (``(K,)`` bool: a side
+    branch, :func:`true_branches` or a learned test) and within ``radius_m`` of path;
+    else the rule's choice. ``marked=None`` is the rule. ``None`` when there is no
+    candidate."""
+    order = gain_ranking(cands, pose, gain_scale=gain_scale, min_view_m2=min_view_m2)
+    if len(order) == 0:
+        return None
+    if marked is not None:
+        m = np.asarray(marked, dtype=bool)
+        if m.shape != (len(cands),):
+            raise DecisionError(f"marked has shape {m.shape}, expected ({len(cands)},)")
+        for j in order:
+            if m[j] and cands.path_m[j] <= radius_m:
+                return int(j)
+    return int(order[0])
+
+
 def branch_choice(
     cands: Candidates,
     pose: NDArray[np.float64],
@@ -298,43 +366,14 @@ def branch_choice(
     reach_m: float = 1.0,
 ) -> int | None:
     """The privileged rule ``branch`` (ours, session 24): boundary-gain, except that the
-    largest unexplored branch is left for last.
-
-    ``unexplored`` ``(H, W)`` on ``grid``'s cells: the free cells of the true world that
-    are not yet seen. Its 8-connected components are the branches; a candidate belongs to
-    the one with most cells within ``reach_m`` (m) of its point. Of boundary-gain's
-    ranking (:func:`gain_ranking`), the first candidate within ``radius_m`` of path whose
-    branch is at least ``min_area_m2`` (m^2) and not the largest branch of any candidate
-    is taken; else boundary-gain's choice. ``None`` when there is no candidate. It needs
-    the true world, so it is a teacher and a measure of what knowing the unseen layout
-    is worth, not an explorer.
+    largest unexplored branch is left for last: :func:`marked_choice` with the true
+    side branches (:func:`true_branches`). It needs the true world, so it is a teacher
+    and a measure of what knowing the unseen layout is worth, not an explorer; the
+    learned test of :mod:`maslam.decision.branch` stands in for it from the map.
     """
-    order = gain_ranking(cands, pose, gain_scale=gain_scale, min_view_m2=min_view_m2)
-    if len(order) == 0:
+    if len(cands) == 0:
         return None
-    mask = np.asarray(unexplored, dtype=bool)
-    if mask.shape != (grid.height, grid.width):
-        raise DecisionError(
-            f"unexplored mask has shape {mask.shape}, the grid {(grid.height, grid.width)}"
-        )
-    lab, n = ndimage.label(mask, structure=np.ones((3, 3), dtype=bool))
-    if n <= 1:
-        return int(order[0])
-    area = np.bincount(lab.ravel(), minlength=n + 1).astype(np.float64) * grid.cell_area_m2
-    area[0] = 0.0
-    r = max(1, round(reach_m / grid.resolution))
-    comp = np.zeros(len(cands), dtype=np.int64)
-    for i, ij in enumerate(grid.world_to_cell(cands.points)):
-        x0, y0 = int(ij[0]), int(ij[1])
-        win = lab[max(0, y0 - r) : y0 + r + 1, max(0, x0 - r) : x0 + r + 1]
-        ids = win[win > 0]
-        if len(ids):
-            comp[i] = int(np.bincount(ids).argmax())
-    if not comp.any():
-        return int(order[0])
-    largest = comp[int(np.argmax(area[comp]))]
-    for j in order:
-        c = comp[j]
-        if c and c != largest and area[c] >= min_area_m2 and cands.path_m[j] <= radius_m:
-            return int(j)
-    return int(order[0])
+    marked = true_branches(cands, unexplored, grid, min_area_m2=min_area_m2, reach_m=reach_m)
+    return marked_choice(
+        cands, pose, marked, radius_m=radius_m, gain_scale=gain_scale, min_view_m2=min_view_m2
+    )

@@ -35,6 +35,12 @@ def register(app: typer.Typer, bench_app: typer.Typer) -> None:
             str,
             typer.Option(help="global planner timed with the decision (the loop's default: grid)"),
         ] = "grid",
+        branch_model: Annotated[
+            str,
+            typer.Option(
+                help="the learned branch test timed with it: 'shipped', a file, or '' (none)"
+            ),
+        ] = "",
     ) -> None:
         """Latency of one ma-slam decision (structured map + policy + AOU + global plan),
         one core; the last line is one JSON object."""
@@ -51,5 +57,6 @@ def register(app: typer.Typer, bench_app: typer.Typer) -> None:
             untrained=untrained,
             seed=seed,
             planner=planner,
+            branch_model=branch_model or None,
         )
         typer.echo(json.dumps(res))

@@ -189,7 +189,7 @@ class DecisionConfig(StrictModel):
         0.25, ge=0, le=1, description="chance an episode uses env1 (else a generated office)"
     )
     demonstrator: Literal[
-        "nearest-boundary", "boundary-score", "boundary-gain", "rollout", "branch"
+        "nearest-boundary", "boundary-score", "boundary-gain", "rollout", "branch", "branch-model"
     ] = Field(
         "nearest-boundary",
         description="who demonstrates (imitation, warm-up decisions): the feasible "
@@ -202,7 +202,9 @@ class DecisionConfig(StrictModel):
         "shortest path to rollout_done_completeness (ours, session 16), or branch: "
         "boundary-gain, except that a candidate within branch_radius_m of path whose "
         "unexplored region of the true world is a separate branch of at least "
-        "branch_min_m2, not the largest, goes first (privileged; ours, session 24)",
+        "branch_min_m2, not the largest, goes first (privileged; ours, session 24), or "
+        "branch-model: the same with branch_model's learned test from the map in place of "
+        "the true world (ours, session 25)",
     )
     branch_radius_m: float = Field(
         6.0,
@@ -211,6 +213,20 @@ class DecisionConfig(StrictModel):
     )
     branch_min_m2: float = Field(
         4.0, ge=0, description="branch demonstrator: the smallest branch (m^2) that counts"
+    )
+    branch_model: str = Field(
+        "",
+        description="the learned branch test (maslam.decision.branch; ours, session 25) for "
+        "the branch-model demonstrator and the ma-slam and boundary-gain explorers: "
+        "'' (off), 'shipped' (the package's decision/weights/branch.pt) or a file of "
+        "maslam train-branch; a candidate it marks within the model's radius goes first",
+    )
+    branch_threshold: float | None = Field(
+        None,
+        gt=0,
+        lt=1,
+        description="probability above which the branch model marks a candidate (None: "
+        "the model's own, 0.5 as trained)",
     )
     rollout_candidates: int = Field(
         4, ge=1, description="rollout demonstrator: boundary-gain's best points it tries"
@@ -297,6 +313,11 @@ class DecisionConfig(StrictModel):
                 "bc_cost_temperature_m > 0 clones the rollout demonstrator's costs into the "
                 "candidate head: it needs demonstrator 'rollout' and action_head 'candidate' "
                 f"(got {self.demonstrator!r}, {self.action_head!r})"
+            )
+        if self.demonstrator == "branch-model" and not self.branch_model:
+            raise ValueError(
+                "demonstrator 'branch-model' takes the learned branch test: set "
+                "branch_model ('shipped' or a file of maslam train-branch)"
             )
         if self.bc_loss == "snap" and self.action_frame != "robot":
             raise ValueError(

@@ -70,6 +70,7 @@ from maslam.decision.candidates import (
     find_candidates,
     gain_choice,
     gain_ranking,
+    marked_choice,
 )
 from maslam.decision.config import DecisionConfig
 from maslam.decision.errors import DecisionError
@@ -287,6 +288,17 @@ class ExploreEnv(gym.Env):
                 min_view_m2=self.cfg.endgame_min_view_m2,
             )
             return None if k is None else cands.points[k].copy()
+        if self.cfg.demonstrator == "branch-model":
+            cands = self.candidates()
+            model = self._branch_model()
+            k = marked_choice(
+                cands,
+                self.robot.ground_truth_pose(),
+                None if model is None else model.marked(self.grid, cands),
+                radius_m=0.0 if model is None else model.radius_m,
+                min_view_m2=self.cfg.endgame_min_view_m2,
+            )
+            return None if k is None else cands.points[k].copy()
         cm = self._demonstrator_costmap()
         score: dict[str, Any] = {}
         if self.cfg.demonstrator == "boundary-score":
@@ -301,6 +313,18 @@ class ExploreEnv(gym.Env):
             **score,
         )
         return None if got is None else self.sm.boundary_points[got[0]].copy()
+
+    def _branch_model(self) -> Any:
+        """``decision.branch_model`` loaded once (None when off); imported here: torch."""
+        if not hasattr(self, "_branch"):
+            from maslam.decision.branch import resolve_branch_model
+
+            self._branch = resolve_branch_model(
+                self.cfg.branch_model, threshold=self.cfg.branch_threshold
+            )
+            if self._branch is None:
+                raise DecisionError("demonstrator 'branch-model' needs decision.branch_model")
+        return self._branch
 
     def _rollout_point(self) -> NDArray[np.float64] | None:
         """The rollout demonstrator: of boundary-gain's ``rollout_candidates`` best
@@ -384,7 +408,7 @@ class ExploreEnv(gym.Env):
             else None,
             min_view_m2=endgame,
             view=cfg.candidate_scores
-            or cfg.demonstrator in ("boundary-gain", "rollout", "branch")
+            or cfg.demonstrator in ("boundary-gain", "rollout", "branch", "branch-model")
             or endgame > 0,
             repair_m=repair,
         )

@@ -40,7 +40,7 @@ from maslam.decision.aou import (
     optimize_action,
     reachable_mask,
 )
-from maslam.decision.candidates import Candidates, find_candidates
+from maslam.decision.candidates import Candidates, find_candidates, gain_ranking
 from maslam.decision.errors import DecisionError
 from maslam.decision.explorer import Decision, register_explorer
 from maslam.planning.costmap import Costmap
@@ -248,6 +248,8 @@ class MaSlamExplorer(BoundaryTargetBook):
         aou_refine_m: float = 0.0,
         endgame_min_view_m2: float | None = None,
         boundary_repair_m: float = 0.0,
+        branch_model: Any = None,
+        branch_threshold: float | None = None,
         **_: Any,
     ) -> None:
         if not aou_refine_m >= 0:
@@ -257,6 +259,18 @@ class MaSlamExplorer(BoundaryTargetBook):
             raise DecisionError(f"boundary_repair_m must be >= 0 m, got {boundary_repair_m}")
         #: stand-ins for L's infeasible points (``decision.boundary_repair_m``; 0: off)
         self.boundary_repair_m = float(boundary_repair_m)
+        #: the learned branch test (:mod:`maslam.decision.branch`; ``decision.branch_model``):
+        #: a candidate it marks within its radius goes first, in the rule's order, over the
+        #: policy's choice (``None``: the policy alone)
+        self.branch_model = None
+        if branch_model is not None and not (isinstance(branch_model, str) and not branch_model):
+            from maslam.decision.branch import load_branch_model
+
+            self.branch_model = (
+                load_branch_model(branch_model, threshold=branch_threshold)
+                if isinstance(branch_model, (str, Path))
+                else branch_model
+            )
         self.structure = structure if structure is not None else StructureParams()
         self.weights = Path(weights) if weights is not None else DEFAULT_WEIGHTS
         from_file = model is None
@@ -369,6 +383,7 @@ class MaSlamExplorer(BoundaryTargetBook):
         self.last_candidates: Candidates | None = None  # what the last decision weighed
         self._table_order: NDArray[np.int64] = np.zeros(0, dtype=np.int64)
         self.refined = 0  # decisions whose AOU point the refinement replaced
+        self.branch_firsts = 0  # decisions the branch test took over from the policy
         if seed is not None:
             import torch
 
@@ -477,7 +492,8 @@ class MaSlamExplorer(BoundaryTargetBook):
         endgame = self.endgame_min_view_m2
         repair = self.boundary_repair_m
         cands = None
-        if self.max_candidates or endgame > 0 or repair > 0:
+        branch = self.branch_model
+        if self.max_candidates or endgame > 0 or repair > 0 or branch is not None:
             cands = find_candidates(
                 boundary,
                 grid,
@@ -490,7 +506,7 @@ class MaSlamExplorer(BoundaryTargetBook):
                 if (endgame > 0 or repair > 0) and not fallback and self.direct_fallback
                 else None,
                 min_view_m2=endgame,
-                view=self.candidate_scores or endgame > 0,
+                view=self.candidate_scores or endgame > 0 or branch is not None,
                 repair_m=repair,
             )
         self.last_candidates = cands
@@ -512,6 +528,16 @@ class MaSlamExplorer(BoundaryTargetBook):
             # the candidate head chose a listed point: aim at it, not at its action
             # clipped to the box (beyond the action radius that may snap elsewhere)
             raw = chosen
+        branch_first = False
+        if branch is not None and cands is not None and len(cands):
+            marked = branch.marked(grid, cands)
+            order = gain_ranking(cands, pose, min_view_m2=endgame)
+            first = [int(j) for j in order if marked[j] and cands.path_m[j] <= branch.radius_m]
+            if first:
+                # a side branch within reach goes first (docs/decision.md, session 25)
+                branch_first = not np.array_equal(cands.points[first[0]], raw)
+                raw = np.asarray(cands.points[first[0]], dtype=np.float64)
+                self.branch_firsts += branch_first
         snap = boundary if cands is None else cands.snap_set(boundary)
         res = self.aou(raw, snap, grid, state, reachable=reach)
         if res.target is None and self.direct_fallback and not fallback:
@@ -552,5 +578,6 @@ class MaSlamExplorer(BoundaryTargetBook):
                 "aou_fired": res.snapped,
                 "boundary_points": len(boundary),
                 "direct_fallback": fallback,
+                "branch_first": branch_first,
             },
         )

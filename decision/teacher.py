@@ -17,6 +17,7 @@ Pure numpy (no torch): usable by the environment and by other stacks.
 from __future__ import annotations
 
 from collections.abc import Callable
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -29,6 +30,7 @@ from maslam.decision.candidates import (
     approach_costs,
     find_candidates,
     gain_choice,
+    marked_choice,
     visible_unknown_m2,
 )
 from maslam.decision.errors import DecisionError
@@ -255,6 +257,18 @@ class BoundaryScoreExplorer(NearestBoundaryExplorer):
         )
 
 
+def _branch_model_of(spec: Any, threshold: float | None = None) -> Any:
+    """A :class:`maslam.decision.branch.BranchModel` from a model, a file path or
+    ``"shipped"``; ``None`` for ``None`` or ``""`` (torch is imported only for a model)."""
+    if spec is None or (isinstance(spec, str) and not spec):
+        return None
+    if isinstance(spec, (str, Path)):
+        from maslam.decision.branch import load_branch_model
+
+        return load_branch_model(spec, threshold=threshold)
+    return spec
+
+
 @register_explorer("boundary-gain")
 class BoundaryGainExplorer(NearestBoundaryExplorer):
     """Path cost against the unknown area visible from the target, on the points of L.
@@ -283,11 +297,16 @@ class BoundaryGainExplorer(NearestBoundaryExplorer):
         rays: int = 120,
         min_view_m2: float = 2.0,
         repair_m: float = 0.0,
+        branch_model: Any = None,
+        branch_threshold: float | None = None,
         structure: StructureParams | None = None,
         **kwargs: Any,
     ) -> None:
         if not repair_m >= 0:
             raise DecisionError(f"repair_m must be >= 0 m, got {repair_m}")
+        #: the learned branch test (:mod:`maslam.decision.branch`; a model, a file,
+        #: ``"shipped"``, or ``None``/``""``: off)
+        self.branch_model = _branch_model_of(branch_model, branch_threshold)
         self.gain_scale = gain_scale
         self.repair_m = repair_m
         self.range_m = range_m
@@ -349,7 +368,18 @@ class BoundaryGainExplorer(NearestBoundaryExplorer):
         cm = Costmap.from_grid(grid, robot_radius_m=self.robot_radius_m, margin_m=self.margin_m)
         reach = reachable_mask(cm, pose)
         cands = self.candidates(grid, pose, state, sm.boundary_points, cm, reach)
-        k = gain_choice(cands, pose, gain_scale=self.gain_scale, min_view_m2=self.min_view_m2)
+        model = self.branch_model
+        if model is None:
+            k = gain_choice(cands, pose, gain_scale=self.gain_scale, min_view_m2=self.min_view_m2)
+        else:
+            k = marked_choice(
+                cands,
+                pose,
+                model.marked(grid, cands) if len(cands) else None,
+                radius_m=model.radius_m,
+                gain_scale=self.gain_scale,
+                min_view_m2=self.min_view_m2,
+            )
         if k is None:
             return None
         self._chose(cands.points[k], known_m2)
@@ -361,5 +391,12 @@ class BoundaryGainExplorer(NearestBoundaryExplorer):
                 "direct_fallback": bool(cands.direct[k]),
                 "view_m2": float(cands.view_m2[k]),
                 "path_cost_m": float(cands.path_m[k]),
+                "branch_first": bool(
+                    model is not None
+                    and k
+                    != gain_choice(
+                        cands, pose, gain_scale=self.gain_scale, min_view_m2=self.min_view_m2
+                    )
+                ),
             },
         )

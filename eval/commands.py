@@ -234,10 +234,112 @@ def bench_paired(
     typer.echo(json.dumps(brief))
 
 
+def train_branch(
+    episodes: Annotated[
+        int, typer.Option(min=1, help="fast-mode episodes of the rule that give the labels")
+    ] = 1000,
+    first_seed: Annotated[int, typer.Option(help="seed of the first episode")] = 50_000,
+    worlds: Annotated[
+        int, typer.Option(min=1, help="generated offices the episodes draw from")
+    ] = 5000,
+    radius_m: Annotated[
+        float, typer.Option(min=0.1, help="candidates within this path cost (m) are labelled")
+    ] = 10.0,
+    min_area_m2: Annotated[
+        float, typer.Option(min=0.0, help="the smallest side branch (m^2) of the labels")
+    ] = 8.0,
+    epochs: Annotated[int, typer.Option(min=1, help="training epochs")] = 12,
+    seed: Annotated[int, typer.Option(help="seed of the network and its batches")] = 0,
+    data: Annotated[
+        Path | None,
+        typer.Option(help="labels collected before (a run's data.npz) instead of collecting"),
+    ] = None,
+    out: Annotated[Path, typer.Option(help="output folder")] = Path("runs/train-branch"),
+    config: Annotated[Path | None, typer.Option("--config", "-c", help="YAML config")] = None,
+) -> None:
+    """Train the learned branch test (decision.branch_model; docs/decision.md, session
+    25): the rule boundary-gain drives fast-mode episodes on generated offices, every
+    candidate within --radius-m of path is labelled by the privileged test (its unexplored
+    region of the true world is a side branch of at least --min-area-m2, not the largest),
+    and a small CNN learns that label from a 9.6 m crop of the map. Writes OUT/branch.pt,
+    OUT/data.npz (the labels), OUT/metrics.json and OUT/config.yaml."""
+    import json
+    import time
+
+    import numpy as np
+
+    from maslam.decision.branch import collect_branch_data, train_branch_model
+    from maslam.decision.env import ExploreEnv
+    from maslam.eval.config import load_config
+    from maslam.eval.rundir import prepare_run_dir
+
+    cfg = load_config(config)
+    dec = cfg.decision.model_copy(
+        update={"demonstrator": "boundary-gain", "warmup_decisions": 0, "generated_worlds": worlds}
+    )
+    cfg = cfg.model_copy(update={"decision": dec})
+    prepare_run_dir(out, cfg)
+    t0 = time.perf_counter()
+    if data is None:
+        env = ExploreEnv(dec, structure=cfg.structure)
+
+        def progress(i: int, n: int) -> None:
+            if i % 10 == 0 or i == n:
+                typer.echo(f"labels: episode {i}/{n} ({time.perf_counter() - t0:.0f} s)", err=True)
+
+        arrays = collect_branch_data(
+            env,
+            episodes=episodes,
+            first_seed=first_seed,
+            radius_m=radius_m,
+            min_area_m2=min_area_m2,
+            progress=progress,
+        )
+        np.savez_compressed(out / "data.npz", **arrays)
+    else:
+        if not data.is_file():
+            raise EvalError(f"labels file {data} does not exist")
+        with np.load(data) as z:
+            arrays = {k: z[k] for k in z.files}
+    collect_s = time.perf_counter() - t0
+
+    def on_epoch(epoch: int, m: dict[str, float]) -> None:
+        typer.echo(
+            f"epoch {epoch}/{epochs}: loss {m['train_loss']:.3f}, held-out accuracy "
+            f"{m['accuracy']:.3f} (always no {m['accuracy_always_no']:.3f}), precision "
+            f"{m['precision']:.3f}, recall {m['recall']:.3f}",
+            err=True,
+        )
+
+    model, metrics = train_branch_model(
+        arrays,
+        radius_m=radius_m,
+        min_area_m2=min_area_m2,
+        epochs=epochs,
+        seed=seed,
+        progress=on_epoch,
+    )
+    model.meta.update(
+        episodes=episodes if data is None else None,
+        first_seed=first_seed,
+        worlds=worlds,
+        labels=len(arrays["labels"]),
+        positive_share=float(np.mean(arrays["labels"])),
+        collect_s=collect_s,
+        seed=seed,
+    )
+    path = model.save(out / "branch.pt")
+    (out / "metrics.json").write_text(json.dumps(model.meta, indent=1) + "\n")
+    typer.echo(
+        f"branch model: {path} ({len(arrays['labels'])} labels, {metrics['accuracy']:.3f} held out)"
+    )
+
+
 def register(app: typer.Typer, bench_app: typer.Typer) -> None:
     """Add this module's commands to the ``maslam`` app (and its ``bench`` group)."""
     app.command("explore")(explore)
     app.command("train")(train)
+    app.command("train-branch")(train_branch)
     bench_app.command("paired")(bench_paired)
     for mod in (bench_slam, bench_structure, bench_planning, bench_explore):
         mod.register(app, bench_app)

@@ -86,6 +86,10 @@ def run_explore_command(
         )
     elif explorer_accepts(method, "repair_m"):
         kwargs["repair_m"] = cfg.decision.boundary_repair_m
+    if explorer_accepts(method, "branch_model") and cfg.decision.branch_model:
+        kwargs.update(
+            branch_model=cfg.decision.branch_model, branch_threshold=cfg.decision.branch_threshold
+        )
     if explorer_accepts(method, "structure"):
         # the structured map the explorer builds follows the config's structure section
         kwargs["structure"] = cfg.structure
@@ -145,6 +149,7 @@ def run_explore_command(
             aou_by_reason=dict(aou.by_reason),
             direct_fallbacks=int(getattr(explorer, "fallbacks", 0)),
             aou_refined=int(getattr(explorer, "refined", 0)),
+            branch_firsts=int(getattr(explorer, "branch_firsts", 0)),
         )
     write_outputs(out, record, slam, w, metrics)
     return metrics
