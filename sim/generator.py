@@ -308,8 +308,11 @@ def _layout(
             take = rng.random() < (fl.corridor_door_prob if corr else fl.loop_door_prob)
         if not take:
             continue
-        d = _q(rng.uniform(*door_range))
-        centre = _q(rng.uniform(lo + margin + d / 2, hi - margin - d / 2))
+        # the rounding can make the door as wide as the shared wall allows, or a little
+        # wider, and the centre's range empty by a rounding error
+        d = min(_q(rng.uniform(*door_range)), hi - lo - 2 * margin)
+        c_lo, c_hi = lo + margin + d / 2, hi - margin - d / 2
+        centre = _q(rng.uniform(c_lo, max(c_lo, c_hi)))
         doors.append((o, c, _q(centre - d / 2), _q(centre - d / 2 + d)))
         if corr and hi - lo > 12.0 and rng.random() < 0.5:
             # long corridor walls get a second door into a big room

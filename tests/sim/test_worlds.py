@@ -74,6 +74,16 @@ def test_generator_is_seeded_and_sized(flavour):
     assert abs(a.explorable_area_m2 - 150.0) / 150.0 < 0.1
 
 
+@pytest.mark.parametrize("seed", [359, 1767])
+def test_generator_fits_a_door_as_wide_as_the_shared_wall(seed):
+    """Two offices whose widest door filled its shared wall exactly, so that the door
+    centre's range was empty by a rounding error (found collecting branch labels over
+    5000 offices, session 25); they generate, and their doors are within the range."""
+    w = generate_office(seed, 300.0, flavour="clustered")
+    assert abs(w.explorable_area_m2 - 300.0) / 300.0 < 0.1
+    assert w.explorable_mask[tuple(w.grid.world_to_cell(w.start[None, :2])[0][::-1])]
+
+
 @pytest.mark.parametrize("name", BUILTIN_WORLDS)
 def test_builtin_doors_are_08_to_12_m(name):
     """Every gap between collinear wall pieces (square caps) under 1.25 m is a door."""
