@@ -128,15 +128,15 @@ def test_the_model_file_round_trips_and_bad_files_are_named(tmp_path) -> None:
     with pytest.raises(DecisionError, match="does not exist"):
         load_branch_model(tmp_path / "none.pt")
     torch.save({"weights": torch.zeros(3)}, tmp_path / "other.pt")
-    with pytest.raises(DecisionError, match="other.pt is not a maslam-branch-1 file"):
+    with pytest.raises(DecisionError, match=r"other\.pt is not a maslam-branch-1 file"):
         load_branch_model(tmp_path / "other.pt")
     (tmp_path / "text.pt").write_text("not a model")
-    with pytest.raises(DecisionError, match="text.pt could not be read"):
+    with pytest.raises(DecisionError, match=r"text\.pt could not be read"):
         load_branch_model(tmp_path / "text.pt")
     blob = torch.load(path, weights_only=True)
     blob["crop"] = [3, 32, 32]
     torch.save(blob, tmp_path / "small.pt")
-    with pytest.raises(DecisionError, match=r"small.pt was trained on crops \[3, 32, 32\]"):
+    with pytest.raises(DecisionError, match=r"small\.pt was trained on crops \[3, 32, 32\]"):
         load_branch_model(tmp_path / "small.pt")
     with pytest.raises(DecisionError, match="threshold"):
         BranchModel(BranchNet(), radius_m=7.0, min_area_m2=5.0, threshold=1.0)
@@ -160,6 +160,7 @@ def test_training_learns_a_separable_label() -> None:
         "episode": np.arange(n, dtype=np.int32) // 12,
     }
     model, m = train_branch_model(data, radius_m=10.0, min_area_m2=8.0, epochs=3, seed=0)
+    assert (model.radius_m, model.min_area_m2, model.meta["epoch"]) == (10.0, 8.0, 3)
     assert m["samples_eval"] > 0 and m["samples_train"] + m["samples_eval"] == n
     assert m["accuracy"] > m["accuracy_always_no"] + 0.1
     assert m["recall"] > 0.5
