@@ -38,7 +38,7 @@ def run_bench_decision(
 
     ``untrained``: a freshly initialised policy instead of the weights (same network,
     same cost; for a checkout without shipped weights). ``branch_model``: the learned
-    branch test timed with it (``"shipped"`` or a file; ``decision.branch_model``).
+    branch test timed with it (a file; ``decision.branch_model``).
     """
     import torch
     from threadpoolctl import threadpool_limits

@@ -63,9 +63,6 @@ VIEW_SCALE_M2 = 50.0
 """The visible-unknown scalar is ``view_m2 / VIEW_SCALE_M2``."""
 FORMAT = "maslam-branch-1"
 """The ``format`` field of a branch model file."""
-WEIGHTS_DIR = Path(__file__).resolve().parent / "weights"
-SHIPPED_BRANCH_MODEL = WEIGHTS_DIR / "branch.pt"
-"""The branch model shipped in the package (``decision.branch_model: shipped``)."""
 
 
 def map_crops(grid: OccupancyGrid, points: NDArray[np.float64]) -> NDArray[np.float32]:
@@ -197,9 +194,9 @@ class BranchModel:
 
 def load_branch_model(path: str | Path, threshold: float | None = None) -> BranchModel:
     """Read a model :meth:`BranchModel.save` wrote; ``threshold`` overrides its own.
-    ``"shipped"`` names the package's model. Raises :class:`DecisionError` naming the
+    Raises :class:`DecisionError` naming the
     file when it is missing, not a branch model, or for another crop shape."""
-    p = SHIPPED_BRANCH_MODEL if str(path) == "shipped" else Path(path)
+    p = Path(path)
     if not p.is_file():
         raise DecisionError(f"branch model {p} does not exist")
     try:
@@ -383,8 +380,7 @@ def branch_marks(
 
 
 def resolve_branch_model(spec: str, threshold: float | None = None) -> BranchModel | None:
-    """The model ``decision.branch_model`` names: ``""`` none, ``"shipped"`` the package's,
-    else a file path."""
+    """The model ``decision.branch_model`` names: ``""`` none, else a file path."""
     if not spec:
         return None
     return load_branch_model(spec, threshold=threshold)

@@ -38,7 +38,8 @@ def register(app: typer.Typer, bench_app: typer.Typer) -> None:
         branch_model: Annotated[
             str,
             typer.Option(
-                help="the learned branch test timed with it: 'shipped', a file, or '' (none)"
+                help="the learned branch test timed with it: a file of maslam train-branch, "
+                "or '' (none)"
             ),
         ] = "",
     ) -> None:

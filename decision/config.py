@@ -218,8 +218,9 @@ class DecisionConfig(StrictModel):
         "",
         description="the learned branch test (maslam.decision.branch; ours, session 25) for "
         "the branch-model demonstrator and the ma-slam and boundary-gain explorers: "
-        "'' (off), 'shipped' (the package's decision/weights/branch.pt) or a file of "
-        "maslam train-branch; a candidate it marks within the model's radius goes first",
+        "'' (off) or a file of maslam train-branch (none is shipped: the test is worth "
+        "about 2 % on generated offices and nothing measurable on env2, docs/decision.md); "
+        "a candidate it marks within the model's radius goes first",
     )
     branch_threshold: float | None = Field(
         None,
@@ -317,7 +318,7 @@ class DecisionConfig(StrictModel):
         if self.demonstrator == "branch-model" and not self.branch_model:
             raise ValueError(
                 "demonstrator 'branch-model' takes the learned branch test: set "
-                "branch_model ('shipped' or a file of maslam train-branch)"
+                "branch_model (a file of maslam train-branch)"
             )
         if self.bc_loss == "snap" and self.action_frame != "robot":
             raise ValueError(

@@ -258,8 +258,8 @@ class BoundaryScoreExplorer(NearestBoundaryExplorer):
 
 
 def _branch_model_of(spec: Any, threshold: float | None = None) -> Any:
-    """A :class:`maslam.decision.branch.BranchModel` from a model, a file path or
-    ``"shipped"``; ``None`` for ``None`` or ``""`` (torch is imported only for a model)."""
+    """A :class:`maslam.decision.branch.BranchModel` from a model or a file path;
+    ``None`` for ``None`` or ``""`` (torch is imported only for a model)."""
     if spec is None or (isinstance(spec, str) and not spec):
         return None
     if isinstance(spec, (str, Path)):
@@ -305,7 +305,7 @@ class BoundaryGainExplorer(NearestBoundaryExplorer):
         if not repair_m >= 0:
             raise DecisionError(f"repair_m must be >= 0 m, got {repair_m}")
         #: the learned branch test (:mod:`maslam.decision.branch`; a model, a file,
-        #: ``"shipped"``, or ``None``/``""``: off)
+        #: or ``None``/``""``: off)
         self.branch_model = _branch_model_of(branch_model, branch_threshold)
         self.gain_scale = gain_scale
         self.repair_m = repair_m
