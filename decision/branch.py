@@ -289,7 +289,7 @@ def train_branch_model(
     *,
     radius_m: float,
     min_area_m2: float,
-    epochs: int = 12,
+    epochs: int = 40,
     seed: int = 0,
     held_out: float = 0.1,
     batch_size: int = 128,

@@ -248,7 +248,7 @@ def train_branch(
     min_area_m2: Annotated[
         float, typer.Option(min=0.0, help="the smallest side branch (m^2) of the labels")
     ] = 8.0,
-    epochs: Annotated[int, typer.Option(min=1, help="training epochs")] = 12,
+    epochs: Annotated[int, typer.Option(min=1, help="training epochs")] = 40,
     seed: Annotated[int, typer.Option(help="seed of the network and its batches")] = 0,
     data: Annotated[
         Path | None,
@@ -273,6 +273,8 @@ def train_branch(
     from maslam.eval.config import load_config
     from maslam.eval.rundir import prepare_run_dir
 
+    if data is not None and not data.is_file():
+        raise EvalError(f"labels file {data} does not exist")
     cfg = load_config(config)
     dec = cfg.decision.model_copy(
         update={"demonstrator": "boundary-gain", "warmup_decisions": 0, "generated_worlds": worlds}
@@ -297,8 +299,6 @@ def train_branch(
         )
         np.savez_compressed(out / "data.npz", **arrays)
     else:
-        if not data.is_file():
-            raise EvalError(f"labels file {data} does not exist")
         with np.load(data) as z:
             arrays = {k: z[k] for k in z.files}
     collect_s = time.perf_counter() - t0

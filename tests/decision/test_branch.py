@@ -266,3 +266,37 @@ def test_the_env_demonstrates_with_a_branch_model(tmp_path) -> None:
     c = env2.candidates()
     k = gain_choice(c, env2.robot.ground_truth_pose(), min_view_m2=env2.cfg.endgame_min_view_m2)
     np.testing.assert_allclose(env2.demonstrated_point(), c.points[k])
+
+
+def test_train_branch_writes_a_model_that_loads(tmp_path, monkeypatch) -> None:
+    """``maslam train-branch`` end to end on one short episode, then again from the saved
+    labels; a missing labels file is one clear line and a non-zero exit."""
+    from typer.testing import CliRunner
+
+    from maslam.eval.cli import app
+
+    for k, v in {"GENERATED_AREA_M2": "100", "EPISODE_LENGTH": "4"}.items():
+        monkeypatch.setenv(f"MASLAM__DECISION__{k}", v)
+    out = tmp_path / "tb"
+    args = ["train-branch", "--episodes", "1", "--worlds", "2", "--epochs", "1"]
+    res = CliRunner().invoke(app, [*args, "--min-area-m2", "1", "--out", str(out)])
+    assert res.exit_code == 0, res.output
+    model = load_branch_model(out / "branch.pt")
+    assert (model.radius_m, model.min_area_m2) == (10.0, 1.0)
+    assert model.meta["labels"] > 0 and model.meta["episodes"] == 1
+    assert "generated_worlds: 2" in (out / "config.yaml").read_text()
+    again = tmp_path / "again"
+    res = CliRunner().invoke(
+        app, [*args, "--min-area-m2", "1", "--data", str(out / "data.npz"), "--out", str(again)]
+    )
+    assert res.exit_code == 0, res.output
+    assert load_branch_model(again / "branch.pt").meta["labels"] == model.meta["labels"]
+
+
+def test_train_branch_names_a_missing_labels_file(tmp_path, capsys) -> None:
+    from maslam.eval.cli import main
+
+    code = main(["train-branch", "--data", str(tmp_path / "no.npz"), "--out", str(tmp_path / "o")])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code == 2 and len(err) == 1 and "no.npz does not exist" in err[0]
+    assert not (tmp_path / "o").exists()  # nothing written
