@@ -65,18 +65,21 @@ FORMAT = "maslam-branch-1"
 """The ``format`` field of a branch model file."""
 
 
-def map_crops(grid: OccupancyGrid, points: NDArray[np.float64]) -> NDArray[np.float32]:
+def map_crops(
+    grid: OccupancyGrid, points: NDArray[np.float64], cell_m: float = CROP_CELL_M
+) -> NDArray[np.float32]:
     """``(K, 3, 48, 48)`` float32 crops of ``grid`` centred on world ``points`` ``(K, 2)``
-    (m): channels unknown / occupied / free, each the share of 2 x 2 samples 0.1 m apart
-    in a pooled cell of ``CROP_CELL_M``; samples off the grid count as unknown. Row ``r``
-    runs along +y, column ``c`` along +x (the grid's axes)."""
+    (m): channels unknown / occupied / free, each the share of 2 x 2 samples
+    ``cell_m / 2`` apart in a pooled cell of ``cell_m`` (default ``CROP_CELL_M``: 9.6 m
+    wide); samples off the grid count as unknown. Row ``r`` runs along +y, column ``c``
+    along +x (the grid's axes)."""
     pts = np.asarray(points, dtype=np.float64).reshape(-1, 2)
     k = len(pts)
     out = np.zeros((k, 3, CROP_CELLS, CROP_CELLS), dtype=np.float32)
     if k == 0:
         return out
     n = 2 * CROP_CELLS
-    step = CROP_CELL_M / 2.0
+    step = cell_m / 2.0
     # sample offsets (m) of the prototype: cells -48..47 at 0.1 m around the centre cell
     off = (np.arange(n) - CROP_CELLS) * step
     # snap each centre to its cell's centre, so that at 0.1 m the samples are the cells

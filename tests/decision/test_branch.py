@@ -74,6 +74,10 @@ def test_map_crops_are_centred_and_world_aligned() -> None:
         assert c[0, 0, mid, 0] == 1.0  # x = 0.2 m: unknown
         # near the corner the crop runs off the grid: unknown there
         assert c[1, 0, -1, -1] == 1.0 and c[1, 0, mid, mid] == 0.0
+        # a coarser crop (0.4 m cells, 19.2 m): the wall 5 cells right, the grid's edge in
+        wide = map_crops(grid, np.array([[5.0, 5.0]]), cell_m=0.4)
+        assert wide[0, 1, mid, mid + 5] > 0.2 and wide[0, 1, mid, mid - 5] == 0.0
+        assert wide[0, 0, mid, 0] == 1.0 and wide[0, 0, 0, mid] == 1.0  # off the grid
 
 
 def test_true_branches_mark_the_side_rooms_only() -> None:
