@@ -371,19 +371,3 @@ def train_branch_model(
         net, radius_m=radius_m, min_area_m2=min_area_m2, threshold=threshold, meta=dict(metrics)
     )
     return model, metrics
-
-
-def branch_marks(
-    model: BranchModel | None, grid: OccupancyGrid, cands: Candidates
-) -> NDArray[np.bool_] | None:
-    """``model.marked(grid, cands)``, or ``None`` without a model (the rule as it is)."""
-    if model is None or len(cands) == 0:
-        return None
-    return model.marked(grid, cands)
-
-
-def resolve_branch_model(spec: str, threshold: float | None = None) -> BranchModel | None:
-    """The model ``decision.branch_model`` names: ``""`` none, else a file path."""
-    if not spec:
-        return None
-    return load_branch_model(spec, threshold=threshold)

@@ -294,8 +294,8 @@ class ExploreEnv(gym.Env):
             k = marked_choice(
                 cands,
                 self.robot.ground_truth_pose(),
-                None if model is None else model.marked(self.grid, cands),
-                radius_m=0.0 if model is None else model.radius_m,
+                model.marked(self.grid, cands) if len(cands) else None,
+                radius_m=model.radius_m,
                 min_view_m2=self.cfg.endgame_min_view_m2,
             )
             return None if k is None else cands.points[k].copy()
@@ -315,13 +315,11 @@ class ExploreEnv(gym.Env):
         return None if got is None else self.sm.boundary_points[got[0]].copy()
 
     def _branch_model(self) -> Any:
-        """``decision.branch_model`` loaded once (None when off); imported here: torch."""
+        """``decision.branch_model`` loaded once (torch is imported for it only)."""
         if not hasattr(self, "_branch"):
-            from maslam.decision.branch import resolve_branch_model
+            from maslam.decision.masl import branch_model_of
 
-            self._branch = resolve_branch_model(
-                self.cfg.branch_model, threshold=self.cfg.branch_threshold
-            )
+            self._branch = branch_model_of(self.cfg.branch_model, self.cfg.branch_threshold)
             if self._branch is None:
                 raise DecisionError("demonstrator 'branch-model' needs decision.branch_model")
         return self._branch

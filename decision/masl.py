@@ -171,6 +171,18 @@ def map_completeness(
     return free_m2 / (free_m2 + unk_m2) if free_m2 + unk_m2 > 0 else 0.0
 
 
+def branch_model_of(spec: Any, threshold: float | None = None) -> Any:
+    """A :class:`maslam.decision.branch.BranchModel` from a model or a file path;
+    ``None`` for ``None`` or ``""`` (torch is imported only for a model)."""
+    if spec is None or (isinstance(spec, str) and not spec):
+        return None
+    if isinstance(spec, (str, Path)):
+        from maslam.decision.branch import load_branch_model
+
+        return load_branch_model(spec, threshold=threshold)
+    return spec
+
+
 class BoundaryTargetBook:
     """Q bookkeeping shared by the explorers that pick points of L.
 
@@ -262,15 +274,7 @@ class MaSlamExplorer(BoundaryTargetBook):
         #: the learned branch test (:mod:`maslam.decision.branch`; ``decision.branch_model``):
         #: a candidate it marks within its radius goes first, in the rule's order, over the
         #: policy's choice (``None``: the policy alone)
-        self.branch_model = None
-        if branch_model is not None and not (isinstance(branch_model, str) and not branch_model):
-            from maslam.decision.branch import load_branch_model
-
-            self.branch_model = (
-                load_branch_model(branch_model, threshold=branch_threshold)
-                if isinstance(branch_model, (str, Path))
-                else branch_model
-            )
+        self.branch_model = branch_model_of(branch_model, branch_threshold)
         self.structure = structure if structure is not None else StructureParams()
         self.weights = Path(weights) if weights is not None else DEFAULT_WEIGHTS
         from_file = model is None

@@ -17,7 +17,6 @@ Pure numpy (no torch): usable by the environment and by other stacks.
 from __future__ import annotations
 
 from collections.abc import Callable
-from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -36,7 +35,7 @@ from maslam.decision.candidates import (
 from maslam.decision.errors import DecisionError
 from maslam.decision.explorer import Decision, register_explorer
 from maslam.decision.frontier import path_cost_field
-from maslam.decision.masl import BoundaryTargetBook
+from maslam.decision.masl import BoundaryTargetBook, branch_model_of
 from maslam.planning.costmap import Costmap
 from maslam.slam.grid import OccupancyGrid
 from maslam.structure.boundary import direct_boundary_points, frontier_clusters
@@ -257,18 +256,6 @@ class BoundaryScoreExplorer(NearestBoundaryExplorer):
         )
 
 
-def _branch_model_of(spec: Any, threshold: float | None = None) -> Any:
-    """A :class:`maslam.decision.branch.BranchModel` from a model or a file path;
-    ``None`` for ``None`` or ``""`` (torch is imported only for a model)."""
-    if spec is None or (isinstance(spec, str) and not spec):
-        return None
-    if isinstance(spec, (str, Path)):
-        from maslam.decision.branch import load_branch_model
-
-        return load_branch_model(spec, threshold=threshold)
-    return spec
-
-
 @register_explorer("boundary-gain")
 class BoundaryGainExplorer(NearestBoundaryExplorer):
     """Path cost against the unknown area visible from the target, on the points of L.
@@ -306,7 +293,7 @@ class BoundaryGainExplorer(NearestBoundaryExplorer):
             raise DecisionError(f"repair_m must be >= 0 m, got {repair_m}")
         #: the learned branch test (:mod:`maslam.decision.branch`; a model, a file,
         #: or ``None``/``""``: off)
-        self.branch_model = _branch_model_of(branch_model, branch_threshold)
+        self.branch_model = branch_model_of(branch_model, branch_threshold)
         self.gain_scale = gain_scale
         self.repair_m = repair_m
         self.range_m = range_m
