@@ -207,12 +207,14 @@ class DecisionConfig(StrictModel):
         "the true world (ours, session 25)",
     )
     branch_radius_m: float = Field(
-        6.0,
+        10.0,
         gt=0,
-        description="branch demonstrator: path cost (m) within which a smaller branch goes first",
+        description="branch demonstrator: path cost (m) within which a smaller branch goes "
+        "first (session 25: 10 m / 8 m^2 is as short as session 24's 6 m / 4 m^2 on offices "
+        "and 7 % shorter than the rule on env2)",
     )
     branch_min_m2: float = Field(
-        4.0, ge=0, description="branch demonstrator: the smallest branch (m^2) that counts"
+        8.0, ge=0, description="branch demonstrator: the smallest branch (m^2) that counts"
     )
     branch_model: str = Field(
         "",
