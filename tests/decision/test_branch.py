@@ -223,6 +223,7 @@ def test_the_learned_explorer_lets_a_marked_candidate_go_first(tmp_path) -> None
     from test_candidates import _saved_candidate_weights
 
     from maslam.decision.masl import MaSlamExplorer
+    from maslam.decision.teacher import BoundaryGainExplorer
 
     half_known = _two_sided()
     w = _saved_candidate_weights(tmp_path / "p.zip", endgame_min_view_m2=2.0)
@@ -231,13 +232,15 @@ def test_the_learned_explorer_lets_a_marked_candidate_go_first(tmp_path) -> None
     ex = MaSlamExplorer(weights=w, branch_model=_AllButTheRule(pose))
     d1 = ex.decide(half_known, pose)
     assert d0 is not None and d1 is not None and not d0.info["branch_first"]
-    rule = BoundaryGainExplorer_choice(half_known, pose)
-    # the override takes the rule's second best, whatever the untrained policy chose
-    assert not np.allclose(d1.look_at, rule)
+    # the override takes the rule's second best (what the rule explorer takes with the
+    # same marks), whatever the untrained policy chose
+    second = BoundaryGainExplorer(branch_model=_AllButTheRule(pose)).decide(half_known, pose)
+    assert second is not None and not np.allclose(second.look_at, _rule_choice(half_known, pose))
+    np.testing.assert_allclose(d1.look_at, second.look_at)
     assert ex.branch_firsts == int(d1.info["branch_first"])
 
 
-def BoundaryGainExplorer_choice(grid, pose):
+def _rule_choice(grid, pose):
     from maslam.decision.teacher import BoundaryGainExplorer
 
     d = BoundaryGainExplorer().decide(grid, pose)
