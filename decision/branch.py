@@ -18,8 +18,8 @@ over 50 m^2. Resolution-independent (nearest cell per sample), world-axis aligne
 
 **Network** (:class:`BranchNet`): three strided convolutions (16, 32, 32 channels), the
 mean and the max of the last feature map, the two scalars, a 32-unit hidden layer and one
-logit. About 17k parameters; a forward pass over 10 candidates is well under a
-millisecond on one core.
+logit. About 17k parameters; on one core a forward pass over 10 candidates takes about
+0.6 ms and cutting their crops about 7 ms.
 
 **Labels** come from the privileged test on fast-mode episodes driven by the rule on
 generated offices (:func:`collect_branch_data`), and the net is fitted by
@@ -91,9 +91,11 @@ def map_crops(
     inside = grid.in_bounds(ij)
     i = np.clip(ij[:, 0], 0, grid.width - 1)
     j = np.clip(ij[:, 1], 0, grid.height - 1)
-    unknown = np.where(inside, grid.unknown_mask()[j, i], True)
-    occupied = np.where(inside, grid.occupied_mask()[j, i], False)
-    free = np.where(inside, grid.free_mask()[j, i], False)
+    # one lookup, then the grid's own three states (OccupancyGrid's masks, per sample)
+    v = grid.data[j, i]
+    unknown = ~inside | (v < 0)
+    occupied = inside & (v >= grid.occupied_threshold)
+    free = inside & (v >= 0) & (v < grid.free_threshold)
     for c, m in enumerate((unknown, occupied, free)):
         s = m.reshape(k, CROP_CELLS, 2, CROP_CELLS, 2).astype(np.float32)
         out[:, c] = s.mean(axis=(2, 4))
