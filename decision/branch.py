@@ -102,12 +102,15 @@ def map_crops(
     return out
 
 
+def scalars(path_m: NDArray, view_m2: NDArray, radius_m: float) -> NDArray[np.float32]:
+    """``(N, 2)`` float32, the net's second input: path cost (m) over ``radius_m`` and
+    visible unknown (m^2) over ``VIEW_SCALE_M2``."""
+    return np.stack([path_m / radius_m, view_m2 / VIEW_SCALE_M2], axis=1).astype(np.float32)
+
+
 def candidate_scalars(cands: Candidates, idx: NDArray[np.int64], radius_m: float) -> NDArray:
-    """``(len(idx), 2)`` float32: path cost over ``radius_m`` and visible unknown over
-    ``VIEW_SCALE_M2`` of the candidates ``idx``."""
-    return np.stack(
-        [cands.path_m[idx] / radius_m, cands.view_m2[idx] / VIEW_SCALE_M2], axis=1
-    ).astype(np.float32)
+    """:func:`scalars` of the candidates ``idx``."""
+    return scalars(cands.path_m[idx], cands.view_m2[idx], radius_m)
 
 
 class BranchNet(nn.Module):
@@ -199,8 +202,8 @@ class BranchModel:
 
 def load_branch_model(path: str | Path, threshold: float | None = None) -> BranchModel:
     """Read a model :meth:`BranchModel.save` wrote; ``threshold`` overrides its own.
-    Raises :class:`DecisionError` naming the
-    file when it is missing, not a branch model, or for another crop shape."""
+    Raises :class:`DecisionError` naming the file when it is missing, unreadable, not a
+    branch model, or for another crop shape."""
     p = Path(path)
     if not p.is_file():
         raise DecisionError(f"branch model {p} does not exist")
@@ -261,9 +264,8 @@ def collect_branch_data(
             cands = env.candidates()
             near = np.flatnonzero(cands.path_m <= radius_m) if len(cands) else []
             if len(near):
-                w = env.world
                 lab = true_branches(
-                    cands, w.explorable_mask & ~env.mapper.touched, w.grid, min_area_m2=min_area_m2
+                    cands, env.unexplored_mask(), env.world.grid, min_area_m2=min_area_m2
                 )
                 crops.append(np.round(map_crops(env.grid, cands.points[near]) * 4).astype(np.uint8))
                 path.append(cands.path_m[near].astype(np.float32))
@@ -319,8 +321,8 @@ def train_branch_model(
 
     def tensors(m: NDArray[np.bool_]) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
         x = torch.from_numpy(data["crops"][m])  # uint8 quarters, scaled per batch
-        a = np.stack([data["path_m"][m] / radius_m, data["view_m2"][m] / VIEW_SCALE_M2], 1)
-        return x, torch.from_numpy(a.astype(np.float32)), torch.from_numpy(data["labels"][m])
+        a = scalars(data["path_m"][m], data["view_m2"][m], radius_m)
+        return x, torch.from_numpy(a), torch.from_numpy(data["labels"][m])
 
     xt, at, yt = tensors(tr)
     xv, av, yv = tensors(va)

@@ -281,7 +281,7 @@ class ExploreEnv(gym.Env):
             k = branch_choice(
                 cands,
                 self.robot.ground_truth_pose(),
-                self.world.explorable_mask & ~self.mapper.touched,
+                self.unexplored_mask(),
                 self.world.grid,
                 radius_m=self.cfg.branch_radius_m,
                 min_area_m2=self.cfg.branch_min_m2,
@@ -313,6 +313,12 @@ class ExploreEnv(gym.Env):
             **score,
         )
         return None if got is None else self.sm.boundary_points[got[0]].copy()
+
+    def unexplored_mask(self) -> NDArray[np.bool_]:
+        """Privileged: the true world's free cells not seen yet, ``(H, W)`` on the world
+        grid (the branches of :func:`maslam.decision.candidates.true_branches`)."""
+        assert self.world is not None
+        return self.world.explorable_mask & ~self.mapper.touched
 
     def _branch_model(self) -> Any:
         """``decision.branch_model`` loaded once (torch is imported for it only)."""

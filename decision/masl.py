@@ -40,7 +40,7 @@ from maslam.decision.aou import (
     optimize_action,
     reachable_mask,
 )
-from maslam.decision.candidates import Candidates, find_candidates, gain_ranking
+from maslam.decision.candidates import Candidates, find_candidates, marked_choice
 from maslam.decision.errors import DecisionError
 from maslam.decision.explorer import Decision, register_explorer
 from maslam.planning.costmap import Costmap
@@ -535,12 +535,11 @@ class MaSlamExplorer(BoundaryTargetBook):
         branch_first = False
         if branch is not None and cands is not None and len(cands):
             marked = branch.marked(grid, cands)
-            order = gain_ranking(cands, pose, min_view_m2=endgame)
-            first = [int(j) for j in order if marked[j] and cands.path_m[j] <= branch.radius_m]
-            if first:
+            k = marked_choice(cands, pose, marked, radius_m=branch.radius_m, min_view_m2=endgame)
+            if k is not None and marked[k] and cands.path_m[k] <= branch.radius_m:
                 # a side branch within reach goes first (docs/decision.md, session 25)
-                branch_first = not np.array_equal(cands.points[first[0]], raw)
-                raw = np.asarray(cands.points[first[0]], dtype=np.float64)
+                branch_first = not np.array_equal(cands.points[k], raw)
+                raw = np.asarray(cands.points[k], dtype=np.float64)
                 self.branch_firsts += branch_first
         snap = boundary if cands is None else cands.snap_set(boundary)
         res = self.aou(raw, snap, grid, state, reachable=reach)
