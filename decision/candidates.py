@@ -77,6 +77,55 @@ def visible_unknown_m2(
     return out
 
 
+def heading_views_m2(
+    grid: OccupancyGrid,
+    point: NDArray[np.float64],
+    headings: NDArray[np.float64],
+    *,
+    fov_rad: float = np.pi,
+    range_m: float = 8.0,
+    rays: int = 180,
+) -> NDArray[np.float64]:
+    """Per heading ``(H,)`` (rad, map frame): the unknown area (m^2) a lidar of field of
+    view ``fov_rad`` and ``range_m`` at ``point`` (world m) would see when facing it, on
+    ``grid`` (unknown cells transparent, occupied cells blocking, as
+    :func:`visible_unknown_m2`).
+
+    ``rays`` beams around the full circle; a cell counts once, for the first beam (in
+    angle order) that crosses it, so a heading's area is the sum over the beams inside
+    its field of view.
+    """
+    p = np.asarray(point, dtype=np.float64).reshape(2)
+    hs = np.asarray(headings, dtype=np.float64).reshape(-1)
+    if not (0 < fov_rad <= 2 * np.pi) or not range_m > 0 or rays < 4:
+        raise DecisionError(
+            f"need 0 < fov <= 2 pi, range > 0 and >= 4 rays, got {fov_rad}, {range_m}, {rays}"
+        )
+    rc = GridRaycaster(grid, pad_m=range_m + 0.5)
+    angles = np.linspace(-np.pi, np.pi, rays, endpoint=False)
+    steps = np.arange(0.5 * grid.resolution, range_m, 0.5 * grid.resolution)
+    dirs = np.stack([np.cos(angles), np.sin(angles)], axis=-1)
+    r = rc.cast([p[0], p[1], 0.0], angles, range_m)
+    r = np.where(np.isfinite(r), r, range_m)
+    seen = steps[None, :] < r[:, None]  # (rays, steps): before the first wall
+    ray_of = np.broadcast_to(np.arange(rays)[:, None], seen.shape)[seen]
+    xy = p + steps[None, :, None] * dirs[:, None, :]
+    ij = grid.world_to_cell(xy[seen])
+    ok = grid.in_bounds(ij)
+    cells = ij[ok, 1] * grid.width + ij[ok, 0]
+    ray_of = ray_of[ok]
+    per_ray = np.zeros(rays)
+    if len(cells):
+        uniq, first = np.unique(cells, return_index=True)
+        unknown = grid.unknown_mask().ravel()[uniq]
+        np.add.at(per_ray, ray_of[first[unknown]], grid.cell_area_m2)
+    half = 0.5 * fov_rad
+    # beams whose direction lies within the field of view of each heading
+    off = np.angle(np.exp(1j * (angles[None, :] - hs[:, None])))
+    inside = np.abs(off) <= half + 1e-9
+    return inside.astype(np.float64) @ per_ray
+
+
 @dataclass(frozen=True)
 class Candidates:
     """One decision's candidates, nearest first (Euclidean distance from the robot).

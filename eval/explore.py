@@ -32,7 +32,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from maslam.decision.candidates import visible_unknown_m2
+from maslam.decision.candidates import heading_views_m2, visible_unknown_m2
 from maslam.decision.explorer import (
     FACE_MIN_TURN_RAD,
     RETIRE_RADIUS_M,
@@ -78,6 +78,7 @@ class RunRecord:
     decision_ms: list[float] = field(default_factory=list)
     decisions: int = 0
     collisions: int = 0
+    look_arounds: int = 0  # turns made on arrival towards more unknown (look_around_m2)
     time_s: float = 0.0
     length_m: float = 0.0
     natural_stop: bool = False
@@ -153,6 +154,9 @@ class ExplorationRun:
         squeeze_frontier_m: float = 2.0,
         structure: StructureParams | None = None,
         retire_view_fraction: float = 0.0,
+        look_around_m2: float = 0.0,
+        lidar_fov_rad: float = math.pi,
+        lidar_range_m: float = 8.0,
     ) -> None:
         if mode not in ("physics", "fast"):
             raise EvalError(f"mode must be physics or fast, got {mode!r}")
@@ -175,6 +179,14 @@ class ExplorationRun:
             raise EvalError(f"retire_view_fraction must be in [0, 1), got {retire_view_fraction}")
         self.retire_view_fraction = float(retire_view_fraction)
         self._target_view0_m2 = 0.0  # the current target's visible unknown area when chosen
+        # on arrival, after facing the boundary, turn on to the heading whose field of
+        # view holds the most unknown area, while that is at least this much more than
+        # the current heading's (m^2; 0: off). Turning costs time, not path length.
+        if not look_around_m2 >= 0:
+            raise EvalError(f"look_around_m2 must be >= 0 m^2, got {look_around_m2}")
+        self.look_around_m2 = float(look_around_m2)
+        self.lidar_fov_rad = float(lidar_fov_rad)
+        self.lidar_range_m = float(lidar_range_m)
         if not fast_check_every_m > 0:
             raise EvalError(f"fast_check_every_m must be > 0 m, got {fast_check_every_m}")
         self.fast_check_every_m = float(fast_check_every_m)
@@ -586,6 +598,39 @@ class ExplorationRun:
         self._look_at = None
         if abs(turn) < min_turn_rad:
             return
+        self._turn_in_place(turn, w_max)
+
+    def look_around(self, max_turns: int = 2, w_max: float = 1.0) -> int:
+        """After facing the boundary: turn (at most ``max_turns`` times) to the heading,
+        in steps of 30 degrees, whose field of view holds the most unknown area on the
+        current map, while that beats the current heading's by ``look_around_m2``.
+        Returns the number of turns made."""
+        if self.look_around_m2 <= 0:
+            return 0
+        offsets = np.deg2rad(np.arange(-150.0, 181.0, 30.0))  # 0 is the current heading
+        turns = 0
+        for _ in range(max_turns):
+            if self.time_s >= self.max_time_s:
+                break
+            est = self.pose_estimate()
+            views = heading_views_m2(
+                self.slam.grid(),
+                est[:2],
+                est[2] + offsets,
+                fov_rad=self.lidar_fov_rad,
+                range_m=self.lidar_range_m,
+            )
+            k = int(np.argmax(views))
+            now = float(views[offsets == 0.0][0])
+            if views[k] - now < self.look_around_m2:
+                break
+            self._turn_in_place(float(offsets[k]), w_max)
+            turns += 1
+        self.record.look_arounds += turns
+        return turns
+
+    def _turn_in_place(self, turn: float, w_max: float = 1.0) -> None:
+        """Turn by ``turn`` rad (left positive), scanning as the lidar does."""
         if self.mode == "fast":
             res = self.robot.turn(turn)
             self._ingest(res.scans, list(res.odom_poses), list(res.poses))
@@ -607,6 +652,7 @@ class ExplorationRun:
 
     def explorer_reached(self, target: FloatArray) -> None:
         self.face_look_at()
+        self.look_around()
         reached = getattr(self.explorer, "report_reached", None)
         if reached is not None:
             reached(target)
@@ -745,6 +791,7 @@ def summarise(
         "decisions": record.decisions,
         "unreachable_targets": record.unreachable,
         "squeezed_decisions": record.squeezed,
+        "look_arounds": record.look_arounds,
         "path_outcomes": dict(sorted(record.outcomes.items())),
         "decision_latency_ms_mean": float(lat.mean()),
         "decision_latency_ms_p95": float(np.percentile(lat, 95)),

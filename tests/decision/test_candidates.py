@@ -12,6 +12,7 @@ from maslam.decision.candidates import (
     find_candidates,
     gain_choice,
     gain_ranking,
+    heading_views_m2,
     visible_unknown_m2,
 )
 from maslam.decision.errors import DecisionError
@@ -60,6 +61,27 @@ def _saved_candidate_weights(path, **overrides: object):
     make_model(DummyVecEnv([lambda: ExploreEnv(cfg)]), cfg, seed=0).save(str(path))
     path.with_suffix(".json").write_text(json.dumps({"decision_config": cfg.model_dump()}))
     return path
+
+
+def test_heading_views_face_the_unknown_and_walls_block_them() -> None:
+    data = np.zeros((120, 120), dtype=np.int8)  # 6 m x 6 m at 0.05 m, free
+    data[:, 80:] = -1  # unknown east of x = 4 m
+    grid = OccupancyGrid(data, 0.05, np.zeros(3))
+    p = np.array([3.0, 3.0])
+    east, north, west = heading_views_m2(grid, p, np.array([0.0, np.pi / 2, np.pi]))
+    assert east > 2.0 and west == 0.0
+    assert 0.0 < north < east  # half of the field of view reaches the unknown side
+    # a full-circle field of view sees each cell once, as the 360-degree gain does
+    full = heading_views_m2(grid, p, np.array([0.0, 1.0]), fov_rad=2 * np.pi, range_m=3.0)
+    assert full[0] == pytest.approx(full[1])
+    assert full[0] == pytest.approx(
+        visible_unknown_m2(grid, p[None], range_m=3.0, rays=180)[0], rel=0.1
+    )
+    data[:, 70] = 100  # a wall between the robot and the unknown
+    walled = heading_views_m2(OccupancyGrid(data, 0.05, np.zeros(3)), p, np.array([0.0]))
+    assert walled[0] == 0.0
+    with pytest.raises(DecisionError):
+        heading_views_m2(grid, p, np.array([0.0]), fov_rad=0.0)
 
 
 def test_find_candidates_keeps_the_feasible_points_nearest_first() -> None:

@@ -232,3 +232,71 @@ def test_retire_view_fraction_is_checked():
             mode="fast",
             retire_view_fraction=1.0,
         )
+
+
+class _TurningRobot(_Robot):
+    """A :class:`_Robot` that also turns in place (no scans), logging each turn (rad)."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.turns: list[float] = []
+
+    def turn(self, angle_rad: float):
+        self.turns.append(float(angle_rad))
+        self.pose[2] = float(np.angle(np.exp(1j * (self.pose[2] + angle_rad))))
+        self.time_ns += round(abs(angle_rad) * 1e9)
+        return PathResult([], np.zeros((0, 3)), np.zeros((0, 3)), 0.0, abs(angle_rad), True)
+
+
+class _WestUnknownSlam:
+    """A walled room whose west two metres stay unknown, whatever the robot does."""
+
+    def __init__(self, robot: "_Robot", known_after_m: float) -> None:
+        data = _room(False).data.copy()
+        data[2:-2, 2 : round(2.0 / RES)] = -1
+        self.map = OccupancyGrid(data, RES, np.zeros(3))
+
+    def grid(self) -> OccupancyGrid:
+        return self.map
+
+
+def _arrive(look_around_m2: float) -> tuple[ExplorationRun, _TurningRobot]:
+    """The robot at (4.5, 1.6), facing east, arrives: the run's arrival step."""
+    robot = _TurningRobot()
+    robot.pose[:] = [4.5, 1.6, 0.0]
+    run = ExplorationRun(
+        generate_office(1, target_area_m2=40, flavour="rooms"),
+        _OneTarget(),
+        robot,
+        _WestUnknownSlam(robot, 0.0),
+        mode="fast",
+        look_around_m2=look_around_m2,
+    )
+    run._est_scan = robot.pose.copy()
+    run._odom_scan = robot.pose.copy()
+    run.explorer_reached(np.array([4.8, 1.6]))
+    return run, robot
+
+
+def test_on_arrival_the_robot_looks_round_to_the_unknown_behind_it():
+    run, robot = _arrive(2.0)
+    # the unknown lies behind: it turns round once (150 or 180 degrees: both fields of
+    # view hold the whole strip) and then stays, as the map (unchanged here) shows no
+    # heading better than the one it faces
+    assert len(robot.turns) == 1 and abs(robot.turns[0]) >= np.deg2rad(150) - 1e-9
+    assert np.cos(robot.pose[2]) < -0.8  # facing west
+    assert run.record.look_arounds == 1
+    # the unknown west strip is 2 m x 2.8 m: a threshold above what the view holds keeps it still
+    run, robot = _arrive(50.0)
+    assert robot.turns == [] and run.record.look_arounds == 0
+    run, robot = _arrive(0.0)  # off
+    assert robot.turns == [] and run.record.look_arounds == 0
+
+
+def test_look_around_threshold_is_checked():
+    import pytest
+
+    from maslam.eval.errors import EvalError
+
+    with pytest.raises(EvalError, match="look_around_m2"):
+        _arrive(-1.0)
