@@ -126,6 +126,34 @@ def heading_views_m2(
     return inside.astype(np.float64) @ per_ray
 
 
+#: the headings a look round on arrival considers, relative to the robot's (rad)
+LOOK_AROUND_OFFSETS_RAD = np.deg2rad(np.arange(-150.0, 181.0, 30.0))
+
+
+def look_around_turn(
+    grid: OccupancyGrid,
+    pose: NDArray[np.float64],
+    min_gain_m2: float,
+    *,
+    fov_rad: float = np.pi,
+    range_m: float = 8.0,
+) -> float | None:
+    """The turn in place (rad, left positive) from ``pose`` ``[x, y, yaw]`` (map frame)
+    to the heading, in steps of 30 degrees, whose field of view holds the most unknown
+    area on ``grid`` (:func:`heading_views_m2`), or ``None`` when that beats the current
+    heading's by less than ``min_gain_m2`` (m^2). Turning costs robot time, not path
+    length: with a lidar of less than 360 degrees it is the free part of a view."""
+    p = np.asarray(pose, dtype=np.float64).reshape(3)
+    views = heading_views_m2(
+        grid, p[:2], p[2] + LOOK_AROUND_OFFSETS_RAD, fov_rad=fov_rad, range_m=range_m
+    )
+    k = int(np.argmax(views))
+    now = float(views[LOOK_AROUND_OFFSETS_RAD == 0.0][0])
+    if views[k] - now < min_gain_m2:
+        return None
+    return float(LOOK_AROUND_OFFSETS_RAD[k])
+
+
 @dataclass(frozen=True)
 class Candidates:
     """One decision's candidates, nearest first (Euclidean distance from the robot).

@@ -70,6 +70,7 @@ from maslam.decision.candidates import (
     find_candidates,
     gain_choice,
     gain_ranking,
+    look_around_turn,
     marked_choice,
 )
 from maslam.decision.config import DecisionConfig
@@ -670,7 +671,25 @@ class ExploreEnv(gym.Env):
         turn = pose2.wrap_angle(math.atan2(*(target - here[:2])[::-1]) - here[2])
         if abs(float(turn)) >= FACE_MIN_TURN_RAD:
             self._account(self.robot.turn(float(turn)), info)
+        self._look_around(info)
         return True
+
+    def _look_around(self, info: dict[str, Any], max_turns: int = 2) -> None:
+        """The run loop's look round on arrival (``look_around_m2``; 0: off)."""
+        if self.cfg.look_around_m2 <= 0:
+            return
+        for _ in range(max_turns):
+            turn = look_around_turn(
+                self.grid,
+                self.robot.ground_truth_pose(),
+                self.cfg.look_around_m2,
+                fov_rad=self.robot.lidar.fov_rad,
+                range_m=self.robot.lidar.range_max,
+            )
+            if turn is None:
+                return
+            self._account(self.robot.turn(turn), info)
+            info["look_arounds"] = info.get("look_arounds", 0) + 1
 
     def _account(self, res: PathResult, info: dict[str, Any]) -> None:
         """Map one motion's scans and add its length and time to the episode's."""

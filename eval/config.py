@@ -93,14 +93,6 @@ class EvalConfig(StrictModel):
         "view it was chosen for has mostly been seen); 0: only when no unknown cell is "
         "left within 1 m of it (ours, session 22)",
     )
-    explore_look_around_m2: float = Field(
-        0.0,
-        ge=0,
-        description="on arrival, after facing the boundary, turn in place (at most "
-        "twice) to the heading whose lidar field of view holds the most unknown area on "
-        "the map, while it holds at least this much (m^2) more than the current heading; "
-        "turning costs robot time, not path length. 0: off",
-    )
 
 
 class MaslamConfig(StrictModel):

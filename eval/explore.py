@@ -32,7 +32,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from maslam.decision.candidates import heading_views_m2, visible_unknown_m2
+from maslam.decision.candidates import look_around_turn, visible_unknown_m2
 from maslam.decision.explorer import (
     FACE_MIN_TURN_RAD,
     RETIRE_RADIUS_M,
@@ -154,7 +154,7 @@ class ExplorationRun:
         squeeze_frontier_m: float = 2.0,
         structure: StructureParams | None = None,
         retire_view_fraction: float = 0.0,
-        look_around_m2: float = 0.0,
+        look_around_m2: float = 2.0,
         lidar_fov_rad: float = math.pi,
         lidar_range_m: float = 8.0,
     ) -> None:
@@ -601,30 +601,26 @@ class ExplorationRun:
         self._turn_in_place(turn, w_max)
 
     def look_around(self, max_turns: int = 2, w_max: float = 1.0) -> int:
-        """After facing the boundary: turn (at most ``max_turns`` times) to the heading,
-        in steps of 30 degrees, whose field of view holds the most unknown area on the
-        current map, while that beats the current heading's by ``look_around_m2``.
+        """After facing the boundary: turn (at most ``max_turns`` times) to the heading
+        whose field of view holds the most unknown area on the current map, while that
+        beats the current heading's by ``look_around_m2`` (:func:`look_around_turn`).
         Returns the number of turns made."""
         if self.look_around_m2 <= 0:
             return 0
-        offsets = np.deg2rad(np.arange(-150.0, 181.0, 30.0))  # 0 is the current heading
         turns = 0
         for _ in range(max_turns):
             if self.time_s >= self.max_time_s:
                 break
-            est = self.pose_estimate()
-            views = heading_views_m2(
+            turn = look_around_turn(
                 self.slam.grid(),
-                est[:2],
-                est[2] + offsets,
+                self.pose_estimate(),
+                self.look_around_m2,
                 fov_rad=self.lidar_fov_rad,
                 range_m=self.lidar_range_m,
             )
-            k = int(np.argmax(views))
-            now = float(views[offsets == 0.0][0])
-            if views[k] - now < self.look_around_m2:
+            if turn is None:
                 break
-            self._turn_in_place(float(offsets[k]), w_max)
+            self._turn_in_place(turn, w_max)
             turns += 1
         self.record.look_arounds += turns
         return turns

@@ -128,7 +128,7 @@ def run_explore_command(
         tight_lookahead_m=cfg.eval.explore_tight_lookahead_m,
         push_spacing_m=cfg.eval.explore_push_spacing_m,
         retire_view_fraction=cfg.eval.explore_retire_view_fraction,
-        look_around_m2=cfg.eval.explore_look_around_m2,
+        look_around_m2=cfg.decision.look_around_m2,
         lidar_fov_rad=cfg.sim.lidar_fov_rad,
         lidar_range_m=cfg.sim.lidar_range_m,
         frame_every_s=10.0 if gif else None,

@@ -287,6 +287,7 @@ def test_the_rollout_demonstrator_takes_the_shortest_rollout_of_the_rules_best()
         endgame_min_view_m2=2.0,
         rollout_candidates=3,
         rollout_done_completeness=0.9,
+        look_around_m2=0.0,  # the scenario below was picked without the look round
     )
     env = ExploreEnv(cfg)
     env.reset(seed=5)

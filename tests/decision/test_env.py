@@ -273,3 +273,19 @@ def test_warmup_starts_episodes_in_half_explored_maps() -> None:
     a, _ = warm.reset(seed=4)
     b, _ = warm.reset(seed=4)
     np.testing.assert_array_equal(a["map"], b["map"])
+
+
+def test_look_around_turns_on_arrival_and_costs_time_not_length() -> None:
+    """A step's look round (``look_around_m2``) turns the robot in place at the end of
+    the step while the map shows more unknown area in another heading: same path, more
+    robot time, and the turns counted."""
+    got = {}
+    for look in (0.0, 0.5):
+        env = ExploreEnv(generated_worlds=2, generated_area_m2=120.0, look_around_m2=look)
+        env.reset(seed=4)
+        info = env.step(np.array([0.0, 0.0], dtype=np.float32))[4]
+        got[look] = (info, env.time_s)
+    (off, t_off), (on, t_on) = got[0.0], got[0.5]
+    assert "look_arounds" not in off and on["look_arounds"] >= 1
+    assert on["path_length_m"] == pytest.approx(off["path_length_m"])
+    assert t_on > t_off
