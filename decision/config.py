@@ -288,14 +288,15 @@ class DecisionConfig(StrictModel):
         "were trained in)",
     )
     look_around_m2: float = Field(
-        2.0,
+        0.0,
         ge=0,
         description="on arrival, after facing the boundary, the robot turns in place (at "
         "most twice) to the heading whose lidar field of view holds the most unknown area "
         "on the map, while that is at least this much (m^2) more than the current "
         "heading's (ours, session 26): the part of a view a 180-degree lidar gets for "
         "time, not path length. In the env and in the run loop (`maslam explore`), for "
-        "every method. 0: off",
+        "every method. 0: off (2 m^2 shortened runs on generated offices by ~3.5 % for "
+        "frontier and the rule alike, and not on env2-4; docs/decision.md)",
     )
     approach_m: float = Field(
         1.0, gt=0, description="AOU / env: a reachable cell within this of a target (m)"

@@ -154,7 +154,7 @@ class ExplorationRun:
         squeeze_frontier_m: float = 2.0,
         structure: StructureParams | None = None,
         retire_view_fraction: float = 0.0,
-        look_around_m2: float = 2.0,
+        look_around_m2: float = 0.0,
         lidar_fov_rad: float = math.pi,
         lidar_range_m: float = 8.0,
     ) -> None:
