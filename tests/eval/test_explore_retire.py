@@ -93,24 +93,36 @@ class _OneTarget:
         self.reached.append(np.asarray(target).copy())
 
 
+def _fast_run(robot: "_Robot", slam: object, explorer: object = None, **kwargs: object):
+    """A fast-mode :class:`ExplorationRun` of ``explorer`` (default :class:`_OneTarget`)
+    in a small office, ``robot`` and ``slam`` stand-ins, its SLAM pose at the robot's."""
+    run = ExplorationRun(
+        generate_office(1, target_area_m2=40, flavour="rooms"),
+        _OneTarget() if explorer is None else explorer,
+        robot,
+        slam,
+        mode="fast",
+        **kwargs,
+    )
+    run._est_scan = robot.pose.copy()
+    run._odom_scan = robot.pose.copy()
+    return run
+
+
 def _run(known_after_m: float, slam: type = _Slam, **kwargs: object):
     """One fast-mode run of :class:`_OneTarget` on ``slam``'s map (``kwargs`` go to
     :class:`ExplorationRun`)."""
     robot = _Robot()
     explorer = _OneTarget()
-    run = ExplorationRun(
-        generate_office(1, target_area_m2=40, flavour="rooms"),
-        explorer,
+    run = _fast_run(
         robot,
         slam(robot, known_after_m),
-        mode="fast",
+        explorer,
         planner="grid",
         squeeze_m=0.0,
         fast_check_every_m=0.5,
         **kwargs,
     )
-    run._est_scan = robot.pose.copy()
-    run._odom_scan = robot.pose.copy()
     run._run_fast()
     return run, robot, explorer
 
@@ -133,17 +145,7 @@ def test_blocking_scan_points_are_planned_around_for_a_while():
     """Scan points that blocked a path are marked occupied in the planning grid (not in
     the map the explorer sees) until they are ``blocker_memory_s`` old."""
     robot = _Robot()
-    run = ExplorationRun(
-        generate_office(1, target_area_m2=40, flavour="rooms"),
-        _OneTarget(),
-        robot,
-        _Slam(robot, 1e9),
-        mode="fast",
-        planner="grid",
-        blocker_memory_s=10.0,
-    )
-    run._est_scan = robot.pose.copy()
-    run._odom_scan = robot.pose.copy()
+    run = _fast_run(robot, _Slam(robot, 1e9), planner="grid", blocker_memory_s=10.0)
     grid = _room(unknown_east=False)
     assert run._planning_grid(grid) is grid  # nothing remembered
     wall = np.array([[3.0, y] for y in np.arange(1.0, 2.2, 0.05)])  # across the middle
@@ -176,16 +178,7 @@ def test_follower_blocking_points_are_the_scan_points_near_the_path_ahead():
 def test_remembered_blockers_never_shut_the_robot_in():
     """Blocking points all round the robot: the plan is made without them."""
     robot = _Robot()
-    run = ExplorationRun(
-        generate_office(1, target_area_m2=40, flavour="rooms"),
-        _OneTarget(),
-        robot,
-        _Slam(robot, 1e9),
-        mode="fast",
-        planner="grid",
-    )
-    run._est_scan = robot.pose.copy()
-    run._odom_scan = robot.pose.copy()
+    run = _fast_run(robot, _Slam(robot, 1e9), planner="grid")
     ring = robot.pose[:2] + 0.4 * np.column_stack(
         [np.cos(np.linspace(0, 2 * np.pi, 80)), np.sin(np.linspace(0, 2 * np.pi, 80))]
     )
@@ -224,14 +217,7 @@ def test_retire_view_fraction_is_checked():
 
     robot = _Robot()
     with pytest.raises(EvalError, match="retire_view_fraction"):
-        ExplorationRun(
-            generate_office(1, target_area_m2=40, flavour="rooms"),
-            _OneTarget(),
-            robot,
-            _Slam(robot, 1.0),
-            mode="fast",
-            retire_view_fraction=1.0,
-        )
+        _fast_run(robot, _Slam(robot, 1.0), retire_view_fraction=1.0)
 
 
 class _TurningRobot(_Robot):
@@ -264,16 +250,7 @@ def _arrive(look_around_m2: float) -> tuple[ExplorationRun, _TurningRobot]:
     """The robot at (4.5, 1.6), facing east, arrives: the run's arrival step."""
     robot = _TurningRobot()
     robot.pose[:] = [4.5, 1.6, 0.0]
-    run = ExplorationRun(
-        generate_office(1, target_area_m2=40, flavour="rooms"),
-        _OneTarget(),
-        robot,
-        _WestUnknownSlam(robot, 0.0),
-        mode="fast",
-        look_around_m2=look_around_m2,
-    )
-    run._est_scan = robot.pose.copy()
-    run._odom_scan = robot.pose.copy()
+    run = _fast_run(robot, _WestUnknownSlam(robot, 0.0), look_around_m2=look_around_m2)
     run.explorer_reached(np.array([4.8, 1.6]))
     return run, robot
 
