@@ -43,6 +43,28 @@ from maslam.sim.raycast import GridRaycaster
 from maslam.slam.grid import OccupancyGrid
 
 
+def _beam_cells(
+    rc: GridRaycaster,
+    grid: OccupancyGrid,
+    point: NDArray[np.float64],
+    angles: NDArray[np.float64],
+    range_m: float,
+) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
+    """The flat indices of the cells that beams from ``point`` (world m) at ``angles``
+    (rad) cross before their first wall on ``grid``, sampled every half cell up to
+    ``range_m``, and the beam of each sample (one entry per sample, cells repeated)."""
+    steps = np.arange(0.5 * grid.resolution, range_m, 0.5 * grid.resolution)
+    dirs = np.stack([np.cos(angles), np.sin(angles)], axis=-1)
+    r = rc.cast([point[0], point[1], 0.0], angles, range_m)
+    r = np.where(np.isfinite(r), r, range_m)
+    seen = steps[None, :] < r[:, None]  # (rays, steps): before the first wall
+    ray_of = np.broadcast_to(np.arange(len(angles))[:, None], seen.shape)[seen]
+    xy = point + steps[None, :, None] * dirs[:, None, :]
+    ij = grid.world_to_cell(xy[seen])
+    ok = grid.in_bounds(ij)
+    return ij[ok, 1] * grid.width + ij[ok, 0], ray_of[ok]
+
+
 def visible_unknown_m2(
     grid: OccupancyGrid,
     points: NDArray[np.float64],
@@ -62,17 +84,9 @@ def visible_unknown_m2(
         return out
     rc = GridRaycaster(grid, pad_m=range_m + 0.5)
     angles = np.linspace(-np.pi, np.pi, rays, endpoint=False)
-    steps = np.arange(0.5 * grid.resolution, range_m, 0.5 * grid.resolution)
-    dirs = np.stack([np.cos(angles), np.sin(angles)], axis=-1)
     unknown = grid.unknown_mask().ravel()
     for k, p in enumerate(pts):
-        r = rc.cast([p[0], p[1], 0.0], angles, range_m)
-        r = np.where(np.isfinite(r), r, range_m)
-        seen = steps[None, :] < r[:, None]  # (rays, steps): before the first wall
-        xy = p + steps[None, :, None] * dirs[:, None, :]
-        ij = grid.world_to_cell(xy[seen])
-        ij = ij[grid.in_bounds(ij)]
-        cells = np.unique(ij[:, 1] * grid.width + ij[:, 0])
+        cells = np.unique(_beam_cells(rc, grid, p, angles, range_m)[0])
         out[k] = float(np.count_nonzero(unknown[cells])) * grid.cell_area_m2
     return out
 
@@ -103,26 +117,15 @@ def heading_views_m2(
         )
     rc = GridRaycaster(grid, pad_m=range_m + 0.5)
     angles = np.linspace(-np.pi, np.pi, rays, endpoint=False)
-    steps = np.arange(0.5 * grid.resolution, range_m, 0.5 * grid.resolution)
-    dirs = np.stack([np.cos(angles), np.sin(angles)], axis=-1)
-    r = rc.cast([p[0], p[1], 0.0], angles, range_m)
-    r = np.where(np.isfinite(r), r, range_m)
-    seen = steps[None, :] < r[:, None]  # (rays, steps): before the first wall
-    ray_of = np.broadcast_to(np.arange(rays)[:, None], seen.shape)[seen]
-    xy = p + steps[None, :, None] * dirs[:, None, :]
-    ij = grid.world_to_cell(xy[seen])
-    ok = grid.in_bounds(ij)
-    cells = ij[ok, 1] * grid.width + ij[ok, 0]
-    ray_of = ray_of[ok]
+    cells, ray_of = _beam_cells(rc, grid, p, angles, range_m)
     per_ray = np.zeros(rays)
     if len(cells):
         uniq, first = np.unique(cells, return_index=True)
         unknown = grid.unknown_mask().ravel()[uniq]
         np.add.at(per_ray, ray_of[first[unknown]], grid.cell_area_m2)
-    half = 0.5 * fov_rad
     # beams whose direction lies within the field of view of each heading
     off = np.angle(np.exp(1j * (angles[None, :] - hs[:, None])))
-    inside = np.abs(off) <= half + 1e-9
+    inside = np.abs(off) <= 0.5 * fov_rad + 1e-9
     return inside.astype(np.float64) @ per_ray
 
 
@@ -152,6 +155,30 @@ def look_around_turn(
     if views[k] - now < min_gain_m2:
         return None
     return float(LOOK_AROUND_OFFSETS_RAD[k])
+
+
+def look_around(
+    grid_now: Callable[[], OccupancyGrid],
+    pose_now: Callable[[], NDArray[np.float64]],
+    turn: Callable[[float], object],
+    min_gain_m2: float,
+    *,
+    fov_rad: float = np.pi,
+    range_m: float = 8.0,
+    max_turns: int = 2,
+) -> int:
+    """The look round on arrival: up to ``max_turns`` times, :func:`look_around_turn`
+    on the map and pose of now (``grid_now()``, ``pose_now()``), and ``turn(rad)`` the
+    robot (which scans and maps as it turns) while it finds a better heading. Returns
+    the number of turns; none when ``min_gain_m2`` <= 0 (off)."""
+    turns = 0
+    while min_gain_m2 > 0 and turns < max_turns:
+        t = look_around_turn(grid_now(), pose_now(), min_gain_m2, fov_rad=fov_rad, range_m=range_m)
+        if t is None:
+            break
+        turn(t)
+        turns += 1
+    return turns
 
 
 @dataclass(frozen=True)

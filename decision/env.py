@@ -70,7 +70,7 @@ from maslam.decision.candidates import (
     find_candidates,
     gain_choice,
     gain_ranking,
-    look_around_turn,
+    look_around,
     marked_choice,
 )
 from maslam.decision.config import DecisionConfig
@@ -674,22 +674,18 @@ class ExploreEnv(gym.Env):
         self._look_around(info)
         return True
 
-    def _look_around(self, info: dict[str, Any], max_turns: int = 2) -> None:
+    def _look_around(self, info: dict[str, Any]) -> None:
         """The run loop's look round on arrival (``look_around_m2``; 0: off)."""
-        if self.cfg.look_around_m2 <= 0:
-            return
-        for _ in range(max_turns):
-            turn = look_around_turn(
-                self.grid,
-                self.robot.ground_truth_pose(),
-                self.cfg.look_around_m2,
-                fov_rad=self.robot.lidar.fov_rad,
-                range_m=self.robot.lidar.range_max,
-            )
-            if turn is None:
-                return
-            self._account(self.robot.turn(turn), info)
-            info["look_arounds"] = info.get("look_arounds", 0) + 1
+        n = look_around(
+            lambda: self.grid,
+            self.robot.ground_truth_pose,
+            lambda t: self._account(self.robot.turn(t), info),
+            self.cfg.look_around_m2,
+            fov_rad=self.robot.lidar.fov_rad,
+            range_m=self.robot.lidar.range_max,
+        )
+        if n:
+            info["look_arounds"] = n
 
     def _account(self, res: PathResult, info: dict[str, Any]) -> None:
         """Map one motion's scans and add its length and time to the episode's."""

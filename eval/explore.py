@@ -32,7 +32,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from maslam.decision.candidates import look_around_turn, visible_unknown_m2
+from maslam.decision.candidates import look_around, visible_unknown_m2
 from maslam.decision.explorer import (
     FACE_MIN_TURN_RAD,
     RETIRE_RADIUS_M,
@@ -600,28 +600,19 @@ class ExplorationRun:
             return
         self._turn_in_place(turn, w_max)
 
-    def look_around(self, max_turns: int = 2, w_max: float = 1.0) -> int:
-        """After facing the boundary: turn (at most ``max_turns`` times) to the heading
-        whose field of view holds the most unknown area on the current map, while that
-        beats the current heading's by ``look_around_m2`` (:func:`look_around_turn`).
-        Returns the number of turns made."""
-        if self.look_around_m2 <= 0:
-            return 0
-        turns = 0
-        for _ in range(max_turns):
-            if self.time_s >= self.max_time_s:
-                break
-            turn = look_around_turn(
-                self.slam.grid(),
-                self.pose_estimate(),
-                self.look_around_m2,
-                fov_rad=self.lidar_fov_rad,
-                range_m=self.lidar_range_m,
-            )
-            if turn is None:
-                break
-            self._turn_in_place(turn, w_max)
-            turns += 1
+    def look_around(self, w_max: float = 1.0) -> int:
+        """After facing the boundary: at most two turns to the heading whose field of
+        view holds the most unknown area on the current map, while that beats the
+        current heading's by ``look_around_m2`` (:func:`look_around`). Returns the
+        number of turns made."""
+        turns = look_around(
+            self.slam.grid,
+            self.pose_estimate,
+            lambda t: self._turn_in_place(t, w_max),
+            self.look_around_m2,
+            fov_rad=self.lidar_fov_rad,
+            range_m=self.lidar_range_m,
+        )
         self.record.look_arounds += turns
         return turns
 

@@ -74,9 +74,7 @@ def test_heading_views_face_the_unknown_and_walls_block_them() -> None:
     # a full-circle field of view sees each cell once, as the 360-degree gain does
     full = heading_views_m2(grid, p, np.array([0.0, 1.0]), fov_rad=2 * np.pi, range_m=3.0)
     assert full[0] == pytest.approx(full[1])
-    assert full[0] == pytest.approx(
-        visible_unknown_m2(grid, p[None], range_m=3.0, rays=180)[0], rel=0.1
-    )
+    assert full[0] == pytest.approx(visible_unknown_m2(grid, p[None], range_m=3.0, rays=180)[0])
     data[:, 70] = 100  # a wall between the robot and the unknown
     walled = heading_views_m2(OccupancyGrid(data, 0.05, np.zeros(3)), p, np.array([0.0]))
     assert walled[0] == 0.0
