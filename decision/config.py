@@ -295,7 +295,7 @@ class DecisionConfig(StrictModel):
         "on the map, while that is at least this much (m^2) more than the current "
         "heading's (ours, session 26): the part of a view a 180-degree lidar gets for "
         "time, not path length. In the env and in the run loop (`maslam explore`), for "
-        "every method. 0: off (2 m^2 shortened runs on generated offices by ~3.5 % for "
+        "every method. 0: off (2 m^2 shortened runs on generated offices by ~2 % for "
         "frontier and the rule alike, and not on env2-4; docs/decision.md)",
     )
     approach_m: float = Field(
