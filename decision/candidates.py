@@ -475,8 +475,6 @@ def branch_choice(
     and a measure of what knowing the unseen layout is worth, not an explorer; the
     learned test of :mod:`maslam.decision.branch` stands in for it from the map.
     """
-    if len(cands) == 0:
-        return None
     marked = true_branches(cands, unexplored, grid, min_area_m2=min_area_m2, reach_m=reach_m)
     return marked_choice(
         cands, pose, marked, radius_m=radius_m, gain_scale=gain_scale, min_view_m2=min_view_m2

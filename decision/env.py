@@ -295,7 +295,7 @@ class ExploreEnv(gym.Env):
             k = marked_choice(
                 cands,
                 self.robot.ground_truth_pose(),
-                model.marked(self.grid, cands) if len(cands) else None,
+                model.marked(self.grid, cands),
                 radius_m=model.radius_m,
                 min_view_m2=self.cfg.endgame_min_view_m2,
             )

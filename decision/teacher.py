@@ -362,7 +362,7 @@ class BoundaryGainExplorer(NearestBoundaryExplorer):
             k = marked_choice(
                 cands,
                 pose,
-                model.marked(grid, cands) if len(cands) else None,
+                model.marked(grid, cands),
                 radius_m=model.radius_m,
                 gain_scale=self.gain_scale,
                 min_view_m2=self.min_view_m2,
