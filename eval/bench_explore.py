@@ -512,6 +512,87 @@ def paired_ratios(
     return out
 
 
+def world_groups(worlds: Sequence[str], labels: Sequence[str]) -> dict[str, str]:
+    """Label -> floor-plan flavour of each world that has one (built-in worlds and
+    generated office files: :func:`maslam.sim.worlds.world_flavour`); other worlds are
+    left out."""
+    from maslam.sim.worlds import world_flavour
+
+    out: dict[str, str] = {}
+    for w, lab in zip(worlds, labels, strict=True):
+        flavour = world_flavour(w)
+        if flavour is not None:
+            out[lab] = flavour
+    return out
+
+
+def group_aggregate(
+    runs: Sequence[Mapping[str, Any]],
+    groups: Mapping[str, str],
+    *,
+    methods: Sequence[str] | None = None,
+    worlds: Sequence[str] | None = None,
+) -> dict[str, dict[str, Any]]:
+    """Per group (a floor-plan flavour, :func:`world_groups`): the runs of its worlds
+    pooled as :func:`aggregate` pools all worlds (``rows``: per method, the ratios to the
+    baseline's pooled means), and ``paired``: per method but the baseline, the per-seed
+    ratios of :func:`paired_ratios` pooled over the group's worlds (``pairs``, their
+    means and standard errors). ``worlds`` lists each group's worlds. Groups come in the
+    order of their first world; worlds without a group are left out. Pure."""
+    method_order, world_order = _orders(runs, methods, worlds, "group_aggregate")
+    baseline = method_order[0]
+    paired = paired_ratios(runs, methods=method_order, worlds=world_order)
+    out: dict[str, dict[str, Any]] = {}
+    for g in dict.fromkeys(groups[w] for w in world_order if w in groups):
+        members = [w for w in world_order if groups.get(w) == g]
+        rows = {
+            m: _row([r for r in runs if r["method"] == m and r["world"] in members])
+            for m in method_order
+        }
+        _add_ratios(rows, baseline)
+        cells: dict[str, dict[str, Any]] = {}
+        for meth in method_order[1:]:
+            cell: dict[str, Any] = {}
+            for key in ("time_ratio", "length_ratio"):
+                a = np.asarray([v for w in members for v in paired[w][meth][key]], dtype=np.float64)
+                cell["pairs"] = int(a.size)
+                cell[f"{key}_mean"] = float(a.mean()) if a.size else None
+                cell[f"{key}_se"] = float(a.std(ddof=1) / math.sqrt(a.size)) if a.size > 1 else None
+            cells[meth] = cell
+        out[g] = {"worlds": members, "rows": rows, "paired": cells}
+    return out
+
+
+def group_table(groups: Mapping[str, Mapping[str, Any]], baseline: str) -> str:
+    """The markdown table of :func:`group_aggregate` ("" when no group has two worlds:
+    then the per-world table already says it)."""
+    if not any(len(g["worlds"]) > 1 for g in groups.values()):
+        return ""
+    lines = [
+        "\nPer floor-plan flavour (the generator's, worlds pooled): means over the runs "
+        f"that reached 93 %, ratios of means to {baseline}'s, and per-seed ratios (mean ± "
+        "s.e. over the pairs where both reached 93 %):\n",
+        "| flavour | worlds | method | n | failures | time to 93 % (s) | length to 93 % (m) "
+        "| time ratio | length ratio | pairs | per-seed time ratio | per-seed length ratio |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for g, cell in groups.items():
+        for method, row in cell["rows"].items():
+            base = method == baseline
+            p = cell["paired"].get(method, {})
+            lines.append(
+                f"| {g} | {len(cell['worlds'])} | {method} | {row['n']} | {row['failures']} "
+                f"| {_fmt_mean(row['time_to_93_s_mean'], row['time_to_93_s_std'], 0)} "
+                f"| {_fmt_mean(row['length_to_93_m_mean'], row['length_to_93_m_std'], 1)} "
+                f"| {_fmt_ratio(row, 'time_ratio', base)} "
+                f"| {_fmt_ratio(row, 'length_ratio', base)} "
+                f"| {'' if base else p.get('pairs', 0)} "
+                f"| {'' if base else _fmt_se(p, 'time_ratio')} "
+                f"| {'' if base else _fmt_se(p, 'length_ratio')} |"
+            )
+    return "\n".join(lines) + "\n"
+
+
 def plot_ratios(
     paired: Mapping[str, Mapping[str, Mapping[str, Any]]],
     path: Path,
@@ -877,6 +958,7 @@ def run_bench_explore(
     agg = aggregate(runs, methods=methods, worlds=labels)
     paired = paired_ratios(runs, methods=methods, worlds=labels)
     reach = reach_table(runs, methods=methods, worlds=labels)
+    groups = group_aggregate(runs, world_groups(worlds, labels), methods=methods, worlds=labels)
     summary = {
         "bench": "explore",
         "args": {
@@ -896,6 +978,7 @@ def run_bench_explore(
         "runs": runs,
         "aggregate": agg,
         "paired": paired,
+        "groups": groups,
         "reach": reach,
     }
     write_summary(out / "summary.json", _json_safe(summary))
@@ -1037,6 +1120,7 @@ def results_markdown(summary: Mapping[str, Any]) -> str:
         + (" (all: the worlds' runs pooled)" if agg.get("overall") else "")
         + "; collisions: all runs.\n"
         + paired_table(summary.get("paired") or {}, agg["baseline"])
+        + group_table(summary.get("groups") or {}, agg["baseline"])
         + (
             "\nPath length and robot time to each completeness, mean over the runs that "
             "reached it (`reach.png` draws the same at 5 % steps):\n\n"

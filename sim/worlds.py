@@ -748,6 +748,22 @@ def builtin_path(name: str) -> Path:
     return WORLDS_DIR / f"{name}.yaml"
 
 
+def world_flavour(name_or_path: str | Path) -> str | None:
+    """The floor-plan flavour (``rooms``, ``corridors``, ...) of a built-in world or a
+    ``maslam-world`` YAML file written from the office generator (its header's
+    ``generator.flavour``), or ``None``: another format, no generator, or a file that is
+    not there. Reads the header only (nothing is rasterised)."""
+    if isinstance(name_or_path, str) and name_or_path in BUILTIN_WORLDS:
+        path = builtin_path(name_or_path)
+    else:
+        path = Path(name_or_path)
+    if path.suffix.lower() not in (".yaml", ".yml") or not path.is_file():
+        return None
+    gen = _read_yaml(path).get("generator")
+    flavour = gen.get("flavour") if isinstance(gen, dict) else None
+    return str(flavour) if flavour else None
+
+
 def load_world(
     name_or_path: str | Path,
     *,

@@ -15,6 +15,8 @@ from maslam.eval.bench_explore import (
     _run_one,
     aggregate,
     check_methods,
+    group_aggregate,
+    group_table,
     paired_ratios,
     paired_table,
     parse_names,
@@ -26,6 +28,7 @@ from maslam.eval.bench_explore import (
     reach_markdown,
     reach_table,
     results_table,
+    world_groups,
 )
 from maslam.eval.errors import EvalError
 
@@ -125,6 +128,56 @@ def test_paired_ratios_pair_by_seed_and_skip_unfinished(runs):
     assert "| env3 | ma-slam | 0 | — | — |" in table
     assert paired_table({}, "frontier") == ""
     json.dumps(p, allow_nan=False)
+
+
+def test_group_aggregate_pools_worlds_of_one_flavour():
+    runs = [
+        m("a1", "frontier", 0, 100.0, 10.0),
+        m("a1", "rule", 0, 50.0, 20.0),
+        m("a2", "frontier", 0, 300.0, 30.0),
+        m("a2", "rule", 0, 150.0, 30.0),
+        m("a2", "rule", 1, 150.0, 30.0),  # no frontier run of seed 1: not paired
+        m("b1", "frontier", 0, 200.0, 40.0),
+        m("b1", "rule", 0, None, None),
+        m("c1", "frontier", 0, 10.0, 1.0),  # a world without a flavour
+        m("c1", "rule", 0, 10.0, 1.0),
+    ]
+    groups = {"a1": "corridors", "a2": "corridors", "b1": "dense"}
+    g = group_aggregate(runs, groups, methods=["frontier", "rule"])
+    assert list(g) == ["corridors", "dense"]
+    corr = g["corridors"]
+    assert corr["worlds"] == ["a1", "a2"]
+    assert corr["rows"]["frontier"]["time_to_93_s_mean"] == pytest.approx(200.0)
+    assert corr["rows"]["rule"]["n"] == 3
+    assert corr["rows"]["rule"]["time_to_93_s_mean"] == pytest.approx(350.0 / 3)
+    # ratio of pooled means: lengths 80/3 over 20
+    assert corr["rows"]["rule"]["length_ratio"] == pytest.approx((80.0 / 3) / 20.0)
+    # per-seed ratios pooled over both worlds: lengths 2.0 and 1.0, times 0.5 and 0.5
+    cell = corr["paired"]["rule"]
+    assert cell["pairs"] == 2
+    assert cell["length_ratio_mean"] == pytest.approx(1.5)
+    assert cell["length_ratio_se"] == pytest.approx(0.5)
+    assert cell["time_ratio_mean"] == pytest.approx(0.5)
+    dense = g["dense"]
+    assert dense["rows"]["rule"]["failures"] == 1 and dense["rows"]["rule"]["length_ratio"] is None
+    assert dense["paired"]["rule"]["pairs"] == 0
+    assert dense["paired"]["rule"]["length_ratio_mean"] is None
+    table = group_table(g, "frontier")
+    assert (
+        "| corridors | 2 | rule | 3 | 0 |" in table
+        and "| 1.33 | 2 | 0.50 ± 0.00 | 1.50 ± 0.50 |" in table
+    )
+    assert "| dense | 1 | rule | 1 | 1 |" in table
+    # one world per flavour: the per-world table says it all
+    assert group_table(group_aggregate(runs, {"a1": "corridors"}), "frontier") == ""
+
+
+def test_world_groups_are_the_generator_flavours(tmp_path):
+    from maslam.sim.generator import generate_office
+    from maslam.sim.worlds import save_world
+
+    p = save_world(generate_office(5, target_area_m2=120.0, flavour="dense"), tmp_path / "o.yaml")
+    assert world_groups(["env2", str(p)], ["env2", "o"]) == {"env2": "corridors", "o": "dense"}
 
 
 def test_plot_ratios_writes_a_png(runs, tmp_path):

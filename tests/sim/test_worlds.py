@@ -16,6 +16,7 @@ from maslam.sim.worlds import (
     BUILTIN_WORLDS,
     load_world,
     save_world,
+    world_flavour,
     world_from_dict,
 )
 
@@ -110,6 +111,21 @@ def test_world_file_round_trip(tmp_path):
         assert back.explorable_area_m2 == pytest.approx(w.explorable_area_m2)
     # 5.8 m x 3.8 m of free room
     assert w.explorable_area_m2 == pytest.approx(5.8 * 3.8, rel=0.03)
+
+
+def test_world_flavour_reads_the_generator_header(tmp_path):
+    # the built-ins say which generator flavour made them
+    assert [world_flavour(n) for n in BUILTIN_WORLDS] == [
+        BUILTIN_RECIPES[n][0] for n in BUILTIN_WORLDS
+    ]
+    for flavour in ("dense", "corridors"):
+        w = generate_office(5, target_area_m2=120.0, flavour=flavour)
+        p = save_world(w, tmp_path / f"{flavour}.yaml")
+        assert world_flavour(p) == world_flavour(str(p)) == flavour
+    # hand-made worlds, other formats and missing files have none
+    assert world_flavour(save_world(box_world(), tmp_path / "box.yaml")) is None
+    assert world_flavour(save_world(box_world(), tmp_path / "box.json")) is None
+    assert world_flavour(tmp_path / "missing.yaml") is None
 
 
 def test_obstacles_and_free_space_polygon(tmp_path):
