@@ -552,10 +552,11 @@ def group_aggregate(
         _add_ratios(rows, baseline)
         cells: dict[str, dict[str, Any]] = {}
         for meth in method_order[1:]:
-            cell: dict[str, Any] = {}
+            # both ratio lists hold one value per pair of the same seeds
+            pairs = sum(len(paired[w][meth]["seeds"]) for w in members)
+            cell: dict[str, Any] = {"pairs": pairs}
             for key in ("time_ratio", "length_ratio"):
                 a = np.asarray([v for w in members for v in paired[w][meth][key]], dtype=np.float64)
-                cell["pairs"] = int(a.size)
                 cell[f"{key}_mean"] = float(a.mean()) if a.size else None
                 cell[f"{key}_se"] = float(a.std(ddof=1) / math.sqrt(a.size)) if a.size > 1 else None
             cells[meth] = cell
