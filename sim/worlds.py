@@ -752,7 +752,7 @@ def world_flavour(name_or_path: str | Path) -> str | None:
     """The floor-plan flavour (``rooms``, ``corridors``, ...) of a built-in world or a
     ``maslam-world`` YAML file written from the office generator (its header's
     ``generator.flavour``), or ``None``: another format, no generator, or a file that is
-    not there. Reads the header only (nothing is rasterised)."""
+    not there. It parses the file and rasterises nothing."""
     if isinstance(name_or_path, str) and name_or_path in BUILTIN_WORLDS:
         path = builtin_path(name_or_path)
     else:
