@@ -25,8 +25,10 @@ distance term is metres between consecutive waypoints. Both are independent of t
 grid's own resolution; see docs/decision.md for the scale this gives.
 
 Episode: ``episode_length`` (40) decisions (truncation), or terminated when the boundary
-list L is empty (nothing left to explore), the AOU finds no feasible boundary point, or
-(with ``episode_done_completeness``) the completeness has reached that fraction.
+list L is empty (nothing left to explore; with the end-game on, when L is empty and no
+point of the full-resolution L is feasible either, squeezed through a narrowed door
+included), the AOU finds no feasible boundary point, or (with
+``episode_done_completeness``) the completeness has reached that fraction.
 With ``warmup_decisions = N > 0`` an episode starts after a uniform 0..N decisions of the
 nearest-boundary demonstrator in the same run (``warmup_steps`` after reset), so that
 training also sees half-explored maps; the episode's first observation then has no
@@ -390,12 +392,22 @@ class ExploreEnv(gym.Env):
             raise DecisionError("ExploreEnv: candidates need reset() first")
         if self._cands is None:
             self._cands = self._find_candidates(self._demonstrator_costmap())
-            if not len(self._cands) and len(self.sm.boundary_points) and self.cfg.follow_checks:
+            if not len(self._cands) and self.cfg.follow_checks and self._boundary_left():
                 # shut in by a door the map narrowed: step() then squeezes through (as
                 # the run loop does), so the candidates are those of the squeezed
                 # footprint; else the demonstrator would stop where the robot goes on
                 self._cands = self._find_candidates(self._squeezed_costmap())
         return self._cands
+
+    def _boundary_left(self) -> bool:
+        """True while L has a point, or (with the end-game on) the full-resolution L has
+        one: the structured map's density screening drops small remnants from L, and the
+        end-game goes on with them."""
+        if len(self.sm.boundary_points):
+            return True
+        if self.cfg.endgame_min_view_m2 <= 0:
+            return False
+        return len(direct_boundary_points(self.grid, self.structure, self.state)) > 0
 
     def _find_candidates(self, cm: Costmap) -> Candidates:
         cfg = self.cfg
@@ -535,7 +547,7 @@ class ExploreEnv(gym.Env):
         if self.cfg.endgame_min_view_m2 > 0:  # only the end-game adds points to L
             snap = self.candidates().snap_set(snap)
         res: AouResult = self.aou(raw, snap, self.grid, self.state, reachable=reach)
-        if res.target is None and len(self.sm.boundary_points) and self.cfg.follow_checks:
+        if res.target is None and len(snap) and self.cfg.follow_checks:
             # Shut in by a door the map narrowed (the run loop squeezes the same way):
             # decide and drive once with a footprint SQUEEZE_M smaller and no margin.
             self._squeezed = True
@@ -580,8 +592,9 @@ class ExploreEnv(gym.Env):
             reward -= self.cfg.unreachable_penalty
         obs = self._observe()
         done_at = self.cfg.episode_done_completeness
-        terminated = len(self.sm.boundary_points) == 0 or (
-            done_at is not None and self.completeness >= done_at
+        terminated = (done_at is not None and self.completeness >= done_at) or not (
+            len(self.sm.boundary_points)
+            or (self.cfg.endgame_min_view_m2 > 0 and len(self.candidates()))
         )
         truncated = not terminated and self.steps >= self.cfg.episode_length
         info.update(

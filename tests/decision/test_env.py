@@ -172,6 +172,36 @@ def test_episode_ends_at_the_decision_limit_or_when_L_is_empty(long_hall: World)
     assert len(env.sm.boundary_points) > 0  # ended by the target, not by L running out
 
 
+def test_end_game_goes_on_while_the_full_resolution_L_has_a_feasible_point() -> None:
+    """L's density screening drops small remnants, so L can run empty while the
+    full-resolution L still has feasible points; with the end-game on, the episode goes
+    on with those (as the run loop's explorers do) instead of ending. Generated corridors
+    office 7007, start seed 1: before session 28 this episode ended at 27 % after 11
+    decisions."""
+    from maslam.sim.generator import generate_office
+
+    world = generate_office(7007, target_area_m2=460.0, flavour="corridors")
+    env = ExploreEnv(
+        worlds=[world],
+        demonstrator="boundary-gain",
+        endgame_min_view_m2=2.0,
+        episode_done_completeness=0.93,
+        episode_length=300,
+    )
+    env.reset(seed=1)
+    went_on = 0
+    term = trunc = False
+    while not (term or trunc):
+        point = env.demonstrated_point()
+        assert point is not None  # the demonstrator stops only where the episode does
+        *_, term, trunc, _ = env.step(env.action_for(point))
+        if not term and len(env.sm.boundary_points) == 0:
+            went_on += 1
+            assert len(env.candidates()) > 0
+    assert went_on >= 1  # the case this test is about did occur
+    assert term and env.completeness >= 0.93
+
+
 def test_same_seed_same_episode() -> None:
     def run(seed: int) -> list[float]:
         env = ExploreEnv(generated_worlds=3, generated_area_m2=100.0, episode_length=4)
