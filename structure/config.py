@@ -49,7 +49,11 @@ class StructureConfig(StrictModel):
         "neighbours is unknown",
     )
     bandwidth_quantile: float = Field(
-        0.3, gt=0, le=1, description="MeanShift bandwidth estimate: neighbour quantile"
+        0.1,
+        gt=0,
+        le=1,
+        description="MeanShift bandwidth estimate: neighbour quantile (0.1, finer than "
+        "scikit-learn's 0.3: the explorers on L were tuned and the policy trained with it)",
     )
     bandwidth_samples: int | None = Field(
         500,

@@ -245,13 +245,15 @@ def test_rollout_demonstrations_record_the_costs_and_clone_softly(
         behaviour_clone(_model(), plain, epochs=1, cost_temperature_m=5.0)
     with pytest.raises(DecisionError, match="cost_temperature_m"):
         behaviour_clone(_model(), d, epochs=1, cost_temperature_m=-1.0)
-    # a cold soft target is the hard choice; a warm one is another loss
+    # a cold soft target is the hard choice; a warm one is another loss (compared after
+    # the last epoch: an epoch's figure is measured while it trains, so the first one is
+    # mostly the untrained model's and nearly the same for every target)
     kw = {"epochs": 3, "batch_episodes": 2, "learning_rate": 3e-3, "threads": 1}
     hard = behaviour_clone(_model(), d, **kw)
     cold = behaviour_clone(_model(), d, cost_temperature_m=1e-4, **kw)
     warm = behaviour_clone(_model(), d, cost_temperature_m=50.0, **kw)
     for a, b in zip(hard, cold, strict=True):
         assert a["candidate_cross_entropy"] == pytest.approx(b["candidate_cross_entropy"], rel=1e-4)
-    assert warm[0]["candidate_cross_entropy"] != pytest.approx(
-        hard[0]["candidate_cross_entropy"], rel=1e-3
+    assert warm[-1]["candidate_cross_entropy"] != pytest.approx(
+        hard[-1]["candidate_cross_entropy"], rel=1e-3
     )

@@ -318,12 +318,13 @@ def test_snap_cloning_lands_actions_on_the_demonstrated_points(tmp_path: Path) -
     assert hist[-1]["snap_loss"] < 0.5 * hist[0]["snap_loss"]
     assert hist[-1]["snap_hit"] > hist[0]["snap_hit"]
     assert hist[-1]["snap_hit"] >= 0.7
-    # with mirrored episodes the fit still improves, more slowly (each state 4 ways)
+    # with mirrored episodes the fit still improves, more slowly and noisily (each state
+    # 4 ways, a new mirror each epoch), so the last epochs' mean is what is compared
     model = make_model(DummyVecEnv([lambda: ExploreEnv(cfg)]), cfg, seed=0)
     hist = behaviour_clone(
-        model, d, epochs=30, batch_episodes=4, learning_rate=3e-3, loss="snap", flips=True
+        model, d, epochs=60, batch_episodes=4, learning_rate=3e-3, loss="snap", flips=True
     )
-    assert hist[-1]["snap_loss"] < 0.9 * hist[0]["snap_loss"]
+    assert np.mean([h["snap_loss"] for h in hist[-5:]]) < 0.9 * hist[0]["snap_loss"]
     old = Demonstrations(
         [{k: v for k, v in e.items() if k not in ("candidates", "choice")} for e in d.episodes]
     )
