@@ -359,23 +359,51 @@ def reach_markdown(table: Mapping[str, Mapping[str, Mapping[str, Mapping[str, An
     return "".join(lines)
 
 
+#: ``reach.png`` pools worlds by floor-plan flavour beyond this many worlds
+REACH_MAX_COLUMNS = 8
+
+
+def reach_columns(
+    runs: Sequence[Mapping[str, Any]],
+    worlds: Sequence[str],
+    groups: Mapping[str, str] | None,
+    max_columns: int = REACH_MAX_COLUMNS,
+) -> tuple[list[dict[str, Any]], list[str]]:
+    """The runs and column names :func:`plot_reach` draws: one column per world while
+    there are at most ``max_columns`` worlds (or no ``groups``), else one per floor-plan
+    flavour (``groups``: world label -> flavour, :func:`world_groups`; a world without
+    one pools into ``other``), the runs relabelled to it and the columns named
+    ``flavour (k worlds)``. Pure."""
+    if not groups or len(worlds) <= max_columns:
+        return [dict(r) for r in runs], list(worlds)
+    group_of = {w: groups.get(w, "other") for w in worlds}
+    order = list(dict.fromkeys(group_of[w] for w in worlds))
+    counts = {g: sum(1 for w in worlds if group_of[w] == g) for g in order}
+    name = {g: f"{g} ({counts[g]} world{'s' if counts[g] > 1 else ''})" for g in order}
+    pooled = [{**r, "world": name[group_of[r["world"]]]} for r in runs if r["world"] in group_of]
+    return pooled, [name[g] for g in order]
+
+
 def plot_reach(
     runs: Sequence[Mapping[str, Any]],
     path: Path,
     *,
     methods: Sequence[str] | None = None,
     worlds: Sequence[str] | None = None,
+    groups: Mapping[str, str] | None = None,
     title: str = "",
 ) -> Path:
     """Mean path length (top row) and robot time (bottom row) to each completeness level,
-    one column per world, one line per method; a level's mean is over the runs that
-    reached it (drawn while at least half of them did). PNG at ``path``."""
+    one column per world (per floor-plan flavour beyond :data:`REACH_MAX_COLUMNS` worlds
+    with ``groups``, :func:`reach_columns`), one line per method; a level's mean is over
+    the runs that reached it (drawn while at least half of them did). PNG at ``path``."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     method_order, world_order = _orders(runs, methods, worlds, "plot_reach")
+    runs, world_order = reach_columns(runs, world_order, groups)
     ncol = len(world_order)
     fig, axes = plt.subplots(
         2, ncol, figsize=(3.6 * ncol + 0.6, 6.0), dpi=120, squeeze=False, sharex=True
@@ -959,7 +987,8 @@ def run_bench_explore(
     agg = aggregate(runs, methods=methods, worlds=labels)
     paired = paired_ratios(runs, methods=methods, worlds=labels)
     reach = reach_table(runs, methods=methods, worlds=labels)
-    groups = group_aggregate(runs, world_groups(worlds, labels), methods=methods, worlds=labels)
+    flavours = world_groups(worlds, labels)
+    groups = group_aggregate(runs, flavours, methods=methods, worlds=labels)
     summary = {
         "bench": "explore",
         "args": {
@@ -989,6 +1018,7 @@ def run_bench_explore(
         out / "reach.png",
         methods=methods,
         worlds=labels,
+        groups=flavours,
         title=f"{mode} mode: mean path length and robot time to each completeness "
         "(runs in brackets)",
     )

@@ -24,6 +24,7 @@ from maslam.eval.bench_explore import (
     plan_runs,
     plot_ratios,
     plot_reach,
+    reach_columns,
     reach_levels,
     reach_markdown,
     reach_table,
@@ -246,6 +247,24 @@ def test_plot_reach_writes_a_png(tmp_path):
     with warnings.catch_warnings():
         warnings.simplefilter("error")  # a world without data: an empty panel, no warning
         path = plot_reach(runs, tmp_path / "r" / "reach.png")
+    assert path.read_bytes()[:4] == b"\x89PNG"
+
+
+def test_reach_pools_worlds_by_flavour_beyond_the_column_limit(tmp_path):
+    worlds = [f"w{k}" for k in range(10)]
+    groups = {w: ("corridors" if k < 6 else "dense") for k, w in enumerate(worlds[:9])}
+    runs = [{"world": w, "method": "frontier", "seed": 0, "reach": None} for w in worlds]
+    pooled, cols = reach_columns(runs, worlds, groups, max_columns=8)
+    assert cols == ["corridors (6 worlds)", "dense (3 worlds)", "other (1 world)"]
+    assert [r["world"] for r in pooled].count("corridors (6 worlds)") == 6
+    assert runs[0]["world"] == "w0"  # the caller's runs are not changed
+    # few worlds, or no flavours: one column per world
+    assert reach_columns(runs[:8], worlds[:8], groups)[1] == worlds[:8]
+    assert reach_columns(runs, worlds, {})[1] == worlds
+    reach = [[q, 100 * q, 20 * q] for q in (0.25, 0.5, 0.93)]
+    for r in runs:
+        r["reach"] = reach
+    path = plot_reach(runs, tmp_path / "reach.png", groups=groups)
     assert path.read_bytes()[:4] == b"\x89PNG"
 
 
