@@ -406,7 +406,7 @@ def plot_reach(
     runs, world_order = reach_columns(runs, world_order, groups)
     ncol = len(world_order)
     fig, axes = plt.subplots(
-        2, ncol, figsize=(3.6 * ncol + 0.6, 6.0), dpi=120, squeeze=False, sharex=True
+        2, ncol, figsize=(max(3.6 * ncol + 0.6, 7.0), 6.0), dpi=120, squeeze=False, sharex=True
     )
     colours = plt.rcParams["axes.prop_cycle"].by_key()["color"]
     for i, w in enumerate(world_order):
