@@ -39,6 +39,19 @@ class SlamConfig(StrictModel):
         "prior is capped so its strongest direction has these std devs (m, m, rad), its "
         "shape kept; along a corridor the odometry then holds the estimate. null: uncapped",
     )
+    loop_max_correction_m: float | None = Field(
+        0.5,
+        ge=0,
+        description="loop closure: the largest correction (m) of the current estimate right "
+        "after an accepted closure; rows of identical rooms fit a scan one room over. "
+        "null: only the search radius bounds it",
+    )
+    loop_max_correction_per_m: float = Field(
+        0.02,
+        ge=0,
+        description="loop closure: the allowed correction grows by this (m per m of travel "
+        "since the last accepted closure): the front end's drift",
+    )
     loop_every_keyframes: int = Field(
         2, ge=1, description="search loop closures at every k-th keyframe only"
     )

@@ -85,6 +85,12 @@ class SlamPipeline:
       loop_min_inlier_ratio / loop_max_rmse_m: ICP verification thresholds;
       loop_min_constraint_ratio: reject a closure whose translational information is
         this degenerate (smallest / largest eigenvalue; corridors slide);
+      loop_max_correction_m / loop_max_correction_per_m: the drift a closure may
+        correct: it must move the current estimate (relative to the candidate keyframe)
+        by at most ``loop_max_correction_m + loop_max_correction_per_m x`` the travel
+        (m) since the last accepted closure. A row of identical rooms fits the scan as
+        well one room over; the odometry-held front end does not drift that far between
+        closures (None: only the search radius bounds the correction);
       loop_unique_offsets_m / loop_unique_skip_ratio / loop_unique_above_m: the
         ambiguity test (ICP restarts this far along the weakest direction), skipped
         for closures whose eigenvalue ratio is at least the skip ratio or whose
@@ -142,6 +148,8 @@ class SlamPipeline:
         loop_min_inlier_ratio: float = 0.6,
         loop_max_rmse_m: float = 0.03,
         loop_min_constraint_ratio: float = 0.1,
+        loop_max_correction_m: float | None = 0.5,
+        loop_max_correction_per_m: float = 0.02,
         loop_unique_above_m: float = 0.0,
         shaped_information: bool = True,
         loop_unique_offsets_m: tuple[float, ...] = (0.6,),
@@ -183,6 +191,11 @@ class SlamPipeline:
         self.loop_min_inlier = loop_min_inlier_ratio
         self.loop_max_rmse = loop_max_rmse_m
         self.loop_min_ratio = loop_min_constraint_ratio
+        self.loop_max_correction = (
+            None
+            if loop_max_correction_m is None
+            else (float(loop_max_correction_m), float(loop_max_correction_per_m))
+        )
         self.loop_unique_above = loop_unique_above_m
         self._floor = cap_information if shaped_information else _add_cov_floor
         self.loop_unique_offsets = tuple(loop_unique_offsets_m)
@@ -224,6 +237,7 @@ class SlamPipeline:
             "loop_candidates_tested": 0,
             "loop_closures_ambiguous": 0,
             "loop_closures_inconsistent": 0,
+            "loop_closures_implausible": 0,
             "registration_failures": 0,
             "skipped_scans_few_points": 0,
             "skipped_scans_bad_timestamp": 0,
@@ -337,21 +351,15 @@ class SlamPipeline:
             self.stats["skipped_scans_few_points"] += 1
             res = None
         else:
-            res = icp_2d(
-                pts,
-                self._local_map(),
-                guess,
-                prior_information=prior,
-                max_correspondence_m=self.front_gate[0],
-                gate_decay=self.front_gate[1],
-                tolerance=self.front_gate[2],
-                cap_sigmas=self.front_cap,
-            )
-            jump = np.hypot(*(res.pose[:2] - self._last_pose[:2]))
-            limit = self.max_speed * max(dt_ns * 1e-9, 0.1) + 0.2
-            if res.inlier_ratio < 0.25 or not np.isfinite(res.rmse) or jump > limit:
+            res = self._register(pts, guess, prior, dt_ns)
+            if res is None and odom is None and np.any(delta):
+                # Scan-only: the constant-velocity guess may be what failed; try from
+                # standing still, and stand still if that fails too (an unverified
+                # velocity extrapolated scan after scan runs away).
+                res = self._register(pts, self._last_pose, prior, dt_ns)
+                pose = self._last_pose.copy()
+            if res is None:
                 self.stats["registration_failures"] += 1
-                res = None
             else:
                 pose = res.pose
         # keyframe decision
@@ -374,6 +382,26 @@ class SlamPipeline:
         self._finish(stamp, pose, odom, t0)
         return pose.copy()
 
+    def _register(
+        self, pts: FloatArray, guess: FloatArray, prior: FloatArray, dt_ns: int
+    ) -> RegistrationResult | None:
+        """Scan-to-local-map ICP from ``guess``; None when the fit is poor or too fast."""
+        res = icp_2d(
+            pts,
+            self._local_map(),
+            guess,
+            prior_information=prior,
+            max_correspondence_m=self.front_gate[0],
+            gate_decay=self.front_gate[1],
+            tolerance=self.front_gate[2],
+            cap_sigmas=self.front_cap,
+        )
+        jump = np.hypot(*(res.pose[:2] - self._last_pose[:2]))
+        limit = self.max_speed * max(dt_ns * 1e-9, 0.1) + 0.2
+        if res.inlier_ratio < 0.25 or not np.isfinite(res.rmse) or jump > limit:
+            return None
+        return res
+
     def _current_pose(self) -> FloatArray:
         """The pose of the latest accepted scan (matched or odometry-only)."""
         p = self._odom_only_pose if self._odom_only_pose is not None else self._last_pose
@@ -390,7 +418,11 @@ class SlamPipeline:
         if self._last_pose is not None and self._last_stamp is not None:
             dt = (stamp - self._last_stamp) * 1e-9
             if 0 < dt < self.max_gap_ns * 1e-9:
-                self._velocity = pose2.between(self._last_pose, pose) / dt
+                v = pose2.between(self._last_pose, pose) / dt
+                speed = float(np.hypot(v[0], v[1]))
+                if speed > self.max_speed:  # the prediction never outruns the speed gate
+                    v[:2] *= self.max_speed / speed
+                self._velocity = v
         self._record(stamp, pose)
         if self._last_pose is not None:
             self._travel += float(np.hypot(*(pose[:2] - self._last_pose[:2])))
@@ -421,7 +453,8 @@ class SlamPipeline:
         if key - self._last_loop_key < self.loop_cooldown or key % self.loop_every:
             return
         r0, per_m, rmax = self.loop_radius
-        radius = min(rmax, r0 + per_m * (self._travel - self._travel_at_last_loop))
+        since = self._travel - self._travel_at_last_loop  # m, fixed for this search
+        radius = min(rmax, r0 + per_m * since)
         n_old = key - self.local_n
         if n_old <= 0:
             return
@@ -444,32 +477,8 @@ class SlamPipeline:
             ]
             target = PointMap(voxel_downsample(np.vstack(sub), self.voxel_m))
             guess = pose2.between(est[j], pose)
-            res = icp_2d(
-                src,
-                target,
-                guess,
-                max_correspondence_m=min(2.0, radius),
-                min_correspondence_m=0.15,
-                max_iterations=50,
-            )
-            corr = pose2.between(guess, res.pose)
-            ev = np.linalg.eigvalsh(0.5 * (res.information[:2, :2] + res.information[:2, :2].T))
-            ok = (
-                res.inlier_ratio >= self.loop_min_inlier
-                and res.rmse <= self.loop_max_rmse
-                and np.hypot(corr[0], corr[1]) <= radius
-                and ev[0] >= self.loop_min_ratio * max(ev[1], 1e-12)
-            )
-            well_posed = ev[0] >= self.loop_unique_skip_ratio * max(ev[1], 1e-12)
-            shift = float(np.hypot(corr[0], corr[1]))
-            big = shift >= self.loop_recheck_above or abs(corr[2]) >= self.loop_recheck_above_rad
-            if ok and ((not well_posed and shift >= self.loop_unique_above) or big):
-                ok = self._unique(src, target, res, radius)
-            if ok and big:
-                ok = self._consistent_with_guess(src, target, res, guess)
-            self.loop_log.append(
-                (int(j), key, res.pose.copy(), self._travel - self._travel_at_last_loop, bool(ok))
-            )
+            ok, res = self._verify_loop(src, target, guess, radius, since)
+            self.loop_log.append((int(j), key, res.pose.copy(), since, ok))
             if not ok:
                 self.stats["loop_closures_rejected"] += 1
                 continue
@@ -479,6 +488,64 @@ class SlamPipeline:
             self.stats["loop_closures_accepted"] += 1
             self._travel_at_last_loop = self._travel
             self._last_loop_key = key
+
+    def loop_correction_limit(self, travel_since_closure_m: float) -> float:
+        """The largest correction (m) a loop closure may make after this much travel.
+
+        ``loop_max_correction_m + loop_max_correction_per_m x travel_since_closure_m``,
+        capped by the candidate search radius; the radius alone when the limit is off.
+        """
+        r0, per_m, rmax = self.loop_radius
+        radius = min(rmax, r0 + per_m * travel_since_closure_m)
+        if self.loop_max_correction is None:
+            return radius
+        base, grow = self.loop_max_correction
+        return min(radius, base + grow * travel_since_closure_m)
+
+    def _verify_loop(
+        self,
+        src: FloatArray,
+        target: PointMap,
+        guess: FloatArray,
+        radius: float,
+        since: float,
+    ) -> tuple[bool, RegistrationResult]:
+        """Register a keyframe's scan ``src`` to a candidate's submap and judge the fit.
+
+        ``guess`` is the graph's relative pose (candidate frame), ``radius`` the search
+        radius (m), ``since`` the travel (m) since the last accepted closure. The checks,
+        in order: fit quality (inliers, RMSE), the correction within the radius, a
+        non-degenerate constraint, the correction within :meth:`loop_correction_limit`,
+        then for large or half-constrained corrections the ambiguity and the
+        consistency re-checks. Counts each rejection reason in ``stats``.
+        """
+        res = icp_2d(
+            src,
+            target,
+            guess,
+            max_correspondence_m=min(2.0, radius),
+            min_correspondence_m=0.15,
+            max_iterations=50,
+        )
+        corr = pose2.between(guess, res.pose)
+        ev = np.linalg.eigvalsh(0.5 * (res.information[:2, :2] + res.information[:2, :2].T))
+        shift = float(np.hypot(corr[0], corr[1]))
+        ok = (
+            res.inlier_ratio >= self.loop_min_inlier
+            and res.rmse <= self.loop_max_rmse
+            and shift <= radius
+            and ev[0] >= self.loop_min_ratio * max(ev[1], 1e-12)
+        )
+        if ok and shift > self.loop_correction_limit(since):
+            self.stats["loop_closures_implausible"] += 1
+            ok = False
+        well_posed = ev[0] >= self.loop_unique_skip_ratio * max(ev[1], 1e-12)
+        big = shift >= self.loop_recheck_above or abs(corr[2]) >= self.loop_recheck_above_rad
+        if ok and ((not well_posed and shift >= self.loop_unique_above) or big):
+            ok = self._unique(src, target, res, radius)
+        if ok and big:
+            ok = self._consistent_with_guess(src, target, res, guess)
+        return bool(ok), res
 
     def _consistent_with_guess(
         self, src: FloatArray, target: PointMap, res: RegistrationResult, guess: FloatArray

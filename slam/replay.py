@@ -67,6 +67,8 @@ def pipeline_from_config(cfg: Any | None = None, **overrides: Any) -> SlamPipeli
         "loop_min_inlier_ratio": c.loop_min_inlier_ratio,
         "loop_max_rmse_m": c.loop_max_rmse_m,
         "loop_every_keyframes": c.loop_every_keyframes,
+        "loop_max_correction_m": c.loop_max_correction_m,
+        "loop_max_correction_per_m": c.loop_max_correction_per_m,
         "front_cap_sigmas": c.front_cap_sigmas,
         "loop_cooldown_keyframes": c.loop_cooldown_keyframes,
         "estimate_full_every": c.estimate_full_every,

@@ -153,6 +153,26 @@ def test_intel_full_accuracy(shared_data, tmp_path):
     assert s["loop_closures_accepted"] > 0
 
 
+@pytest.mark.slow
+def test_intel_scan_only_completes(shared_data, tmp_path):
+    """Scan-only on Intel (about 1 scan a second, up to 0.5 m between scans).
+
+    The constant-velocity guess fails there; before session 29 the failed scans were
+    placed at that guess, the velocity taken from them ran away (keyframe steps of
+    20-170 m) and iSAM2 stopped with an indeterminate system at keyframe 690. Now a
+    failed guess is retried from standing still, the robot stands still if that fails
+    too, and the prediction never outruns ``max_speed_mps``.
+    """
+    s = replay_log(
+        shared_data / "intel" / "intel_raw_odometry.json", tmp_path / "out", use_odometry=False
+    )
+    assert s["mode"] == "scan-only" and s["scans"] == 910
+    t, p = load_trajectory(tmp_path / "out" / "trajectory.tum")
+    assert len(t) == 910 and np.all(np.isfinite(p))
+    # The path stays within the building's scale (the run-away path was thousands of m).
+    assert s["path_length_m"] < 1000.0
+
+
 def _intel_prefix(shared_data, tmp_path, n):
     doc = json.loads((shared_data / "intel" / "intel_raw_odometry.json").read_text())["map"]
     keys = sorted(doc, key=float)[:n]
