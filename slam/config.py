@@ -42,15 +42,15 @@ class SlamConfig(StrictModel):
     loop_max_correction_m: float | None = Field(
         0.5,
         ge=0,
-        description="loop closure: the largest correction (m) of the current estimate right "
-        "after an accepted closure; rows of identical rooms fit a scan one room over. "
-        "null: only the search radius bounds it",
+        description="loop closure: the largest correction (m) of the current estimate "
+        "relative to a candidate keyframe, plus loop_max_correction_per_m per m of path "
+        "between them; a parallel wall a room away can fit a scan too. null: no limit",
     )
     loop_max_correction_per_m: float = Field(
         0.02,
         ge=0,
         description="loop closure: the allowed correction grows by this (m per m of travel "
-        "since the last accepted closure): the front end's drift",
+        "from the candidate keyframe to the current one): the front end's drift",
     )
     loop_every_keyframes: int = Field(
         2, ge=1, description="search loop closures at every k-th keyframe only"

@@ -88,9 +88,10 @@ class SlamPipeline:
       loop_max_correction_m / loop_max_correction_per_m: the drift a closure may
         correct: it must move the current estimate (relative to the candidate keyframe)
         by at most ``loop_max_correction_m + loop_max_correction_per_m x`` the travel
-        (m) since the last accepted closure. A row of identical rooms fits the scan as
-        well one room over; the odometry-held front end does not drift that far between
-        closures (None: only the search radius bounds the correction);
+        (m) from the candidate keyframe to the current one. A parallel wall one room
+        over can fit a scan as well as the right one; the front end does not drift
+        that far over a short stretch of path (None: only the search radius bounds
+        the correction);
       loop_unique_offsets_m / loop_unique_skip_ratio / loop_unique_above_m: the
         ambiguity test (ICP restarts this far along the weakest direction), skipped
         for closures whose eigenvalue ratio is at least the skip ratio or whose
@@ -477,7 +478,8 @@ class SlamPipeline:
             ]
             target = PointMap(voxel_downsample(np.vstack(sub), self.voxel_m))
             guess = pose2.between(est[j], pose)
-            ok, res = self._verify_loop(src, target, guess, radius, since)
+            between = self._travel - self._kf_travel[int(j)]  # m of path from j to here
+            ok, res = self._verify_loop(src, target, guess, radius, between)
             self.loop_log.append((int(j), key, res.pose.copy(), since, ok))
             if not ok:
                 self.stats["loop_closures_rejected"] += 1
@@ -489,18 +491,18 @@ class SlamPipeline:
             self._travel_at_last_loop = self._travel
             self._last_loop_key = key
 
-    def loop_correction_limit(self, travel_since_closure_m: float) -> float:
-        """The largest correction (m) a loop closure may make after this much travel.
+    def loop_correction_limit(self, path_between_m: float) -> float:
+        """The largest correction (m) a closure may make between keyframes this far apart.
 
-        ``loop_max_correction_m + loop_max_correction_per_m x travel_since_closure_m``,
-        capped by the candidate search radius; the radius alone when the limit is off.
+        ``loop_max_correction_m + loop_max_correction_per_m x path_between_m``, where
+        ``path_between_m`` is the travel (m) from the candidate keyframe to the current
+        one: the front end's drift over that stretch bounds how wrong the graph's
+        relative estimate can be. ``inf`` when the limit is off.
         """
-        r0, per_m, rmax = self.loop_radius
-        radius = min(rmax, r0 + per_m * travel_since_closure_m)
         if self.loop_max_correction is None:
-            return radius
+            return float("inf")
         base, grow = self.loop_max_correction
-        return min(radius, base + grow * travel_since_closure_m)
+        return base + grow * path_between_m
 
     def _verify_loop(
         self,
@@ -508,13 +510,14 @@ class SlamPipeline:
         target: PointMap,
         guess: FloatArray,
         radius: float,
-        since: float,
+        path_between: float,
     ) -> tuple[bool, RegistrationResult]:
         """Register a keyframe's scan ``src`` to a candidate's submap and judge the fit.
 
         ``guess`` is the graph's relative pose (candidate frame), ``radius`` the search
-        radius (m), ``since`` the travel (m) since the last accepted closure. The checks,
-        in order: fit quality (inliers, RMSE), the correction within the radius, a
+        radius (m), ``path_between`` the travel (m) from the candidate to the keyframe.
+        The checks, in order: fit quality (inliers, RMSE), the correction within the
+        radius, a
         non-degenerate constraint, the correction within :meth:`loop_correction_limit`,
         then for large or half-constrained corrections the ambiguity and the
         consistency re-checks. Counts each rejection reason in ``stats``.
@@ -536,7 +539,7 @@ class SlamPipeline:
             and shift <= radius
             and ev[0] >= self.loop_min_ratio * max(ev[1], 1e-12)
         )
-        if ok and shift > self.loop_correction_limit(since):
+        if ok and shift > self.loop_correction_limit(path_between):
             self.stats["loop_closures_implausible"] += 1
             ok = False
         well_posed = ev[0] >= self.loop_unique_skip_ratio * max(ev[1], 1e-12)

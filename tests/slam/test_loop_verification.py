@@ -82,10 +82,11 @@ def test_a_genuine_correction_in_a_distinct_place_is_kept(raycast_fn, office):
 # A loop candidate recorded in the simulator (fast mode, frontier explorer, generated
 # corridor office 2817, seed 1): the keyframe's 180-degree scan, the candidate's submap
 # (its +-15 keyframes, in the candidate's frame), the graph's guess of the relative pose
-# (0.005 m from the truth), the true relative pose and the travel since the last
-# accepted closure. The robot stands just north of the candidate's room, facing a wall
-# 0.9 m ahead; the wide-gate loop ICP lays that wall on the room's own north wall 1.5 m
-# south, where the long side walls fit too.
+# (0.005 m from the truth), the true relative pose, the travel from the candidate
+# keyframe to this one (12.2 m) and the search radius then (3.2 m). The robot stands
+# just north of the candidate's room, facing a wall 0.9 m ahead that the submap never
+# saw; the wide-gate loop ICP lays that wall on the room's own north wall 1.5 m south,
+# where the long side walls fit too.
 WRONG_CLOSURE = Path(__file__).parent / "data" / "wrong_closure_corridor_office.npz"
 
 
@@ -97,10 +98,9 @@ def _recorded_closure() -> dict[str, np.ndarray]:
 def test_a_closure_one_room_over_passes_the_geometric_checks_but_not_the_drift_limit():
     z = _recorded_closure()
     target = PointMap(z["submap"])
-    since = float(z["travel_since_closure_m"])
+    between, radius = float(z["path_between_m"]), float(z["search_radius_m"])
     off = SlamPipeline(loop_max_correction_m=None)
-    radius = off.loop_correction_limit(since)  # the search radius when the limit is off
-    ok, res = off._verify_loop(z["scan"], target, z["guess"], radius, since)
+    ok, res = off._verify_loop(z["scan"], target, z["guess"], radius, between)
     # Without the limit the closure is accepted, 1.5 m from the truth: fit, degeneracy,
     # ambiguity and consistency checks all pass (the truth itself does not fit the
     # submap, so the consistency re-check sees no second fit).
@@ -108,21 +108,22 @@ def test_a_closure_one_room_over_passes_the_geometric_checks_but_not_the_drift_l
     assert np.hypot(*(res.pose[:2] - z["truth"][:2])) > 1.2
     assert res.inlier_ratio >= off.loop_min_inlier and res.rmse <= off.loop_max_rmse
     p = SlamPipeline()
-    ok, res = p._verify_loop(z["scan"], target, z["guess"], radius, since)
+    ok, res = p._verify_loop(z["scan"], target, z["guess"], radius, between)
     assert not ok
     assert p.stats["loop_closures_implausible"] == 1
     # The graph's guess was right: the true correction is far inside the limit.
     true_shift = np.hypot(*pose2.between(z["guess"], z["truth"])[:2])
-    assert true_shift < 0.1 * p.loop_correction_limit(since)
+    assert true_shift < 0.1 * p.loop_correction_limit(between)
+    # The same closure between keyframes 60 m of path apart would be plausible drift.
+    ok, _ = SlamPipeline()._verify_loop(z["scan"], target, z["guess"], radius, 60.0)
+    assert ok
 
 
-def test_the_correction_limit_grows_with_travel_and_is_capped_by_the_search_radius():
+def test_the_correction_limit_grows_with_the_path_between_the_keyframes():
     p = SlamPipeline(loop_max_correction_m=0.5, loop_max_correction_per_m=0.02)
-    assert p.loop_correction_limit(0.0) == pytest.approx(0.5)
+    assert p.loop_correction_limit(10.0) == pytest.approx(0.7)
     assert p.loop_correction_limit(50.0) == pytest.approx(1.5)
-    # Intel lab: the first closure corrects 0.87 m of front-end drift after 67 m.
-    assert p.loop_correction_limit(67.3) > 0.87
-    # Never beyond the search radius (1.5 m + 0.05 m/m, at most 5 m).
-    assert p.loop_correction_limit(1000.0) == pytest.approx(5.0)
-    off = SlamPipeline(loop_max_correction_m=None)
-    assert off.loop_correction_limit(10.0) == pytest.approx(2.0)
+    # Intel lab: the first closure corrects 0.87 m of front-end drift; its candidate
+    # keyframe is about 67 m of path back.
+    assert p.loop_correction_limit(67.0) > 0.87
+    assert SlamPipeline(loop_max_correction_m=None).loop_correction_limit(10.0) == float("inf")
