@@ -150,6 +150,8 @@ def replay_log(
         "loop_closures_accepted": int(st["loop_closures_accepted"]),
         "loop_closures_rejected": int(st["loop_closures_rejected"]),
         "loop_closures_ambiguous": int(st["loop_closures_ambiguous"]),
+        "loop_closures_inconsistent": int(st["loop_closures_inconsistent"]),
+        "loop_closures_implausible": int(st["loop_closures_implausible"]),
         "log_duration_s": round(duration, 6),
         "wall_s": round(wall, 4),
         "realtime_factor": round(duration / wall, 2) if wall > 0 else None,
