@@ -517,10 +517,10 @@ class SlamPipeline:
         ``guess`` is the graph's relative pose (candidate frame), ``radius`` the search
         radius (m), ``path_between`` the travel (m) from the candidate to the keyframe.
         The checks, in order: fit quality (inliers, RMSE), the correction within the
-        radius, a
-        non-degenerate constraint, the correction within :meth:`loop_correction_limit`,
-        then for large or half-constrained corrections the ambiguity and the
-        consistency re-checks. Counts each rejection reason in ``stats``.
+        radius, a non-degenerate constraint, the correction within
+        :meth:`loop_correction_limit`, then for large or half-constrained corrections
+        the ambiguity and the consistency re-checks. Counts the last three rejection
+        reasons in ``stats``.
         """
         res = icp_2d(
             src,
