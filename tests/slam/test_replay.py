@@ -155,7 +155,7 @@ def test_intel_full_accuracy(shared_data, tmp_path):
 
 @pytest.mark.slow
 def test_intel_scan_only_completes(shared_data, tmp_path):
-    """Scan-only on Intel (about 1 scan a second, up to 0.5 m between scans).
+    """Scan-only on Intel (a scan every 3.4 s, median 0.67 m and up to 63 deg apart).
 
     The constant-velocity guess fails there; before session 29 the failed scans were
     placed at that guess, the velocity taken from them ran away (keyframe steps of
@@ -169,7 +169,8 @@ def test_intel_scan_only_completes(shared_data, tmp_path):
     assert s["mode"] == "scan-only" and s["scans"] == 910
     t, p = load_trajectory(tmp_path / "out" / "trajectory.tum")
     assert len(t) == 910 and np.all(np.isfinite(p))
-    # The path stays within the building's scale (the run-away path was thousands of m).
+    # The path stays within the building's scale (496 m of odometry; the run-away
+    # keyframe steps alone were 20-170 m each).
     assert s["path_length_m"] < 1000.0
 
 
