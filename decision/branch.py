@@ -1,6 +1,6 @@
 """A learned branch test: is the unknown behind a candidate a side branch to finish now?
 
-**Why** (``docs/decision.md``, sessions 24-25). The rule ``boundary-gain`` loses most of
+**Why** (``docs/decision-history.md``, sessions 24-25). The rule ``boundary-gain`` loses most of
 its path length to *returns*: it passes a room whose door it has seen, follows a larger
 view, and comes back for the room at the end. The privileged rule ``branch``
 (:func:`maslam.decision.candidates.branch_choice`) knows the true world's unexplored

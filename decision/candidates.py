@@ -11,14 +11,14 @@ unknown area visible from it (m^2, :func:`visible_unknown_m2`).
 (:func:`maslam.structure.boundary.direct_boundary_points`) join the candidates. The
 structured map's density screening keeps the big frontiers and can drop the doorway to
 a whole unexplored room, so near the end only small remnants of L are left, and a
-trip to one uncovers nothing (``docs/decision.md``, session 13).
+trip to one uncovers nothing (``docs/decision-history.md``, session 13).
 
 **Stand-ins** (``repair_m > 0``, ours, session 24): a point of L lies at the centre of
 its boundary ROI, which can be more than ``approach_m`` from every reachable cell while
 the frontier it stands for is within reach (a room seen through a door the map drew
 narrow). Such an infeasible point is replaced by the nearest feasible point of the
 full-resolution L within ``repair_m``, so the region it marks stays a candidate instead of
-waiting for the end-game (``docs/decision.md``, session 24).
+waiting for the end-game (``docs/decision-history.md``, session 24).
 
 The rule ``boundary-gain`` (:func:`gain_choice`), the training env's demonstrator and
 the candidate head's observation table all read the same :class:`Candidates`.

@@ -221,7 +221,7 @@ class DecisionConfig(StrictModel):
         description="the learned branch test (maslam.decision.branch; ours, session 25) for "
         "the branch-model demonstrator and the ma-slam and boundary-gain explorers: "
         "'' (off) or a file of maslam train-branch (none is shipped: the test is worth "
-        "about 2 % on generated offices and nothing measurable on env2, docs/decision.md); "
+        "about 2 % on generated offices and nothing measurable on env2, docs/decision-history.md); "
         "a candidate it marks within the model's radius goes first",
     )
     branch_threshold: float | None = Field(
@@ -296,7 +296,7 @@ class DecisionConfig(StrictModel):
         "heading's (ours, session 26): the part of a view a 180-degree lidar gets for "
         "time, not path length. In the env and in the run loop (`maslam explore`), for "
         "every method. 0: off (2 m^2 shortened runs on generated offices by ~2 % for "
-        "frontier and the rule alike, and not on env2-4; docs/decision.md)",
+        "frontier and the rule alike, and not on env2-4; docs/decision-history.md)",
     )
     approach_m: float = Field(
         1.0, gt=0, description="AOU / env: a reachable cell within this of a target (m)"

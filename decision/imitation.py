@@ -1,7 +1,7 @@
 """Imitation warm start of the recurrent policy, before PPO.
 
 PPO from a random policy learns slowly on two CPU cores (42k-94k decisions reached
-neither the frontier explorer's speed nor a stable policy, see docs/decision.md). A
+neither the frontier explorer's speed nor a stable policy, see docs/decision-history.md). A
 warm start gives PPO a competent policy to improve on:
 
 1. :func:`collect_demonstrations`: episodes of ``maslam/Explore-v0`` driven by the

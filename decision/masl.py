@@ -537,7 +537,7 @@ class MaSlamExplorer(BoundaryTargetBook):
             marked = branch.marked(grid, cands)
             k = marked_choice(cands, pose, marked, radius_m=branch.radius_m, min_view_m2=endgame)
             if k is not None and marked[k] and cands.path_m[k] <= branch.radius_m:
-                # a side branch within reach goes first (docs/decision.md, session 25)
+                # a side branch within reach goes first (docs/decision-history.md, session 25)
                 branch_first = not np.array_equal(cands.points[k], raw)
                 raw = np.asarray(cands.points[k], dtype=np.float64)
                 self.branch_firsts += branch_first

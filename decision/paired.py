@@ -6,7 +6,7 @@ through each episode. Fast mode repeats exactly, so the per-start difference bet
 policies holds no planner or machine noise, only what their choices do to the rest of
 the run; its mean and standard error say whether one is shorter than the other. This
 resolves differences of a few metres per run with a few hundred starts, which a physics
-batch of 5 seeds per world cannot (docs/decision.md, session 16).
+batch of 5 seeds per world cannot (docs/decision-history.md, session 16).
 
 A policy is a weights file (``model.zip`` of ``maslam train``) or the word
 ``demonstrator``: the env's own demonstrator (``decision.demonstrator``, e.g. the rule

@@ -210,7 +210,7 @@ class BoundaryScoreExplorer(NearestBoundaryExplorer):
     ``potential_scale * path_cost_m - gain_scale * size_m``, with ``size_m`` the size of
     the full-resolution frontier cluster nearest to the point (within ``near_m``;
     :func:`frontier_size_near`). A baseline that separates the candidate set from the
-    rule that picks among it (``docs/decision.md``).
+    rule that picks among it (``docs/decision-history.md``).
     """
 
     name = "boundary-score"
@@ -271,7 +271,7 @@ class BoundaryGainExplorer(NearestBoundaryExplorer):
     (:func:`maslam.decision.candidates.find_candidates`), and points that show it are
     preferred. ``min_view_m2=0`` is the session-10 rule. ``repair_m`` (m; 0: off): stand-ins
     for L's infeasible points (:func:`maslam.decision.candidates.find_candidates`; the
-    loops pass ``decision.boundary_repair_m``). See ``docs/decision.md``.
+    loops pass ``decision.boundary_repair_m``). See ``docs/decision-history.md``.
     """
 
     name = "boundary-gain"

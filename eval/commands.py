@@ -257,7 +257,7 @@ def train_branch(
     out: Annotated[Path, typer.Option(help="output folder")] = Path("runs/train-branch"),
     config: Annotated[Path | None, typer.Option("--config", "-c", help="YAML config")] = None,
 ) -> None:
-    """Train the learned branch test (decision.branch_model; docs/decision.md, session
+    """Train the learned branch test (decision.branch_model; docs/decision-history.md, session
     25): the rule boundary-gain drives fast-mode episodes on generated offices, every
     candidate within --radius-m of path is labelled by the privileged test (its unexplored
     region of the true world is a side branch of at least --min-area-m2, not the largest),
