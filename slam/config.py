@@ -52,6 +52,32 @@ class SlamConfig(StrictModel):
         description="loop closure: the allowed correction grows by this (m per m of travel "
         "from the candidate keyframe to the current one): the front end's drift",
     )
+    loop_confirm_above_m: float | None = Field(
+        0.5,
+        ge=0,
+        description="loop closure: a closure that corrects the estimate by more than this "
+        "(m) waits: a later closure of another keyframe to the same stretch of old path "
+        "that agrees takes it into the graph, one that disagrees drops it, and with "
+        "neither it goes in after loop_confirm_keyframes. null: off",
+    )
+    loop_confirm_tolerance_m: float = Field(
+        0.35, gt=0, description="loop confirmation: corrections agree within this (m)"
+    )
+    loop_confirm_tolerance_rad: float = Field(
+        0.1, gt=0, description="loop confirmation: and within this heading (rad)"
+    )
+    loop_confirm_keyframes: int = Field(
+        40,
+        ge=1,
+        description="loop confirmation: a waiting closure that nothing contradicted goes "
+        "into the graph after this many keyframes",
+    )
+    loop_confirm_region_m: float = Field(
+        10.0,
+        gt=0,
+        description="loop confirmation: closures whose candidates lie within this travel (m) "
+        "of each other on the old path speak for the same place",
+    )
     loop_every_keyframes: int = Field(
         2, ge=1, description="search loop closures at every k-th keyframe only"
     )

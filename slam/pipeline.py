@@ -151,6 +151,11 @@ class SlamPipeline:
         loop_min_constraint_ratio: float = 0.1,
         loop_max_correction_m: float | None = 0.5,
         loop_max_correction_per_m: float = 0.02,
+        loop_confirm_above_m: float | None = 0.5,
+        loop_confirm_tolerance_m: float = 0.35,
+        loop_confirm_tolerance_rad: float = 0.1,
+        loop_confirm_keyframes: int = 40,
+        loop_confirm_region_m: float = 10.0,
         loop_unique_above_m: float = 0.0,
         shaped_information: bool = True,
         loop_unique_offsets_m: tuple[float, ...] = (0.6,),
@@ -197,6 +202,17 @@ class SlamPipeline:
             if loop_max_correction_m is None
             else (float(loop_max_correction_m), float(loop_max_correction_per_m))
         )
+        self.loop_confirm_above = loop_confirm_above_m
+        self.loop_confirm_tol = (float(loop_confirm_tolerance_m), float(loop_confirm_tolerance_rad))
+        self.loop_confirm_keyframes = int(loop_confirm_keyframes)
+        self.loop_confirm_region = float(loop_confirm_region_m)
+        # a large-correction closure waiting for a second one that agrees:
+        # (candidate key, key, T_j_key, information, world correction [dx, dy, dyaw])
+        self._pending: tuple[int, int, FloatArray, FloatArray, FloatArray] | None = None
+        # the keyframe and correction of the last confirmation: further closures of
+        # that keyframe (other candidates, searched before the graph moved) that agree
+        # go in too
+        self._confirmed: tuple[int, FloatArray] | None = None
         self.loop_unique_above = loop_unique_above_m
         self._floor = cap_information if shaped_information else _add_cov_floor
         self.loop_unique_offsets = tuple(loop_unique_offsets_m)
@@ -239,6 +255,10 @@ class SlamPipeline:
             "loop_closures_ambiguous": 0,
             "loop_closures_inconsistent": 0,
             "loop_closures_implausible": 0,
+            "loop_closures_pending": 0,
+            "loop_closures_confirmed": 0,
+            "loop_closures_uncontested": 0,
+            "loop_closures_dropped": 0,
             "registration_failures": 0,
             "skipped_scans_few_points": 0,
             "skipped_scans_bad_timestamp": 0,
@@ -451,6 +471,7 @@ class SlamPipeline:
 
     # ------------------------------------------------------------------ loops
     def _search_loops(self, key: int, pose: FloatArray) -> None:
+        self._settle_pending(key)
         if key - self._last_loop_key < self.loop_cooldown or key % self.loop_every:
             return
         r0, per_m, rmax = self.loop_radius
@@ -480,16 +501,101 @@ class SlamPipeline:
             guess = pose2.between(est[j], pose)
             between = self._travel - self._kf_travel[int(j)]  # m of path from j to here
             ok, res = self._verify_loop(src, target, guess, radius, between)
-            self.loop_log.append((int(j), key, res.pose.copy(), since, ok))
             if not ok:
+                self.loop_log.append((int(j), key, res.pose.copy(), since, False))
                 self.stats["loop_closures_rejected"] += 1
                 continue
             info = self._floor(res.information, self.loop_floor)
-            self.graph.add_between(int(j), key, res.pose, info, robust=True)
-            self.loop_edges.append((int(j), key))
-            self.stats["loop_closures_accepted"] += 1
-            self._travel_at_last_loop = self._travel
-            self._last_loop_key = key
+            implied = pose2.compose(est[j], res.pose)  # this keyframe, as the closure has it
+            if not self._confirm(int(j), key, res.pose, info, implied, pose):
+                self.loop_log.append((int(j), key, res.pose.copy(), since, False))
+                continue  # waits for a second closure that agrees
+            self.loop_log.append((int(j), key, res.pose.copy(), since, True))
+            self._add_loop(int(j), key, res.pose, info)
+
+    def _add_loop(self, j: int, key: int, t_jk: FloatArray, info: FloatArray) -> None:
+        self.graph.add_between(j, key, t_jk, info, robust=True)
+        self.loop_edges.append((j, key))
+        self.stats["loop_closures_accepted"] += 1
+        self._travel_at_last_loop = self._travel
+        self._last_loop_key = key
+
+    def _agree(self, a: FloatArray, b: FloatArray) -> bool:
+        """Whether two corrections [dx, dy, dyaw] (m, rad) agree within the tolerances."""
+        tol_m, tol_rad = self.loop_confirm_tol
+        return bool(
+            np.hypot(a[0] - b[0], a[1] - b[1]) <= tol_m
+            and abs(float(pose2.wrap_angle(a[2] - b[2]))) <= tol_rad
+        )
+
+    def _settle_pending(self, key: int, now: bool = False) -> None:
+        """A waiting closure that nothing contradicted for ``loop_confirm_keyframes``
+        keyframes (or, with ``now``, before a newer one takes its place) goes into the
+        graph: the robot left the place, and no second opinion came."""
+        pend = self._pending
+        if pend is not None and (now or key - pend[1] > self.loop_confirm_keyframes):
+            self._add_loop(pend[0], pend[1], pend[2], pend[3])
+            self.stats["loop_closures_uncontested"] += 1
+            self._pending = None
+
+    def _confirm(
+        self,
+        j: int,
+        key: int,
+        t_jk: FloatArray,
+        info: FloatArray,
+        corrected: FloatArray,
+        pose: FloatArray,
+    ) -> bool:
+        """Whether a verified closure goes into the graph now (``loop_confirm_above_m``).
+
+        ``corrected`` is the pose (map frame) of keyframe ``key`` that the closure
+        implies, ``pose`` its current estimate; their difference is the closure's
+        correction. A correction larger than ``loop_confirm_above_m`` waits. A later
+        closure of another keyframe to the same stretch of old path (candidates at most
+        ``loop_confirm_region_m`` of travel apart; another place may have drifted by
+        another amount) either agrees with it (within ``loop_confirm_tolerance_m`` /
+        ``_rad``: both go in) or disagrees (typically a small one: the estimate was
+        right; the waiting one is dropped). With neither for ``loop_confirm_keyframes``
+        keyframes it goes in (:meth:`_settle_pending`). A scan that faces a wall the
+        submap never saw can fit a parallel wall one room over; as the robot moves on,
+        its next closures land on the right place, while the closures after real drift
+        repeat the same correction.
+        """
+        if self.loop_confirm_above is None:
+            return True
+        corr = np.array(
+            [
+                corrected[0] - pose[0],
+                corrected[1] - pose[1],
+                float(pose2.wrap_angle(corrected[2] - pose[2])),
+            ]
+        )
+        if self._confirmed is not None and self._confirmed[0] == key:
+            if self._agree(corr, self._confirmed[1]):
+                return True  # another candidate of the keyframe that confirmed
+        pend = self._pending
+        if pend is not None and pend[1] == key:
+            return False  # the same scan against a neighbouring submap confirms nothing
+        same_place = pend is not None and (
+            abs(self._kf_travel[j] - self._kf_travel[pend[0]]) <= self.loop_confirm_region
+        )
+        if pend is not None and same_place:
+            self._pending = None
+            if self._agree(corr, pend[4]):
+                self._add_loop(pend[0], pend[1], pend[2], pend[3])
+                self.stats["loop_closures_confirmed"] += 1
+                self._confirmed = (key, corr)
+                return True
+            self.stats["loop_closures_dropped"] += 1  # the waiting one was wrong
+        big = bool(np.hypot(corr[0], corr[1]) > self.loop_confirm_above)
+        if big and self._pending is not None:  # a large one elsewhere: settle the old
+            self._settle_pending(key, now=True)
+        if big:
+            self._pending = (j, key, t_jk.copy(), info.copy(), corr)
+            self.stats["loop_closures_pending"] += 1
+            return False
+        return True
 
     def loop_correction_limit(self, path_between_m: float) -> float:
         """The largest correction (m) a closure may make between keyframes this far apart.
