@@ -92,6 +92,15 @@ class SlamPipeline:
         over can fit a scan as well as the right one; the front end does not drift
         that far over a short stretch of path (None: only the search radius bounds
         the correction);
+      loop_confirm_above_m / loop_confirm_tolerance_m / loop_confirm_tolerance_rad /
+        loop_confirm_keyframes / loop_confirm_region_m: a closure that corrects the
+        estimate by more than ``loop_confirm_above_m`` (m) waits for the next closure
+        of another keyframe to the same stretch of old path (candidates within
+        ``loop_confirm_region_m`` of travel): agreeing within the tolerances, both go
+        in; disagreeing, it is dropped; neither for ``loop_confirm_keyframes``
+        keyframes, it goes in (see :meth:`_confirm`; None: every verified closure goes
+        in at once). ``loop_log``'s ``accepted`` says whether a closure went in at its
+        own check;
       loop_unique_offsets_m / loop_unique_skip_ratio / loop_unique_above_m: the
         ambiguity test (ICP restarts this far along the weakest direction), skipped
         for closures whose eigenvalue ratio is at least the skip ratio or whose
