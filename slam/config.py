@@ -57,8 +57,8 @@ class SlamConfig(StrictModel):
         ge=0,
         description="loop closure: a closure that corrects the estimate by more than this "
         "(m) waits: a later closure of another keyframe to the same stretch of old path "
-        "that agrees takes it into the graph, one that disagrees drops it, and with "
-        "neither it goes in after loop_confirm_keyframes. null: off",
+        "that agrees takes it into the graph; one that disagrees, or none within "
+        "loop_confirm_keyframes, drops it. null: off",
     )
     loop_confirm_tolerance_m: float = Field(
         0.35, gt=0, description="loop confirmation: corrections agree within this (m)"
@@ -69,8 +69,8 @@ class SlamConfig(StrictModel):
     loop_confirm_keyframes: int = Field(
         40,
         ge=1,
-        description="loop confirmation: a waiting closure that nothing contradicted goes "
-        "into the graph after this many keyframes",
+        description="loop confirmation: a waiting closure that no closure confirmed within "
+        "this many keyframes is dropped",
     )
     loop_confirm_region_m: float = Field(
         10.0,

@@ -97,10 +97,9 @@ class SlamPipeline:
         estimate by more than ``loop_confirm_above_m`` (m) waits for the next closure
         of another keyframe to the same stretch of old path (candidates within
         ``loop_confirm_region_m`` of travel): agreeing within the tolerances, both go
-        in; disagreeing, it is dropped; neither for ``loop_confirm_keyframes``
-        keyframes, it goes in (see :meth:`_confirm`; None: every verified closure goes
-        in at once). ``loop_log``'s ``accepted`` says whether a closure went in at its
-        own check;
+        in; disagreeing, or neither within ``loop_confirm_keyframes`` keyframes, it is
+        dropped (see :meth:`_confirm`; None: every verified closure goes in at once).
+        ``loop_log``'s ``accepted`` says whether a closure went in at its own check;
       loop_unique_offsets_m / loop_unique_skip_ratio / loop_unique_above_m: the
         ambiguity test (ICP restarts this far along the weakest direction), skipped
         for closures whose eigenvalue ratio is at least the skip ratio or whose
@@ -266,7 +265,7 @@ class SlamPipeline:
             "loop_closures_implausible": 0,
             "loop_closures_pending": 0,
             "loop_closures_confirmed": 0,
-            "loop_closures_uncontested": 0,
+            "loop_closures_unconfirmed": 0,
             "loop_closures_dropped": 0,
             "registration_failures": 0,
             "skipped_scans_few_points": 0,
@@ -480,7 +479,7 @@ class SlamPipeline:
 
     # ------------------------------------------------------------------ loops
     def _search_loops(self, key: int, pose: FloatArray) -> None:
-        self._settle_pending(key)
+        self._expire_pending(key)
         if key - self._last_loop_key < self.loop_cooldown or key % self.loop_every:
             return
         r0, per_m, rmax = self.loop_radius
@@ -537,14 +536,14 @@ class SlamPipeline:
             and abs(float(pose2.wrap_angle(a[2] - b[2]))) <= tol_rad
         )
 
-    def _settle_pending(self, key: int, now: bool = False) -> None:
-        """A waiting closure that nothing contradicted for ``loop_confirm_keyframes``
-        keyframes (or, with ``now``, before a newer one takes its place) goes into the
-        graph: the robot left the place, and no second opinion came."""
+    def _expire_pending(self, key: int, now: bool = False) -> None:
+        """A waiting closure that no second closure confirmed within
+        ``loop_confirm_keyframes`` keyframes (or, with ``now``, before a newer one takes
+        its place) is dropped. On the corridor bed such closures were more often wrong
+        than right (``docs/slam.md``)."""
         pend = self._pending
         if pend is not None and (now or key - pend[1] > self.loop_confirm_keyframes):
-            self._add_loop(pend[0], pend[1], pend[2], pend[3])
-            self.stats["loop_closures_uncontested"] += 1
+            self.stats["loop_closures_unconfirmed"] += 1
             self._pending = None
 
     def _confirm(
@@ -566,7 +565,7 @@ class SlamPipeline:
         another amount) either agrees with it (within ``loop_confirm_tolerance_m`` /
         ``_rad``: both go in) or disagrees (typically a small one: the estimate was
         right; the waiting one is dropped). With neither for ``loop_confirm_keyframes``
-        keyframes it goes in (:meth:`_settle_pending`). A scan that faces a wall the
+        keyframes it is dropped too (:meth:`_expire_pending`). A scan that faces a wall the
         submap never saw can fit a parallel wall one room over; as the robot moves on,
         its next closures land on the right place, while the closures after real drift
         repeat the same correction.
@@ -598,8 +597,8 @@ class SlamPipeline:
                 return True
             self.stats["loop_closures_dropped"] += 1  # the waiting one was wrong
         big = bool(np.hypot(corr[0], corr[1]) > self.loop_confirm_above)
-        if big and self._pending is not None:  # a large one elsewhere: settle the old
-            self._settle_pending(key, now=True)
+        if big and self._pending is not None:  # a large one elsewhere replaces the old
+            self._expire_pending(key, now=True)
         if big:
             self._pending = (j, key, t_jk.copy(), info.copy(), corr)
             self.stats["loop_closures_pending"] += 1

@@ -159,7 +159,7 @@ def replay_log(
         "loop_closures_implausible": int(st["loop_closures_implausible"]),
         "loop_closures_pending": int(st["loop_closures_pending"]),
         "loop_closures_confirmed": int(st["loop_closures_confirmed"]),
-        "loop_closures_uncontested": int(st["loop_closures_uncontested"]),
+        "loop_closures_unconfirmed": int(st["loop_closures_unconfirmed"]),
         "loop_closures_dropped": int(st["loop_closures_dropped"]),
         "log_duration_s": round(duration, 6),
         "wall_s": round(wall, 4),

@@ -1,6 +1,6 @@
 """Loop-closure confirmation (``loop_confirm_above_m``): a closure that moves the
 estimate far waits; a later closure to the same place that agrees takes it into the
-graph, one that disagrees drops it, and with neither it goes in after a while."""
+graph; one that disagrees, or none for a while, drops it."""
 
 from __future__ import annotations
 
@@ -57,8 +57,8 @@ def test_a_disagreeing_closure_to_the_same_place_drops_the_waiting_one():
     assert _check(p, 8, 64, (0.05, 0.02, 0.0))  # the estimate was right
     assert added == [] and p._pending is None
     assert p.stats["loop_closures_dropped"] == 1
-    p._settle_pending(200)  # nothing left to go in later
-    assert added == []
+    p._expire_pending(200)  # nothing left to expire
+    assert p.stats["loop_closures_unconfirmed"] == 0
 
 
 def test_a_closure_elsewhere_neither_confirms_nor_drops():
@@ -71,21 +71,24 @@ def test_a_closure_elsewhere_neither_confirms_nor_drops():
     assert added == [(3, 60)]
 
 
-def test_an_uncontested_closure_goes_in_after_a_while():
+def test_an_unconfirmed_closure_expires():
     p, added = _pipeline(loop_confirm_keyframes=5)
     assert not _check(p, 3, 60, (1.3, 0.0, 0.0))
-    p._settle_pending(65)
-    assert added == []  # still waiting
-    p._settle_pending(66)  # the robot left: nothing agreed or disagreed
-    assert added == [(3, 60)] and p._pending is None
-    assert p.stats["loop_closures_uncontested"] == 1
+    p._expire_pending(65)
+    assert p._pending is not None  # still waiting
+    p._expire_pending(66)  # the robot left: no second opinion came
+    assert added == [] and p._pending is None
+    assert p.stats["loop_closures_unconfirmed"] == 1
+    assert _check(p, 4, 68, (1.3, 0.0, 0.0)) is False  # a new one waits afresh
+    assert added == []
 
 
-def test_a_large_closure_elsewhere_settles_the_waiting_one():
+def test_a_large_closure_elsewhere_replaces_the_waiting_one():
     p, added = _pipeline()
     assert not _check(p, 3, 60, (1.3, 0.0, 0.0))
     assert not _check(p, 83, 62, (-0.9, 0.4, 0.0))  # another place, another drift
-    assert added == [(3, 60)] and p._pending is not None and p._pending[0] == 83
+    assert added == [] and p._pending is not None and p._pending[0] == 83
+    assert p.stats["loop_closures_unconfirmed"] == 1
 
 
 def test_heading_must_agree_too():
