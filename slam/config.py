@@ -24,6 +24,16 @@ class SlamConfig(StrictModel):
     local_map_keyframes: int = Field(
         10, ge=1, description="recent keyframes that form the scan-matching target"
     )
+    local_map_travel_m: float | None = Field(
+        None,
+        gt=0,
+        description="the scan-matching target also takes every older keyframe within this "
+        "much travel (m) of the newest, up to local_map_max_keyframes; null: only the "
+        "newest local_map_keyframes",
+    )
+    local_map_max_keyframes: int = Field(
+        60, ge=1, description="most keyframes in the scan-matching target (travel window)"
+    )
     loop_submap_half: int = Field(
         15, ge=0, description="keyframes each side of a loop candidate in its target submap"
     )

@@ -24,6 +24,7 @@ from numpy.typing import NDArray
 
 from maslam.slam import pose2
 from maslam.slam.backend import PoseGraph
+from maslam.slam.errors import ConfigError
 from maslam.slam.grid import OccupancyGrid
 from maslam.slam.mapping import KeyframeMapper
 from maslam.slam.registration import (
@@ -138,6 +139,8 @@ class SlamPipeline:
         keyframe_distance_m: float = 0.2,
         keyframe_angle_rad: float = 0.2,
         local_map_keyframes: int = 10,
+        local_map_travel_m: float | None = None,
+        local_map_max_keyframes: int = 60,
         voxel_m: float = 0.05,
         odom_sigma_xy_m: float = 0.02,
         odom_sigma_yaw_rad: float = 0.01,
@@ -190,6 +193,15 @@ class SlamPipeline:
         self.kf_dist = keyframe_distance_m
         self.kf_angle = keyframe_angle_rad
         self.local_n = max(1, local_map_keyframes)
+        if local_map_travel_m is not None and not local_map_travel_m > 0:
+            raise ConfigError(f"local_map_travel_m must be > 0 m or None, got {local_map_travel_m}")
+        if local_map_max_keyframes < self.local_n:
+            raise ConfigError(
+                f"local_map_max_keyframes ({local_map_max_keyframes}) must be >= "
+                f"local_map_keyframes ({self.local_n})"
+            )
+        self.local_travel = local_map_travel_m
+        self.local_max = local_map_max_keyframes if local_map_travel_m is not None else self.local_n
         self.voxel_m = voxel_m
         self.odom_sig = (odom_sigma_xy_m, odom_sigma_yaw_rad, odom_sigma_per_m, odom_sigma_per_rad)
         self.match_floor = match_floor_sigmas
@@ -233,7 +245,7 @@ class SlamPipeline:
         self.graph = PoseGraph(
             robust_kernel=robust_kernel,
             robust_k=robust_k,
-            tail_keys=local_map_keyframes + 2,
+            tail_keys=self.local_max + 2,
             full_every=estimate_full_every,
             lazy_loops=estimate_full_every > 1,
         )
@@ -310,9 +322,22 @@ class SlamPipeline:
             self._kf_est = self.graph.estimates()
             self.mapper.update_poses(self._kf_est)
 
+    def _local_start(self) -> int:
+        """Index of the oldest keyframe in the scan-matching target: the newest
+        ``local_map_keyframes``, and with ``local_map_travel_m`` also every older one
+        within that much travel of the newest, at most ``local_map_max_keyframes``."""
+        n = len(self._kfs)
+        lo = max(0, n - self.local_n)
+        if self.local_travel is None or lo == 0:
+            return lo
+        floor = max(0, n - self.local_max)
+        travel = np.asarray(self._kf_travel[floor:lo], dtype=np.float64)
+        within = np.flatnonzero(self._kf_travel[-1] - travel <= self.local_travel)
+        return floor + int(within[0]) if len(within) else lo
+
     def _local_map(self) -> PointMap:
         if self._local is None or self._local_dirty:
-            lo = max(0, len(self._kfs) - self.local_n)
+            lo = self._local_start()
             pts = [
                 pose2.transform_points(self._kf_est[i], self._kfs[i].points)
                 for i in range(lo, len(self._kfs))

@@ -63,6 +63,8 @@ def pipeline_from_config(cfg: Any | None = None, **overrides: Any) -> SlamPipeli
         "robust_kernel": c.robust_kernel,
         "match_range_m": c.match_range_m,
         "local_map_keyframes": c.local_map_keyframes,
+        "local_map_travel_m": c.local_map_travel_m,
+        "local_map_max_keyframes": c.local_map_max_keyframes,
         "loop_submap_half": c.loop_submap_half,
         "loop_min_inlier_ratio": c.loop_min_inlier_ratio,
         "loop_max_rmse_m": c.loop_max_rmse_m,
