@@ -25,11 +25,11 @@ class SlamConfig(StrictModel):
         10, ge=1, description="recent keyframes that form the scan-matching target"
     )
     local_map_travel_m: float | None = Field(
-        None,
+        6.0,
         gt=0,
         description="the scan-matching target also takes every older keyframe within this "
-        "much travel (m) of the newest, up to local_map_max_keyframes; null: only the "
-        "newest local_map_keyframes",
+        "much travel (m) of the newest, up to local_map_max_keyframes (a failed match is "
+        "retried against the newest local_map_keyframes); null: only those",
     )
     local_map_max_keyframes: int = Field(
         60, ge=1, description="most keyframes in the scan-matching target (travel window)"

@@ -70,7 +70,10 @@ class SlamPipeline:
       map_resolution_m: occupancy cell size; max_range_m: beams beyond are not mapped;
       match_range_m: beams beyond are not used for matching;
       keyframe_distance_m / keyframe_angle_rad: keyframe thresholds;
-      local_map_keyframes: how many recent keyframes form the matching target;
+      local_map_keyframes: how many recent keyframes form the matching target at
+        least; local_map_travel_m (None: off): also every older keyframe within that
+        much travel of the newest, at most local_map_max_keyframes (a failed match is
+        retried against the newest local_map_keyframes alone);
       voxel_m: downsampling of scan points for matching;
       odom_sigma_xy_m / odom_sigma_yaw_rad + odom_sigma_per_m / odom_sigma_per_rad:
         odometry noise (fixed + proportional to the increment), the ICP prior;
@@ -139,7 +142,7 @@ class SlamPipeline:
         keyframe_distance_m: float = 0.2,
         keyframe_angle_rad: float = 0.2,
         local_map_keyframes: int = 10,
-        local_map_travel_m: float | None = None,
+        local_map_travel_m: float | None = 6.0,
         local_map_max_keyframes: int = 60,
         voxel_m: float = 0.05,
         odom_sigma_xy_m: float = 0.02,
@@ -280,6 +283,7 @@ class SlamPipeline:
             "loop_closures_unconfirmed": 0,
             "loop_closures_dropped": 0,
             "registration_failures": 0,
+            "registration_retries": 0,
             "skipped_scans_few_points": 0,
             "skipped_scans_bad_timestamp": 0,
             "scans_odometry_only": 0,
@@ -439,10 +443,25 @@ class SlamPipeline:
     def _register(
         self, pts: FloatArray, guess: FloatArray, prior: FloatArray, dt_ns: int
     ) -> RegistrationResult | None:
-        """Scan-to-local-map ICP from ``guess``; None when the fit is poor or too fast."""
+        """Scan-to-local-map ICP from ``guess``; None when the fit is poor or too fast.
+
+        With the travel window (``local_map_travel_m``) a failed fit is tried again
+        against the newest ``local_map_keyframes`` alone: older keyframes can pull ICP
+        off when the guess is far out (one such scan broke the Intel log, docs/slam.md).
+        """
+        res = self._fit(pts, self._local_map(), guess, prior, dt_ns)
+        lo = self._local_start()
+        if res is None and len(self._kfs) - lo > self.local_n:
+            self.stats["registration_retries"] += 1
+            res = self._fit(pts, self._newest_map(), guess, prior, dt_ns)
+        return res
+
+    def _fit(
+        self, pts: FloatArray, target: PointMap, guess: FloatArray, prior: FloatArray, dt_ns: int
+    ) -> RegistrationResult | None:
         res = icp_2d(
             pts,
-            self._local_map(),
+            target,
             guess,
             prior_information=prior,
             max_correspondence_m=self.front_gate[0],
@@ -455,6 +474,15 @@ class SlamPipeline:
         if res.inlier_ratio < 0.25 or not np.isfinite(res.rmse) or jump > limit:
             return None
         return res
+
+    def _newest_map(self) -> PointMap:
+        """The points of the newest ``local_map_keyframes`` keyframes (not cached)."""
+        lo = max(0, len(self._kfs) - self.local_n)
+        pts = [
+            pose2.transform_points(self._kf_est[i], self._kfs[i].points)
+            for i in range(lo, len(self._kfs))
+        ]
+        return PointMap(voxel_downsample(np.vstack(pts), self.voxel_m))
 
     def _current_pose(self) -> FloatArray:
         """The pose of the latest accepted scan (matched or odometry-only)."""

@@ -170,6 +170,7 @@ def replay_log(
         "skipped_scans_bad_timestamp": int(st["skipped_scans_bad_timestamp"]),
         "skipped_scans_few_points": int(st["skipped_scans_few_points"]),
         "registration_failures": int(st["registration_failures"]),
+        "registration_retries": int(st["registration_retries"]),
         "time_gaps": int(st["time_gaps"]),
         "invalid_beams": int(st["invalid_beams"]),
         "path_length_m": round(float(np.hypot(steps[:, 0], steps[:, 1]).sum()), 4),

@@ -3,6 +3,7 @@
 
 from __future__ import annotations
 
+import numpy as np
 import pytest
 
 from maslam.eval.trajectory_metrics import ate
@@ -19,10 +20,14 @@ def _with_travel(p: SlamPipeline, travel: list[float]) -> SlamPipeline:
     return p
 
 
-def test_count_window_by_default():
-    p = _with_travel(SlamPipeline(local_map_keyframes=3), [0.2 * k for k in range(20)])
-    assert p._local_start() == 17
-    assert _with_travel(SlamPipeline(local_map_keyframes=3), [0.0, 0.2])._local_start() == 0
+def test_count_window_without_travel():
+    def count_only() -> SlamPipeline:
+        return SlamPipeline(local_map_keyframes=3, local_map_travel_m=None)
+
+    assert _with_travel(count_only(), [0.2 * k for k in range(20)])._local_start() == 17
+    assert _with_travel(count_only(), [0.0, 0.2])._local_start() == 0
+    # the default takes 6 m of travel: 20 keyframes 0.2 m apart (3.8 m) are all in reach
+    assert _with_travel(SlamPipeline(), [0.2 * k for k in range(20)])._local_start() == 0
 
 
 def test_travel_window_takes_older_keyframes_within_reach():
@@ -57,7 +62,8 @@ def test_travel_window_is_capped_and_never_below_the_count():
 def test_config_plumbing_and_bad_values():
     p = pipeline_from_config(SlamConfig(local_map_travel_m=4.0, local_map_max_keyframes=30))
     assert p.local_travel == 4.0 and p.local_max == 30
-    assert pipeline_from_config(SlamConfig()).local_travel is None
+    assert pipeline_from_config(SlamConfig()).local_travel == 6.0
+    assert pipeline_from_config(SlamConfig(local_map_travel_m=None)).local_travel is None
     with pytest.raises(ConfigError, match="local_map_travel_m"):
         SlamPipeline(local_map_travel_m=0.0)
     with pytest.raises(ConfigError, match="local_map_max_keyframes"):
@@ -65,10 +71,13 @@ def test_config_plumbing_and_bad_values():
 
 
 def test_travel_window_tracks_the_loop_drive(loop_drive):
-    """The wider target keeps the drive as accurate as the default (no loop closures, so
-    the front end alone is measured)."""
+    """The wider target keeps the drive as accurate as the count window (no loop
+    closures, so the front end alone is measured)."""
     errs = {}
-    for name, kw in {"count": {}, "travel": {"local_map_travel_m": 6.0}}.items():
+    for name, kw in {
+        "count": {"local_map_travel_m": None},
+        "travel": {"local_map_travel_m": 6.0},
+    }.items():
         p = SlamPipeline(loop_closure=False, **kw)
         for s, o in zip(loop_drive.scans, loop_drive.odom, strict=True):
             p.process(s, o)
@@ -78,3 +87,35 @@ def test_travel_window_tracks_the_loop_drive(loop_drive):
             assert len(p._kfs) - p._local_start() >= 2 * p.local_n  # the window did widen
     assert errs["travel"] < 0.1
     assert errs["travel"] < 1.5 * errs["count"] + 0.01
+
+
+def test_a_failed_fit_is_retried_against_the_newest_keyframes(loop_drive):
+    """With the travel window a fit that fails is tried again on the newest
+    ``local_map_keyframes`` alone (a smaller target), and counted."""
+    p = SlamPipeline(loop_closure=False, local_map_travel_m=6.0)
+    n = 150
+    for s, o in zip(loop_drive.scans[:n], loop_drive.odom[:n], strict=True):
+        p.process(s, o)
+    assert len(p._kfs) - p._local_start() > p.local_n
+    targets = []
+    fit = p._fit
+
+    def first_fails(pts, target, guess, prior, dt_ns):
+        targets.append(len(target.points))
+        return None if len(targets) == 1 else fit(pts, target, guess, prior, dt_ns)
+
+    p._fit = first_fails  # type: ignore[method-assign]
+    s, o = loop_drive.scans[n], loop_drive.odom[n]
+    pts, _ = p._scan_points(s)
+    guess = p._last_pose
+    res = p._register(pts, guess, np.zeros((3, 3)), 100_000_000)
+    assert res is not None
+    assert p.stats["registration_retries"] == 1
+    assert targets[1] < targets[0]  # the retry's target is the smaller one
+    # without the travel window there is nothing smaller to retry against
+    q = SlamPipeline(loop_closure=False, local_map_travel_m=None)
+    for s, o in zip(loop_drive.scans[:n], loop_drive.odom[:n], strict=True):
+        q.process(s, o)
+    q._fit = lambda *a: None  # type: ignore[method-assign]
+    assert q._register(pts, guess, np.zeros((3, 3)), 100_000_000) is None
+    assert q.stats["registration_retries"] == 0
