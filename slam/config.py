@@ -25,11 +25,12 @@ class SlamConfig(StrictModel):
         10, ge=1, description="recent keyframes that form the scan-matching target"
     )
     local_map_travel_m: float | None = Field(
-        6.0,
+        None,
         gt=0,
         description="the scan-matching target also takes every older keyframe within this "
         "much travel (m) of the newest, up to local_map_max_keyframes (a failed match is "
-        "retried against the newest local_map_keyframes); null: only those",
+        "then retried against the newest local_map_keyframes); null: only those (default; "
+        "docs/slam.md, 'A wider scan-matching window')",
     )
     local_map_max_keyframes: int = Field(
         60, ge=1, description="most keyframes in the scan-matching target (travel window)"

@@ -71,9 +71,9 @@ class SlamPipeline:
       match_range_m: beams beyond are not used for matching;
       keyframe_distance_m / keyframe_angle_rad: keyframe thresholds;
       local_map_keyframes: how many recent keyframes form the matching target at
-        least; local_map_travel_m (None: off): also every older keyframe within that
-        much travel of the newest, at most local_map_max_keyframes (a failed match is
-        retried against the newest local_map_keyframes alone);
+        least; local_map_travel_m (default None: off): also every older keyframe within
+        that much travel of the newest, at most local_map_max_keyframes (a failed match
+        is then retried against the newest local_map_keyframes alone);
       voxel_m: downsampling of scan points for matching;
       odom_sigma_xy_m / odom_sigma_yaw_rad + odom_sigma_per_m / odom_sigma_per_rad:
         odometry noise (fixed + proportional to the increment), the ICP prior;
@@ -142,7 +142,7 @@ class SlamPipeline:
         keyframe_distance_m: float = 0.2,
         keyframe_angle_rad: float = 0.2,
         local_map_keyframes: int = 10,
-        local_map_travel_m: float | None = 6.0,
+        local_map_travel_m: float | None = None,
         local_map_max_keyframes: int = 60,
         voxel_m: float = 0.05,
         odom_sigma_xy_m: float = 0.02,

@@ -26,8 +26,8 @@ def test_count_window_without_travel():
 
     assert _with_travel(count_only(), [0.2 * k for k in range(20)])._local_start() == 17
     assert _with_travel(count_only(), [0.0, 0.2])._local_start() == 0
-    # the default takes 6 m of travel: 20 keyframes 0.2 m apart (3.8 m) are all in reach
-    assert _with_travel(SlamPipeline(), [0.2 * k for k in range(20)])._local_start() == 0
+    # the default is the count window
+    assert _with_travel(SlamPipeline(), [0.2 * k for k in range(20)])._local_start() == 10
 
 
 def test_travel_window_takes_older_keyframes_within_reach():
@@ -62,8 +62,7 @@ def test_travel_window_is_capped_and_never_below_the_count():
 def test_config_plumbing_and_bad_values():
     p = pipeline_from_config(SlamConfig(local_map_travel_m=4.0, local_map_max_keyframes=30))
     assert p.local_travel == 4.0 and p.local_max == 30
-    assert pipeline_from_config(SlamConfig()).local_travel == 6.0
-    assert pipeline_from_config(SlamConfig(local_map_travel_m=None)).local_travel is None
+    assert pipeline_from_config(SlamConfig()).local_travel is None
     with pytest.raises(ConfigError, match="local_map_travel_m"):
         SlamPipeline(local_map_travel_m=0.0)
     with pytest.raises(ConfigError, match="local_map_max_keyframes"):
