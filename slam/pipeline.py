@@ -339,14 +339,17 @@ class SlamPipeline:
         within = np.flatnonzero(self._kf_travel[-1] - travel <= self.local_travel)
         return floor + int(within[0]) if len(within) else lo
 
+    def _target_from(self, lo: int) -> PointMap:
+        """The points of keyframes ``lo`` to the newest, in the map frame, as a target."""
+        pts = [
+            pose2.transform_points(self._kf_est[i], self._kfs[i].points)
+            for i in range(lo, len(self._kfs))
+        ]
+        return PointMap(voxel_downsample(np.vstack(pts), self.voxel_m))
+
     def _local_map(self) -> PointMap:
         if self._local is None or self._local_dirty:
-            lo = self._local_start()
-            pts = [
-                pose2.transform_points(self._kf_est[i], self._kfs[i].points)
-                for i in range(lo, len(self._kfs))
-            ]
-            self._local = PointMap(voxel_downsample(np.vstack(pts), self.voxel_m))
+            self._local = self._target_from(self._local_start())
             self._local_dirty = False
         return self._local
 
@@ -450,10 +453,10 @@ class SlamPipeline:
         off when the guess is far out (one such scan broke the Intel log, docs/slam.md).
         """
         res = self._fit(pts, self._local_map(), guess, prior, dt_ns)
-        lo = self._local_start()
-        if res is None and len(self._kfs) - lo > self.local_n:
+        if res is None and len(self._kfs) - self._local_start() > self.local_n:
             self.stats["registration_retries"] += 1
-            res = self._fit(pts, self._newest_map(), guess, prior, dt_ns)
+            newest = self._target_from(max(0, len(self._kfs) - self.local_n))
+            res = self._fit(pts, newest, guess, prior, dt_ns)
         return res
 
     def _fit(
@@ -474,15 +477,6 @@ class SlamPipeline:
         if res.inlier_ratio < 0.25 or not np.isfinite(res.rmse) or jump > limit:
             return None
         return res
-
-    def _newest_map(self) -> PointMap:
-        """The points of the newest ``local_map_keyframes`` keyframes (not cached)."""
-        lo = max(0, len(self._kfs) - self.local_n)
-        pts = [
-            pose2.transform_points(self._kf_est[i], self._kfs[i].points)
-            for i in range(lo, len(self._kfs))
-        ]
-        return PointMap(voxel_downsample(np.vstack(pts), self.voxel_m))
 
     def _current_pose(self) -> FloatArray:
         """The pose of the latest accepted scan (matched or odometry-only)."""
