@@ -198,7 +198,7 @@ class SlamPipeline:
         self.local_n = max(1, local_map_keyframes)
         if local_map_travel_m is not None and not local_map_travel_m > 0:
             raise ConfigError(f"local_map_travel_m must be > 0 m or None, got {local_map_travel_m}")
-        if local_map_max_keyframes < self.local_n:
+        if local_map_travel_m is not None and local_map_max_keyframes < self.local_n:
             raise ConfigError(
                 f"local_map_max_keyframes ({local_map_max_keyframes}) must be >= "
                 f"local_map_keyframes ({self.local_n})"

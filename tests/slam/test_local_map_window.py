@@ -67,6 +67,8 @@ def test_config_plumbing_and_bad_values():
         SlamPipeline(local_map_travel_m=0.0)
     with pytest.raises(ConfigError, match="local_map_max_keyframes"):
         SlamPipeline(local_map_keyframes=10, local_map_travel_m=2.0, local_map_max_keyframes=5)
+    # without the travel window the cap does not apply: a long count window is fine
+    assert pipeline_from_config(SlamConfig(local_map_keyframes=80)).local_max == 80
 
 
 def test_travel_window_tracks_the_loop_drive(loop_drive):
