@@ -479,3 +479,46 @@ def branch_choice(
     return marked_choice(
         cands, pose, marked, radius_m=radius_m, gain_scale=gain_scale, min_view_m2=min_view_m2
     )
+
+
+def local_first_choice(
+    cands: Candidates,
+    chosen: int,
+    *,
+    local_m: float,
+    min_view_m2: float = 1.0,
+    max_view_m2: float = float("inf"),
+    detour_m: float = 1.0,
+) -> int | None:
+    """Do not leave the neighbourhood unfinished (ours, session 32; after TARE's local
+    horizon): a candidate within ``local_m`` (m) of path that shows at least
+    ``min_view_m2`` and at most ``max_view_m2`` (m^2: a pocket, not a whole room) is
+    *left behind* by the move to candidate ``chosen`` when its
+    approach cell lies more than ``local_m`` (straight line) from the chosen one's and it
+    is not on the way. It is on the way when the path to it plus the straight line from
+    it to the chosen approach cell is at most ``detour_m`` (m) longer than the path to the
+    chosen one (the robot passes by and its lidar sees it). Returns the nearest (by path)
+    candidate left behind, to go first; ``None`` when the move leaves nothing behind.
+    Needs ``cands.view_m2``."""
+    if not local_m > 0:
+        raise DecisionError(f"local_m must be > 0 m, got {local_m}")
+    if not detour_m >= 0 or not 0 <= min_view_m2 <= max_view_m2:
+        raise DecisionError(
+            f"need detour_m >= 0 and 0 <= min_view_m2 <= max_view_m2, got {detour_m}, "
+            f"{min_view_m2} and {max_view_m2}"
+        )
+    if not 0 <= chosen < len(cands):
+        raise DecisionError(f"chosen candidate {chosen} is not one of {len(cands)}")
+    gap = np.hypot(*(cands.goals - cands.goals[chosen]).T)
+    left = (
+        (cands.path_m <= local_m)
+        & (cands.view_m2 >= min_view_m2)
+        & (cands.view_m2 <= max_view_m2)
+        & (gap > local_m)
+        & (cands.path_m + gap > cands.path_m[chosen] + detour_m)
+    )
+    left[chosen] = False
+    if not left.any():
+        return None
+    idx = np.flatnonzero(left)
+    return int(idx[np.argmin(cands.path_m[idx])])

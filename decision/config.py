@@ -170,6 +170,29 @@ class DecisionConfig(StrictModel):
         "feasible point of the full-resolution frontier's L within this distance (m), for "
         "the candidates of the env, of ma-slam and of boundary-gain; 0: off",
     )
+    local_first_m: float = Field(
+        0.0,
+        ge=0,
+        description="do not leave the neighbourhood unfinished (ours, session 32; ma-slam): "
+        "a candidate within this path distance (m) that shows local_first_min_view_m2, "
+        "lies more than this far from the chosen point's approach cell and is not on the "
+        "way there goes first (the nearest such); 0: off",
+    )
+    local_first_min_view_m2: float = Field(
+        1.0, ge=0, description="local_first_m: the smallest view (m^2) worth going back for"
+    )
+    local_first_max_view_m2: float = Field(
+        10.0,
+        ge=0,
+        description="local_first_m: the largest view (m^2) that counts as a pocket; a "
+        "bigger one is a room the policy weighs itself",
+    )
+    local_first_detour_m: float = Field(
+        1.0,
+        ge=0,
+        description="local_first_m: a candidate within this detour (m) of the long move's "
+        "path is on the way, so it is not fetched first",
+    )
     point_channels: int = Field(8, ge=4, description="point head: per-cell embedding width")
     point_log_std: float = Field(
         -2.0, description="point head: initial log std of the Gaussian action noise"

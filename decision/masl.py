@@ -40,7 +40,12 @@ from maslam.decision.aou import (
     optimize_action,
     reachable_mask,
 )
-from maslam.decision.candidates import Candidates, find_candidates, marked_choice
+from maslam.decision.candidates import (
+    Candidates,
+    find_candidates,
+    local_first_choice,
+    marked_choice,
+)
 from maslam.decision.errors import DecisionError
 from maslam.decision.explorer import Decision, register_explorer
 from maslam.planning.costmap import Costmap
@@ -262,8 +267,35 @@ class MaSlamExplorer(BoundaryTargetBook):
         boundary_repair_m: float = 0.0,
         branch_model: Any = None,
         branch_threshold: float | None = None,
+        local_first_m: float = 0.0,
+        local_first_min_view_m2: float = 1.0,
+        local_first_max_view_m2: float = 10.0,
+        local_first_detour_m: float = 1.0,
         **_: Any,
     ) -> None:
+        if not local_first_m >= 0:
+            raise DecisionError(f"local_first_m must be >= 0 m (0: off), got {local_first_m}")
+        if not (
+            local_first_detour_m >= 0 and 0 <= local_first_min_view_m2 <= local_first_max_view_m2
+        ):
+            raise DecisionError(
+                "need local_first_detour_m >= 0 and 0 <= local_first_min_view_m2 <= "
+                f"local_first_max_view_m2, got {local_first_detour_m}, "
+                f"{local_first_min_view_m2} and {local_first_max_view_m2}"
+            )
+        #: pockets nearby that the chosen move would leave behind go first
+        #: (``decision.local_first_m``; 0: off;
+        #: :func:`maslam.decision.candidates.local_first_choice`)
+        self.local_first = (
+            {
+                "local_m": float(local_first_m),
+                "min_view_m2": float(local_first_min_view_m2),
+                "max_view_m2": float(local_first_max_view_m2),
+                "detour_m": float(local_first_detour_m),
+            }
+            if local_first_m > 0
+            else None
+        )
         if not aou_refine_m >= 0:
             raise DecisionError(f"aou_refine_m must be >= 0 m, got {aou_refine_m}")
         self.aou_refine_m = float(aou_refine_m)
@@ -388,6 +420,7 @@ class MaSlamExplorer(BoundaryTargetBook):
         self._table_order: NDArray[np.int64] = np.zeros(0, dtype=np.int64)
         self.refined = 0  # decisions whose AOU point the refinement replaced
         self.branch_firsts = 0  # decisions the branch test took over from the policy
+        self.local_firsts = 0  # decisions that finished the neighbourhood first
         if seed is not None:
             import torch
 
@@ -497,7 +530,14 @@ class MaSlamExplorer(BoundaryTargetBook):
         repair = self.boundary_repair_m
         cands = None
         branch = self.branch_model
-        if self.max_candidates or endgame > 0 or repair > 0 or branch is not None:
+        local = self.local_first
+        if (
+            self.max_candidates
+            or endgame > 0
+            or repair > 0
+            or branch is not None
+            or local is not None
+        ):
             cands = find_candidates(
                 boundary,
                 grid,
@@ -510,7 +550,10 @@ class MaSlamExplorer(BoundaryTargetBook):
                 if (endgame > 0 or repair > 0) and not fallback and self.direct_fallback
                 else None,
                 min_view_m2=endgame,
-                view=self.candidate_scores or endgame > 0 or branch is not None,
+                view=self.candidate_scores
+                or endgame > 0
+                or branch is not None
+                or local is not None,
                 repair_m=repair,
             )
         self.last_candidates = cands
@@ -541,6 +584,15 @@ class MaSlamExplorer(BoundaryTargetBook):
                 branch_first = not np.array_equal(cands.points[k], raw)
                 raw = np.asarray(cands.points[k], dtype=np.float64)
                 self.branch_firsts += branch_first
+        local_first = False
+        if local is not None and cands is not None and len(cands):
+            # the candidate the policy aimed at (the nearest to its raw target)
+            k0 = int(np.argmin(np.hypot(*(cands.points - raw).T)))
+            k = local_first_choice(cands, k0, **local)
+            if k is not None:
+                local_first = True
+                raw = np.asarray(cands.points[k], dtype=np.float64)
+                self.local_firsts += 1
         snap = boundary if cands is None else cands.snap_set(boundary)
         res = self.aou(raw, snap, grid, state, reachable=reach)
         if res.target is None and self.direct_fallback and not fallback:
@@ -582,5 +634,6 @@ class MaSlamExplorer(BoundaryTargetBook):
                 "boundary_points": len(boundary),
                 "direct_fallback": fallback,
                 "branch_first": branch_first,
+                "local_first": local_first,
             },
         )

@@ -83,6 +83,10 @@ def run_explore_command(
             aou=cfg.decision.aou,
             aou_refine_m=cfg.decision.aou_refine_m,
             boundary_repair_m=cfg.decision.boundary_repair_m,
+            local_first_m=cfg.decision.local_first_m,
+            local_first_min_view_m2=cfg.decision.local_first_min_view_m2,
+            local_first_max_view_m2=cfg.decision.local_first_max_view_m2,
+            local_first_detour_m=cfg.decision.local_first_detour_m,
         )
     elif explorer_accepts(method, "repair_m"):
         kwargs["repair_m"] = cfg.decision.boundary_repair_m
@@ -153,6 +157,7 @@ def run_explore_command(
             direct_fallbacks=int(getattr(explorer, "fallbacks", 0)),
             aou_refined=int(getattr(explorer, "refined", 0)),
             branch_firsts=int(getattr(explorer, "branch_firsts", 0)),
+            local_firsts=int(getattr(explorer, "local_firsts", 0)),
         )
     write_outputs(out, record, slam, w, metrics)
     return metrics

@@ -643,3 +643,87 @@ def test_entropy_relative_to_the_prior_needs_the_prior() -> None:
     cfg = _scored_config(candidate_sampling="categorical", entropy_reference="prior")
     with pytest.raises(DecisionError, match="entropy_reference: prior"):
         make_model(DummyVecEnv([lambda: ExploreEnv(cfg)]), cfg, seed=0)
+
+
+def _row_of_candidates() -> Candidates:
+    """Five candidates on a line y = 2 m, the robot at x = 1 m: approach cells at x =
+    0, 2, 3, 9 and 12 m with the path costs of a straight corridor, and their views."""
+    goals = np.array([[0.0, 2.0], [2.0, 2.0], [3.0, 2.0], [9.0, 2.0], [12.0, 2.0]])
+    return Candidates(
+        points=goals.copy(),
+        goals=goals,
+        path_m=np.array([1.0, 1.0, 2.0, 8.0, 11.0]),
+        view_m2=np.array([3.0, 2.0, 40.0, 30.0, 20.0]),
+        direct=np.zeros(5, dtype=bool),
+    )
+
+
+def test_local_first_fetches_the_pocket_a_move_leaves_behind() -> None:
+    from maslam.decision.candidates import local_first_choice
+
+    c = _row_of_candidates()
+    # moving to x = 9 m leaves the pocket at x = 0 (behind the robot) 9 m from there;
+    # x = 2 and 3 m are on the way (no detour) and stay for the lidar to pass
+    assert local_first_choice(c, 3, local_m=4.0) == 0
+    # a near move leaves nothing beyond the neighbourhood
+    assert local_first_choice(c, 2, local_m=4.0) is None
+    # the pocket shows too little, or too much to be a pocket
+    assert local_first_choice(c, 3, local_m=4.0, min_view_m2=5.0) is None
+    assert local_first_choice(c, 3, local_m=4.0, max_view_m2=2.5) is None
+    # the pocket is further than the neighbourhood
+    assert local_first_choice(c, 3, local_m=0.5) is None
+    # a detour allowance of 3 m counts the pocket at x = 0 as on the way (1 + 9 <= 8 + 3)
+    assert local_first_choice(c, 3, local_m=4.0, detour_m=3.0) is None
+    # the nearest of several left behind: with no room for on-the-way, x = 2 m (path 1 m,
+    # first listed of the two at 1 m) and x = 0 m both qualify for the move to x = 12 m
+    c2 = Candidates(c.points, c.goals, c.path_m, c.view_m2, c.direct)
+    c2.goals[1] = [2.0, 6.0]  # off the corridor now: reaching it is a detour
+    assert local_first_choice(c2, 4, local_m=4.0, max_view_m2=5.0) in (0, 1)
+    for bad in (
+        {"local_m": 0.0},
+        {"local_m": 4.0, "detour_m": -1.0},
+        {"local_m": 4.0, "min_view_m2": 5.0, "max_view_m2": 1.0},
+    ):
+        with pytest.raises(DecisionError):
+            local_first_choice(c, 3, **bad)
+    with pytest.raises(DecisionError, match="not one of"):
+        local_first_choice(c, 5, local_m=4.0)
+
+
+def test_the_learned_explorer_fetches_what_its_move_leaves_behind() -> None:
+    from maslam.decision.candidates import local_first_choice
+    from maslam.decision.masl import MaSlamExplorer
+
+    # a walled corridor known for x in 3-7.8 m, unknown at both ends: two candidates
+    d = np.full((40, 120), -1, dtype=np.int8)
+    d[:, 30:78] = 0
+    d[[0, -1], 30:78] = 100
+    grid = OccupancyGrid(d, 0.1, (0.0, 0.0, 0.0))
+    for x in (4.0, 6.5):
+        pose = np.array([x, 2.0, 0.0])
+        base = MaSlamExplorer()
+        d0 = base.decide(grid, pose)
+        assert d0 is not None and not d0.info["local_first"] and base.local_firsts == 0
+        # both ends show ~15 m^2: pockets for a cap of 20 m^2; the far end is chosen or
+        # not, and the other end is what the move leaves behind
+        ex = MaSlamExplorer(local_first_m=4.0, local_first_max_view_m2=20.0)
+        d1 = ex.decide(grid, pose)
+        assert d1 is not None and ex.last_candidates is not None
+        c = ex.last_candidates
+        assert len(c) == 2
+        k0 = int(np.argmin(np.hypot(*(c.points - np.array(d0.info["raw_target"])).T)))
+        want = local_first_choice(c, k0, local_m=4.0, max_view_m2=20.0)
+        assert want == 1 - k0  # the other end
+        assert d1.info["local_first"] and ex.local_firsts == 1
+        np.testing.assert_allclose(d1.look_at, c.points[want])
+        assert not np.allclose(d1.look_at, d0.look_at)
+        # a small neighbourhood, or a cap that makes both ends rooms: the policy's choice
+        for kw in ({"local_first_m": 0.5}, {"local_first_m": 4.0, "local_first_max_view_m2": 5.0}):
+            ex2 = MaSlamExplorer(**kw)
+            d2 = ex2.decide(grid, pose)
+            assert d2 is not None and not d2.info["local_first"]
+            np.testing.assert_allclose(d2.look_at, d0.look_at)
+    with pytest.raises(DecisionError, match="local_first_m"):
+        MaSlamExplorer(local_first_m=-1.0)
+    with pytest.raises(DecisionError, match="local_first_min_view_m2"):
+        MaSlamExplorer(local_first_m=4.0, local_first_min_view_m2=5.0, local_first_max_view_m2=1.0)
