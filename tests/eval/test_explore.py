@@ -257,6 +257,45 @@ def test_ma_slam_runs_with_the_structure_of_its_weights_and_records_it(small_wor
         assert recorded["decision"]["action_frame"] != cfg.decision.action_frame
 
 
+def test_local_first_options_reach_the_learned_explorer(small_world, tmp_path, monkeypatch):
+    import json
+
+    import maslam.decision.explorer as registry
+    from maslam.eval.config import load_config
+    from maslam.eval.run_explore import run_explore_command
+
+    made = []
+    real = registry.make_explorer
+
+    def spy(name, **kwargs):
+        ex = real(name, **kwargs)
+        made.append(ex)
+        return ex
+
+    monkeypatch.setattr(registry, "make_explorer", spy)
+    cfg = load_config(None)
+    dec = cfg.decision.model_copy(
+        update={"local_first_m": 3.5, "local_first_max_view_m2": 6.0, "local_first_detour_m": 0.5}
+    )
+    run_explore_command(
+        cfg.model_copy(update={"decision": dec}),
+        world=str(small_world),
+        method="ma-slam",
+        seed=0,
+        out=tmp_path / "lf",
+        mode="fast",
+        max_time_s=10.0,
+    )
+    assert made and made[0].local_first == {
+        "local_m": 3.5,
+        "min_view_m2": 1.0,
+        "max_view_m2": 6.0,
+        "detour_m": 0.5,
+    }
+    metrics = json.loads((tmp_path / "lf" / "metrics.json").read_text())
+    assert metrics["local_firsts"] == made[0].local_firsts
+
+
 def test_stop_at_ends_the_run_at_that_completeness(small_world, run_a, tmp_path):
     import yaml
 
