@@ -20,6 +20,10 @@ narrow). Such an infeasible point is replaced by the nearest feasible point of t
 full-resolution L within ``repair_m``, so the region it marks stays a candidate instead of
 waiting for the end-game (``docs/decision-history.md``, session 24).
 
+**Pockets left behind** (:func:`local_first_choice`, ours, session 32; ma-slam's
+``decision.local_first_m``, off): a small view within reach that the chosen move would
+leave behind goes first.
+
 The rule ``boundary-gain`` (:func:`gain_choice`), the training env's demonstrator and
 the candidate head's observation table all read the same :class:`Candidates`.
 
