@@ -485,6 +485,20 @@ def branch_choice(
     )
 
 
+def check_local_first(
+    local_m: float, min_view_m2: float, max_view_m2: float, detour_m: float
+) -> None:
+    """Raise :class:`DecisionError` unless ``local_m > 0``, ``detour_m >= 0`` and
+    ``0 <= min_view_m2 <= max_view_m2`` (the arguments of :func:`local_first_choice`)."""
+    if not local_m > 0:
+        raise DecisionError(f"local_first_m must be > 0 m, got {local_m}")
+    if not detour_m >= 0 or not 0 <= min_view_m2 <= max_view_m2:
+        raise DecisionError(
+            "need local_first_detour_m >= 0 and 0 <= local_first_min_view_m2 <= "
+            f"local_first_max_view_m2, got {detour_m}, {min_view_m2} and {max_view_m2}"
+        )
+
+
 def local_first_choice(
     cands: Candidates,
     chosen: int,
@@ -504,13 +518,7 @@ def local_first_choice(
     chosen one (the robot passes by and its lidar sees it). Returns the nearest (by path)
     candidate left behind, to go first; ``None`` when the move leaves nothing behind.
     Needs ``cands.view_m2``."""
-    if not local_m > 0:
-        raise DecisionError(f"local_m must be > 0 m, got {local_m}")
-    if not detour_m >= 0 or not 0 <= min_view_m2 <= max_view_m2:
-        raise DecisionError(
-            f"need detour_m >= 0 and 0 <= min_view_m2 <= max_view_m2, got {detour_m}, "
-            f"{min_view_m2} and {max_view_m2}"
-        )
+    check_local_first(local_m, min_view_m2, max_view_m2, detour_m)
     if not 0 <= chosen < len(cands):
         raise DecisionError(f"chosen candidate {chosen} is not one of {len(cands)}")
     gap = np.hypot(*(cands.goals - cands.goals[chosen]).T)

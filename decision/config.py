@@ -190,7 +190,7 @@ class DecisionConfig(StrictModel):
     local_first_detour_m: float = Field(
         1.0,
         ge=0,
-        description="local_first_m: a candidate within this detour (m) of the long move's "
+        description="local_first_m: a candidate within this detour (m) of the chosen move's "
         "path is on the way, so it is not fetched first",
     )
     point_channels: int = Field(8, ge=4, description="point head: per-cell embedding width")

@@ -42,6 +42,7 @@ from maslam.decision.aou import (
 )
 from maslam.decision.candidates import (
     Candidates,
+    check_local_first,
     find_candidates,
     local_first_choice,
     marked_choice,
@@ -275,13 +276,12 @@ class MaSlamExplorer(BoundaryTargetBook):
     ) -> None:
         if not local_first_m >= 0:
             raise DecisionError(f"local_first_m must be >= 0 m (0: off), got {local_first_m}")
-        if not (
-            local_first_detour_m >= 0 and 0 <= local_first_min_view_m2 <= local_first_max_view_m2
-        ):
-            raise DecisionError(
-                "need local_first_detour_m >= 0 and 0 <= local_first_min_view_m2 <= "
-                f"local_first_max_view_m2, got {local_first_detour_m}, "
-                f"{local_first_min_view_m2} and {local_first_max_view_m2}"
+        if local_first_m > 0:
+            check_local_first(
+                local_first_m,
+                local_first_min_view_m2,
+                local_first_max_view_m2,
+                local_first_detour_m,
             )
         #: pockets nearby that the chosen move would leave behind go first
         #: (``decision.local_first_m``; 0: off;
@@ -420,7 +420,7 @@ class MaSlamExplorer(BoundaryTargetBook):
         self._table_order: NDArray[np.int64] = np.zeros(0, dtype=np.int64)
         self.refined = 0  # decisions whose AOU point the refinement replaced
         self.branch_firsts = 0  # decisions the branch test took over from the policy
-        self.local_firsts = 0  # decisions that finished the neighbourhood first
+        self.local_firsts = 0  # decisions that fetched a pocket left behind first
         if seed is not None:
             import torch
 

@@ -674,11 +674,13 @@ def test_local_first_fetches_the_pocket_a_move_leaves_behind() -> None:
     assert local_first_choice(c, 3, local_m=0.5) is None
     # a detour allowance of 3 m counts the pocket at x = 0 as on the way (1 + 9 <= 8 + 3)
     assert local_first_choice(c, 3, local_m=4.0, detour_m=3.0) is None
-    # the nearest of several left behind: with no room for on-the-way, x = 2 m (path 1 m,
-    # first listed of the two at 1 m) and x = 0 m both qualify for the move to x = 12 m
-    c2 = Candidates(c.points, c.goals, c.path_m, c.view_m2, c.direct)
-    c2.goals[1] = [2.0, 6.0]  # off the corridor now: reaching it is a detour
-    assert local_first_choice(c2, 4, local_m=4.0, max_view_m2=5.0) in (0, 1)
+    # the nearest of several left behind: a second pocket just off the corridor behind
+    # the robot, 0.5 m of path away, goes before the one at x = 0 (1 m)
+    c2 = Candidates(c.points, c.goals.copy(), c.path_m.copy(), c.view_m2, c.direct)
+    c2.goals[1], c2.path_m[1] = [0.5, 4.0], 0.5
+    assert local_first_choice(c2, 4, local_m=4.0, max_view_m2=5.0) == 1
+    # ... unless it shows too little
+    assert local_first_choice(c2, 4, local_m=4.0, min_view_m2=2.5, max_view_m2=5.0) == 0
     for bad in (
         {"local_m": 0.0},
         {"local_m": 4.0, "detour_m": -1.0},
@@ -727,3 +729,7 @@ def test_the_learned_explorer_fetches_what_its_move_leaves_behind() -> None:
         MaSlamExplorer(local_first_m=-1.0)
     with pytest.raises(DecisionError, match="local_first_min_view_m2"):
         MaSlamExplorer(local_first_m=4.0, local_first_min_view_m2=5.0, local_first_max_view_m2=1.0)
+    # the bounds are checked only when the option is on
+    assert (
+        MaSlamExplorer(local_first_min_view_m2=5.0, local_first_max_view_m2=1.0).local_first is None
+    )
