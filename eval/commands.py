@@ -12,7 +12,13 @@ from typing import Annotated
 
 import typer
 
-from maslam.eval import bench_explore, bench_planning, bench_slam, bench_structure
+from maslam.eval import (
+    bench_compare,
+    bench_explore,
+    bench_planning,
+    bench_slam,
+    bench_structure,
+)
 from maslam.eval.errors import EvalError
 
 
@@ -341,5 +347,5 @@ def register(app: typer.Typer, bench_app: typer.Typer) -> None:
     app.command("train")(train)
     app.command("train-branch")(train_branch)
     bench_app.command("paired")(bench_paired)
-    for mod in (bench_slam, bench_structure, bench_planning, bench_explore):
+    for mod in (bench_slam, bench_structure, bench_planning, bench_explore, bench_compare):
         mod.register(app, bench_app)

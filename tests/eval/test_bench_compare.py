@@ -1,0 +1,100 @@
+"""``maslam bench compare``: two bench folders paired run by run."""
+
+import json
+import subprocess
+import sys
+
+import pytest
+
+from maslam.eval.bench_compare import compare_markdown, compare_runs, load_bench_runs, same_run
+from maslam.eval.errors import EvalError
+
+
+def _metrics(world, seed, length, time, *, reached=True, partial=False):
+    return {
+        "world": world,
+        "method": "frontier",
+        "seed": seed,
+        "time_to_93_s": time if reached else None,
+        "length_to_93_m": length if reached else None,
+        "stop_time_s": time,
+        "stop_length_m": length,
+        "stop_completeness": 0.931 if reached else 0.8,
+        "partial": partial,
+    }
+
+
+def _write(root, method, m):
+    d = root / method / f"{m['world']}-{m['seed']}"
+    d.mkdir(parents=True)
+    (d / "metrics.json").write_text(json.dumps(m))
+
+
+@pytest.fixture
+def two_batches(tmp_path):
+    """A: seeds 0-3 of env2 for two methods. B: the same, except ma-slam seed 1 is 10 m
+    longer, seed 2 fails, seed 3 is missing and seed 4 is new."""
+    a, b = tmp_path / "a", tmp_path / "b"
+    for s in range(4):
+        _write(a, "frontier", _metrics("env2", s, 200.0 + s, 900.0 + s))
+        _write(b, "frontier", _metrics("env2", s, 200.0 + s, 900.0 + s))
+        _write(a, "ma-slam", _metrics("env2", s, 190.0 + s, 800.0))
+    _write(b, "ma-slam", _metrics("env2", 0, 190.0, 800.0))
+    _write(b, "ma-slam", _metrics("env2", 1, 201.0, 830.0))
+    _write(b, "ma-slam", _metrics("env2", 2, 192.0, 800.0, reached=False))
+    _write(b, "ma-slam", _metrics("env2", 4, 194.0, 800.0))
+    return a, b
+
+
+def test_pairs_same_and_moved_runs(two_batches):
+    a, b = two_batches
+    res = compare_runs(load_bench_runs(a), load_bench_runs(b))
+    fr, ms = res["cells"]["frontier"]["env2"], res["cells"]["ma-slam"]["env2"]
+    assert (fr["pairs"], fr["same"], fr["d_length_m"], fr["d_time_s"]) == (4, 4, 0.0, 0.0)
+    assert (ms["pairs"], ms["same"], ms["failures_a"], ms["failures_b"]) == (3, 1, 0, 1)
+    # paired over seeds 0 and 1 only (seed 2 failed in B): +0 and +10 m, +0 and +30 s
+    assert ms["reached_both"] == 2
+    assert ms["d_length_m"] == pytest.approx(5.0) and ms["d_length_se_m"] == pytest.approx(5.0)
+    assert ms["d_time_s"] == pytest.approx(15.0)
+    assert (res["pairs"], res["same"], res["only_a"], res["only_b"]) == (7, 5, 1, 1)
+    # the failure sorts before the 10 m move
+    assert [(r["seed"], r["d_length_m"]) for r in res["moved"]] == [(2, None), (1, 10.0)]
+
+
+def test_tolerance_and_missing_values():
+    a = _metrics("env3", 0, 100.0, 500.0)
+    b = dict(a, length_to_93_m=100.0 + 1e-3, stop_length_m=100.0 + 1e-3)
+    assert not same_run(a, b)
+    assert same_run(a, b, tol=1e-2)
+    assert not same_run(a, _metrics("env3", 0, 100.0, 500.0, reached=False), tol=1e3)
+    with pytest.raises(EvalError, match="tol"):
+        compare_runs({}, {}, tol=-1.0)
+
+
+def test_markdown_names_the_moved_runs(two_batches):
+    a, b = two_batches
+    text = compare_markdown(compare_runs(load_bench_runs(a), load_bench_runs(b)), show=1)
+    assert "| ma-slam | env2 | 3 | 1 | 0 / 1 |" in text
+    assert "+5.0 ± 5.0" in text
+    assert "1 of 2" in text and "| ma-slam | env2 | 2 |" in text
+    assert "| ma-slam | env2 | 1 |" not in text  # only the first moved run shown
+
+
+def test_partial_runs_and_empty_folders(tmp_path):
+    _write(tmp_path / "x", "frontier", _metrics("env2", 0, 1.0, 1.0, partial=True))
+    with pytest.raises(EvalError, match="no finished runs"):
+        load_bench_runs(tmp_path / "x")
+    with pytest.raises(EvalError, match="not a directory"):
+        load_bench_runs(tmp_path / "nope")
+
+
+def test_cli_last_line_is_json_and_errors_are_one_line(two_batches, tmp_path):
+    a, b = two_batches
+    cmd = [sys.executable, "-m", "maslam.eval.cli", "bench", "compare"]
+    r = subprocess.run([*cmd, str(a), str(b)], capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    last = json.loads(r.stdout.strip().splitlines()[-1])
+    assert last["bench"] == "compare" and last["moved"] == 2 and last["same"] == 5
+    r = subprocess.run([*cmd, str(a), str(tmp_path / "missing")], capture_output=True, text=True)
+    assert r.returncode != 0 and "Traceback" not in r.stderr
+    assert len(r.stderr.strip().splitlines()) == 1 and "missing" in r.stderr
