@@ -44,17 +44,47 @@ DEFAULT_TOL = 1e-6
 RunKey = tuple[str, str, int]  # (method folder, world, seed)
 
 
-def load_bench_runs(folder: Path) -> dict[RunKey, dict[str, Any]]:
-    """The finished runs of a ``maslam bench explore`` output folder.
+def _summary_runs(path: Path) -> dict[RunKey, dict[str, Any]]:
+    """The runs listed in a ``summary.json`` (or a reference file of the same shape: an
+    object whose ``runs`` is a list of per-run records with ``world``, ``seed`` and
+    ``dir``, ``dir`` ending in ``<method folder>/<world>-<seed>``)."""
+    try:
+        data = json.loads(path.read_text())
+    except (OSError, ValueError) as e:
+        raise EvalError(f"{path}: not a readable JSON file ({e})") from None
+    rows = data.get("runs") if isinstance(data, dict) else None
+    if not isinstance(rows, list):
+        raise EvalError(f"{path}: no 'runs' list (expected a bench explore summary.json)")
+    runs: dict[RunKey, dict[str, Any]] = {}
+    for r in rows:
+        if not isinstance(r, dict) or "world" not in r or "seed" not in r or "dir" not in r:
+            raise EvalError(f"{path}: a run without world, seed or dir: {r!r:.80}")
+        method = Path(str(r["dir"])).parent.name or str(r.get("method", ""))
+        runs[(method, str(r["world"]), int(r["seed"]))] = r
+    return runs
+
+
+def load_bench_runs(source: Path) -> dict[RunKey, dict[str, Any]]:
+    """The finished runs of a ``maslam bench explore`` output folder, or of a
+    ``summary.json`` / reference file of the same shape (``docs/reference/``).
 
     Keys are (method folder name, world, seed), the world and seed as the run's
     ``metrics.json`` records them; interrupted (partial) runs and unreadable files are
-    skipped with a warning. Raises :class:`EvalError` when ``folder`` is not a directory
-    or holds no run at all.
+    skipped with a warning. A folder without any ``metrics.json`` is read through its
+    ``summary.json``. Raises :class:`EvalError` when ``source`` is neither, or holds no
+    run at all.
     """
-    folder = Path(folder)
+    folder = Path(source)
+    if folder.is_file():
+        runs = _summary_runs(folder)
+        if not runs:
+            raise EvalError(f"{folder}: no runs listed")
+        return runs
     if not folder.is_dir():
-        raise EvalError(f"{folder}: not a directory (expected a `maslam bench explore` --out)")
+        raise EvalError(
+            f"{folder}: neither a directory nor a file (expected a `maslam bench explore` "
+            "--out or its summary.json)"
+        )
     runs: dict[RunKey, dict[str, Any]] = {}
     for path in sorted(folder.glob("*/*/metrics.json")):
         try:
@@ -69,6 +99,8 @@ def load_bench_runs(folder: Path) -> dict[RunKey, dict[str, Any]]:
             continue
         key = (path.parent.parent.name, str(metrics["world"]), int(metrics["seed"]))
         runs[key] = metrics
+    if not runs and (folder / "summary.json").is_file():
+        return load_bench_runs(folder / "summary.json")
     if not runs:
         raise EvalError(f"{folder}: no finished runs (no <method>/<world>-<seed>/metrics.json)")
     return runs
@@ -228,8 +260,11 @@ def register(app: typer.Typer, bench_app: typer.Typer) -> None:
 
     @bench_app.command("compare")
     def bench_compare(
-        a: Annotated[Path, typer.Argument(help="the reference `bench explore` folder")],
-        b: Annotated[Path, typer.Argument(help="the folder to compare with it")],
+        a: Annotated[
+            Path,
+            typer.Argument(help="the reference: a `bench explore` folder or summary.json"),
+        ],
+        b: Annotated[Path, typer.Argument(help="the folder (or summary.json) to compare")],
         tol: Annotated[
             float, typer.Option(help="largest difference (m, s) that still counts as the same")
         ] = DEFAULT_TOL,

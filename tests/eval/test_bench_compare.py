@@ -84,7 +84,7 @@ def test_partial_runs_and_empty_folders(tmp_path):
     _write(tmp_path / "x", "frontier", _metrics("env2", 0, 1.0, 1.0, partial=True))
     with pytest.raises(EvalError, match="no finished runs"):
         load_bench_runs(tmp_path / "x")
-    with pytest.raises(EvalError, match="not a directory"):
+    with pytest.raises(EvalError, match="neither a directory nor a file"):
         load_bench_runs(tmp_path / "nope")
 
 
@@ -98,3 +98,35 @@ def test_cli_last_line_is_json_and_errors_are_one_line(two_batches, tmp_path):
     r = subprocess.run([*cmd, str(a), str(tmp_path / "missing")], capture_output=True, text=True)
     assert r.returncode != 0 and "Traceback" not in r.stderr
     assert len(r.stderr.strip().splitlines()) == 1 and "missing" in r.stderr
+
+
+def test_summary_json_stands_in_for_the_folder(two_batches, tmp_path):
+    a, b = two_batches
+    runs = load_bench_runs(a)
+    rows = [dict(m, dir=f"out/{k[0]}/{k[1]}-{k[2]}") for k, m in runs.items()]
+    (tmp_path / "summary.json").write_text(json.dumps({"bench": "explore", "runs": rows}))
+    from_file = load_bench_runs(tmp_path / "summary.json")
+    assert from_file.keys() == runs.keys()
+    assert compare_runs(from_file, load_bench_runs(b))["same"] == 5
+    # a folder whose run folders are gone is read through its summary.json
+    assert load_bench_runs(tmp_path).keys() == runs.keys()
+    (tmp_path / "bad.json").write_text(json.dumps({"runs": [{"world": "env2"}]}))
+    with pytest.raises(EvalError, match="without world, seed or dir"):
+        load_bench_runs(tmp_path / "bad.json")
+    (tmp_path / "other.json").write_text("[1, 2]")
+    with pytest.raises(EvalError, match="no 'runs' list"):
+        load_bench_runs(tmp_path / "other.json")
+
+
+def test_the_documented_reference_batch_loads():
+    from pathlib import Path
+
+    ref = Path(__file__).resolve().parents[2] / "docs" / "reference" / "bench_explore_issue8.json"
+    if not ref.is_file():
+        pytest.skip(f"{ref} not in this checkout")
+    runs = load_bench_runs(ref)
+    assert {(k[0], k[1]) for k in runs} == {
+        (m, w) for m in ("frontier", "ma-slam") for w in ("env2", "env3", "env4")
+    }
+    assert sorted({k[2] for k in runs}) == list(range(30)) and len(runs) == 180
+    assert all(same_run(m, m) and m["length_to_93_m"] > 0 for m in runs.values())
