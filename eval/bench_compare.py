@@ -13,10 +13,11 @@ against ``B``'s -- and says, per method and world:
   B - A (mean ± standard error, sample std / sqrt(n)) over the seeds where both reached
   93 %;
 
-then lists the runs that moved most. The folders may hold different seeds, worlds or
-methods; only what is in both is compared, and what is in one only is counted.
-Units: metres (path length), seconds of robot time. Reads ``metrics.json`` files only, so
-it also works on folders of single ``maslam explore`` runs laid out the same way.
+then lists the runs that moved most (``--plot``: a figure of B against A, run by run).
+The folders may hold different seeds, worlds or methods; only what is in both is
+compared, and what is in one only is counted. Either side may be a ``summary.json``
+instead of a folder (the reference batch in ``docs/reference/`` is one). Units: metres
+(path length), seconds of robot time.
 """
 
 from __future__ import annotations
@@ -254,6 +255,64 @@ def compare_markdown(result: Mapping[str, Any], *, show: int = 10) -> str:
     return text
 
 
+def plot_compare(
+    a: Mapping[RunKey, Mapping[str, Any]],
+    b: Mapping[RunKey, Mapping[str, Any]],
+    path: Path,
+    *,
+    labels: tuple[str, str] = ("A", "B"),
+    tol: float = DEFAULT_TOL,
+) -> Path:
+    """Path length and robot time to 93 % of every run in both sets, A on x and B on y
+    (one colour per method folder, one marker per world; hollow: the same run), with the
+    line of equality; PNG at ``path``. Runs that reached 93 % on one side only are left
+    out (:func:`compare_runs` counts them)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    keys = [k for k in sorted(set(a) & set(b)) if _reached(a[k]) and _reached(b[k])]
+    if not keys:
+        raise EvalError("no run reached 93 % in both sets: nothing to plot")
+    methods = list(dict.fromkeys(k[0] for k in keys))
+    worlds = list(dict.fromkeys(k[1] for k in keys))
+    colours = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+    markers = "os^Dv<>pPX*h"
+    fig, axes = plt.subplots(1, 2, figsize=(10.0, 4.6), dpi=120)
+    for ax, key, unit in (
+        (axes[0], "length_to_93_m", "path length to 93 % (m)"),
+        (axes[1], "time_to_93_s", "robot time to 93 % (s)"),
+    ):
+        lo, hi = math.inf, -math.inf
+        for i, m in enumerate(methods):
+            for j, w in enumerate(worlds):
+                ks = [k for k in keys if k[0] == m and k[1] == w]
+                if not ks:
+                    continue
+                x = np.array([float(a[k][key]) for k in ks])
+                y = np.array([float(b[k][key]) for k in ks])
+                same = np.array([same_run(a[k], b[k], tol) for k in ks])
+                lo, hi = min(lo, x.min(), y.min()), max(hi, x.max(), y.max())
+                c, mk = colours[i % len(colours)], markers[j % len(markers)]
+                ax.scatter(x[~same], y[~same], s=18, color=c, marker=mk, label=f"{m} {w}")
+                ax.scatter(x[same], y[same], s=18, facecolors="none", edgecolors=c, marker=mk)
+        pad = 0.05 * (hi - lo) if hi > lo else 1.0
+        ax.plot([lo - pad, hi + pad], [lo - pad, hi + pad], "k-", lw=0.8)
+        ax.set_xlabel(f"{labels[0]}: {unit}")
+        ax.set_ylabel(f"{labels[1]}: {unit}")
+        ax.grid(True, alpha=0.3)
+        ax.legend(fontsize=7)
+    n_same = sum(same_run(a[k], b[k], tol) for k in keys)
+    fig.suptitle(f"{len(keys)} runs in both, {n_same} the same (hollow)", fontsize=9)
+    fig.tight_layout()
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path)
+    plt.close(fig)
+    return path
+
+
 # ---------------------------------------------------------------------- CLI
 def register(app: typer.Typer, bench_app: typer.Typer) -> None:
     """Add ``maslam bench compare`` to the app."""
@@ -269,6 +328,9 @@ def register(app: typer.Typer, bench_app: typer.Typer) -> None:
             float, typer.Option(help="largest difference (m, s) that still counts as the same")
         ] = DEFAULT_TOL,
         show: Annotated[int, typer.Option(help="how many moved runs to list")] = 10,
+        plot: Annotated[
+            Path | None, typer.Option(help="also draw B against A, run by run, to this PNG")
+        ] = None,
     ) -> None:
         """Two `maslam bench explore` folders run by run: same runs, moved runs, paired
         differences of path length and time to 93 % (B - A).
@@ -276,8 +338,12 @@ def register(app: typer.Typer, bench_app: typer.Typer) -> None:
         Prints markdown tables, then one JSON object (without the per-run list) as the
         last line.
         """
-        result = compare_runs(load_bench_runs(a), load_bench_runs(b), tol=tol)
+        runs_a, runs_b = load_bench_runs(a), load_bench_runs(b)
+        result = compare_runs(runs_a, runs_b, tol=tol)
         typer.echo(compare_markdown(result, show=show), nl=False)
+        if plot is not None:
+            names = (a.name if a.is_dir() else str(a), b.name if b.is_dir() else str(b))
+            typer.echo(f"figure: {plot_compare(runs_a, runs_b, plot, labels=names, tol=tol)}")
         summary = {"bench": "compare", "a": str(a), "b": str(b)}
         summary.update({k: v for k, v in result.items() if k != "moved"})
         summary["moved"] = len(result["moved"])

@@ -130,3 +130,14 @@ def test_the_documented_reference_batch_loads():
     }
     assert sorted({k[2] for k in runs}) == list(range(30)) and len(runs) == 180
     assert all(same_run(m, m) and m["length_to_93_m"] > 0 for m in runs.values())
+
+
+def test_plot_compare_writes_a_png(two_batches, tmp_path):
+    from maslam.eval.bench_compare import plot_compare
+
+    a, b = two_batches
+    out = plot_compare(load_bench_runs(a), load_bench_runs(b), tmp_path / "f" / "cmp.png")
+    assert out.is_file() and out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    failed = {("m", "env2", 0): _metrics("env2", 0, 1.0, 1.0, reached=False)}
+    with pytest.raises(EvalError, match="nothing to plot"):
+        plot_compare(failed, failed, tmp_path / "none.png")
