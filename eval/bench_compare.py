@@ -34,6 +34,7 @@ import typer
 
 from maslam.eval.bench_explore import dumps
 from maslam.eval.errors import EvalError
+from maslam.slam.plots import save_figure
 
 log = logging.getLogger(__name__)
 
@@ -305,12 +306,7 @@ def plot_compare(
         ax.legend(fontsize=7)
     n_same = sum(same_run(a[k], b[k], tol) for k in keys)
     fig.suptitle(f"{len(keys)} runs in both, {n_same} the same (hollow)", fontsize=9)
-    fig.tight_layout()
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path)
-    plt.close(fig)
-    return path
+    return save_figure(fig, path)
 
 
 # ---------------------------------------------------------------------- CLI

@@ -48,6 +48,7 @@ import typer
 
 from maslam.eval.errors import EvalError
 from maslam.slam.errors import MaslamError
+from maslam.slam.plots import save_figure
 
 if TYPE_CHECKING:
     from maslam.eval.config import MaslamConfig
@@ -438,11 +439,7 @@ def plot_reach(
         if axes[0, i].get_legend_handles_labels()[0]:
             axes[0, i].legend(fontsize=7)
     fig.suptitle(title or "mean time and path length to each completeness", fontsize=9)
-    fig.tight_layout()
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path)
-    plt.close(fig)
-    return path
+    return save_figure(fig, path)
 
 
 def aggregate(
@@ -674,11 +671,7 @@ def plot_ratios(
         ax.grid(True, axis="y", alpha=0.3)
         ax.legend(fontsize=7)
     fig.suptitle(title or f"per-seed ratios to {baseline}: dots; mean ± s.e.: squares", fontsize=9)
-    fig.tight_layout()
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path)
-    plt.close(fig)
-    return path
+    return save_figure(fig, path)
 
 
 def _fmt_mean(mean: float | None, std: float | None, digits: int) -> str:

@@ -49,6 +49,8 @@ import numpy as np
 import typer
 from numpy.typing import NDArray
 
+from maslam.slam.plots import save_figure
+
 log = logging.getLogger(__name__)
 
 KTH_PLAN = "floorplans/kth/50052750/occ_map.npy"
@@ -388,11 +390,7 @@ def plot_timing(
     ax.set_title(title, fontsize=9)
     ax.grid(True, which="both", alpha=0.3)
     ax.legend(fontsize=7, loc="center left", bbox_to_anchor=(1.01, 0.5))
-    fig.tight_layout()
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path)
-    plt.close(fig)
-    return path
+    return save_figure(fig, path)
 
 
 def _curve(

@@ -14,6 +14,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from maslam.slam.grid import OccupancyGrid
+from maslam.slam.plots import save_figure
 from maslam.structure.boundary import direct_boundary_sets
 from maslam.structure.config import StructureParams
 from maslam.structure.structured_map import StructuredMap
@@ -116,9 +117,4 @@ def render_boundary_figure(
         ax.set_xlabel("x (m)")
         ax.legend(loc="lower left", fontsize=7, framealpha=0.85)
     axes[0].set_ylabel("y (m)")
-    fig.tight_layout()
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path)
-    plt.close(fig)
-    return path
+    return save_figure(fig, path)
