@@ -84,6 +84,14 @@ class EvalConfig(StrictModel):
         description="pure-pursuit lookahead (m) on paths planned with a fallback margin "
         "(a shorter one cuts corners less in tight doors)",
     )
+    explore_body_check_m: float = Field(
+        0.0,
+        ge=0,
+        description="physics mode: stop and re-plan when driving this far (m) straight on "
+        "would bring a scan point inside the robot's footprint (sim.robot_radius_m), "
+        "although the path ahead is clear (the body off the path at a door jamb); 0: off "
+        "(ours, session 34: 0.1 m moved half of env2's runs, see docs/explore.md)",
+    )
     explore_retire_view_fraction: float = Field(
         0.0,
         ge=0,

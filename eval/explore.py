@@ -149,6 +149,8 @@ class ExplorationRun:
         tight_speed_mps: float = 0.25,
         tight_lookahead_m: float = 0.2,
         push_spacing_m: float = 0.25,
+        body_radius_m: float = 0.25,
+        body_check_m: float = 0.0,
         squeeze_m: float = 0.05,
         trapped_fraction: float = 0.1,
         squeeze_frontier_m: float = 2.0,
@@ -212,6 +214,14 @@ class ExplorationRun:
         self.tight_speed_mps = tight_speed_mps  # speed cap on fallback-margin paths
         self.tight_lookahead_m = tight_lookahead_m  # and their pure-pursuit lookahead
         self.push_spacing_m = float(push_spacing_m)  # see maslam.planning.plan
+        if not (body_radius_m > 0 and body_check_m >= 0):
+            raise EvalError(
+                f"body_radius_m must be > 0 and body_check_m >= 0, got {body_radius_m}, "
+                f"{body_check_m}"
+            )
+        # the follower's body check (physics mode): the true footprint, how far ahead
+        self.body_radius_m = float(body_radius_m)
+        self.body_check_m = float(body_check_m)
         if not squeeze_m >= 0 or squeeze_m >= robot_radius_m:
             raise EvalError(f"squeeze must be in [0, robot radius) m, got {squeeze_m}")
         self.squeeze_m = squeeze_m
@@ -694,6 +704,8 @@ class ExplorationRun:
                     # the path was planned on this map: checked against it, the part that
                     # leaves an inflated start would read as blocked and re-plan forever
                     map_blockage=False,
+                    body_radius_m=self.body_radius_m if self.body_check_m > 0 else None,
+                    body_check_m=self.body_check_m if self.body_check_m > 0 else 0.1,
                 )
                 grid_now = self.slam.grid()
             pose = self.pose_estimate()

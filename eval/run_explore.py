@@ -131,6 +131,8 @@ def run_explore_command(
         tight_speed_mps=cfg.eval.explore_tight_speed_mps,
         tight_lookahead_m=cfg.eval.explore_tight_lookahead_m,
         push_spacing_m=cfg.eval.explore_push_spacing_m,
+        body_radius_m=cfg.sim.robot_radius_m,
+        body_check_m=cfg.eval.explore_body_check_m,
         retire_view_fraction=cfg.eval.explore_retire_view_fraction,
         look_around_m2=cfg.decision.look_around_m2,
         lidar_fov_rad=cfg.sim.lidar_fov_rad,

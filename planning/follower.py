@@ -14,6 +14,10 @@ points, closer than ``blocked_clearance_m`` to the next ``blocked_check_m`` of p
 ``blocked_replan`` (stop; the caller replans). A path planned on that same grid can only
 be blocked on it where it leaves an inflated start, so a caller that plans on the grid
 it passes may turn the map check off and keep the grid for the backup check.
+With ``body_radius_m`` set, a forward command whose next ``body_check_m`` of straight
+driving would bring a scan point inside that radius of the robot's centre (in front of
+it) also gives ``blocked_replan``: the path can be clear while the body, off the path
+by its tracking error, is about to touch a door jamb.
 Stuck: no progress along the path for ``stuck_timeout_s`` -> a
 recovery (back up, then rotate towards the path), at most ``max_recoveries`` times, then
 ``failed``. Also ``failed`` when the robot is more than ``max_deviation_m`` off the path,
@@ -144,6 +148,8 @@ class Follower:
         backup_speed: float = 0.1,
         backup_s: float = 1.5,
         rotate_s: float = 3.0,
+        body_radius_m: float | None = None,
+        body_check_m: float = 0.1,
     ) -> None:
         for name, val in (
             ("lookahead_m", lookahead_m),
@@ -177,6 +183,13 @@ class Follower:
         self.backup_speed = float(backup_speed)
         self.backup_s = float(backup_s)
         self.rotate_s = float(rotate_s)
+        if body_radius_m is not None and not (body_radius_m > 0 and body_check_m > 0):
+            raise PlanningError(
+                f"Follower body_radius_m and body_check_m must be > 0, got {body_radius_m}, "
+                f"{body_check_m}"
+            )
+        self.body_radius_m = None if body_radius_m is None else float(body_radius_m)
+        self.body_check_m = float(body_check_m)
         p = trajectory.path
         self._a = p[:-1]
         self._d = p[1:] - p[:-1]
@@ -200,6 +213,7 @@ class Follower:
         self.phase_end = 0.0
         self.final: FollowerCommand | None = None
         self.cross_track_m = 0.0
+        self._body_hits: NDArray[np.float64] = np.zeros((0, 2))
 
     # --------------------------------------------------------------- geometry
     def _project(self, xy: NDArray[np.float64]) -> tuple[float, float]:
@@ -246,9 +260,24 @@ class Follower:
     def blocking_points(self, scan_points_world: ArrayLike) -> NDArray[np.float64]:
         """The scan points ``(M, 2)`` within ``blocked_clearance_m`` of the path ahead:
         what made :meth:`step` report ``blocked_replan`` (none near the path's end)."""
+        if len(self._body_hits):
+            return self._body_hits
         if self.s_end - self.s_proj < 0.25:
             return np.zeros((0, 2))
         return _within(self._path_ahead(), scan_points_world, self.blocked_clearance_m)
+
+    def body_blockers(self, pose: ArrayLike, scan_points_world: ArrayLike) -> NDArray[np.float64]:
+        """The scan points ``(M, 2)`` (world m) that the robot's body would touch within
+        ``body_check_m`` of driving straight on from ``pose`` [x, y, yaw]: closer than
+        ``body_radius_m`` to the centre that far ahead, and in front of the robot. Empty
+        when the check is off (``body_radius_m`` None)."""
+        if self.body_radius_m is None:
+            return np.zeros((0, 2))
+        q = np.asarray(pose, dtype=np.float64).reshape(3)
+        heading = np.array([math.cos(q[2]), math.sin(q[2])])
+        ahead = (q[:2] + self.body_check_m * heading)[None, :]
+        hits = _within(ahead, scan_points_world, self.body_radius_m)
+        return hits[(hits - q[:2]) @ heading > 0.0]
 
     # ------------------------------------------------------------------ step
     def _limit(self, v: float, dt: float) -> float:
@@ -361,6 +390,13 @@ class Follower:
         if abs(kappa) > 1e-9:
             v = min(v, self.w_max / abs(kappa))
         v = max(0.0, self._limit(v, dt))
+        if v > 0.0 and scan_points_world is not None and self.body_radius_m is not None:
+            # the path ahead is clear, but the body, off the path, is about to touch
+            # (pure pursuit cuts corners; the map may be a few cm off): stop and re-plan
+            hits = self.body_blockers(q, scan_points_world)
+            if len(hits):
+                self._body_hits = hits
+                return self._emit(0.0, 0.0, "blocked_replan")
         w = v * kappa
         if v < 0.1:  # at low speed pure pursuit turns too slowly: add a heading term
             w += (1.0 - v / 0.1) * 1.0 * alpha

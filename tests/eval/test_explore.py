@@ -339,3 +339,31 @@ def test_paths_csv_has_a_row_per_followed_path(run_a):
     # an arrival ends at its target (fast mode follows the path exactly; SLAM frame)
     gap = np.hypot(num[arrived, 9] - num[arrived, 4], num[arrived, 10] - num[arrived, 5])
     assert arrived.any() and np.median(gap) < 0.3
+
+
+def test_body_check_settings_reach_the_run(small_world, tmp_path, monkeypatch):
+    from maslam.eval import explore as explore_mod
+    from maslam.eval.config import load_config
+    from maslam.eval.run_explore import run_explore_command
+
+    seen = []
+    init = explore_mod.ExplorationRun.__init__
+
+    def spy(self, *a, **k):
+        init(self, *a, **k)
+        seen.append(self)
+
+    monkeypatch.setattr(explore_mod.ExplorationRun, "__init__", spy)
+    cfg = load_config(None)
+    assert cfg.eval.explore_body_check_m == 0.0  # off by default
+    cfg = cfg.model_copy(
+        update={
+            "eval": cfg.eval.model_copy(update={"explore_body_check_m": 0.2}),
+            "sim": cfg.sim.model_copy(update={"robot_radius_m": 0.22}),
+        }
+    )
+    run_explore_command(
+        cfg, world=str(small_world), method="frontier", seed=0, out=tmp_path / "r",
+        mode="fast", max_time_s=5.0,
+    )  # fmt: skip
+    assert (seen[0].body_check_m, seen[0].body_radius_m) == (0.2, 0.22)

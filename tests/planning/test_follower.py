@@ -144,3 +144,22 @@ def test_polyline_blocked_checks_the_stretch_ahead_only():
     assert polyline_blocked(path, 2.9, wall, 0.15)
     # nothing left to drive
     assert not polyline_blocked(path, 3.9, np.array([[2.0, 2.0]]), 0.2)
+
+
+def test_body_check_stops_before_a_jamb_beside_a_clear_path():
+    """The path is clear (the jamb is 0.37 m from it), but the robot, 0.15 m off the path,
+    would touch the jamb within 0.1 m: with ``body_radius_m`` it stops and asks for a
+    re-plan, naming the jamb; a point behind the robot does not count; off, it drives."""
+    tr = smooth(np.array([[0.0, 0.0], [5.0, 0.0]]), Limits())
+    pose = (1.0, 0.15, 0.0)
+    jamb, behind = [1.15, 0.37], [0.95, 0.33]
+    on = Follower(tr, body_radius_m=0.25, body_check_m=0.1)
+    cmd = on.step(pose, 0.0, None, np.array([jamb, behind]))
+    assert cmd.status == "blocked_replan" and cmd.v == 0.0
+    np.testing.assert_allclose(on.blocking_points(np.array([jamb, behind])), [jamb])
+    assert Follower(tr, body_radius_m=0.25).step(pose, 0.0, None, np.array([behind])).v > 0
+    off = Follower(tr)
+    cmd = off.step(pose, 0.0, None, np.array([jamb, behind]))
+    assert cmd.status == "following" and cmd.v > 0
+    with pytest.raises(PlanningError, match="body_radius_m"):
+        Follower(tr, body_radius_m=0.0)
