@@ -182,16 +182,11 @@ def test_robot_radius_option_sets_robot_and_planner(small_world, tmp_path):
     assert bad.returncode != 0 and "robot-radius" in bad.stderr
 
 
-def test_structure_section_reaches_the_explorer_and_the_run(small_world, tmp_path, monkeypatch):
-    from maslam.decision.explorer import explorer_accepts
+@pytest.fixture
+def built_runs(monkeypatch):
+    """Every ExplorationRun built during the test, in order (its __init__ spied on)."""
     from maslam.eval import explore as explore_mod
-    from maslam.eval.config import load_config
-    from maslam.eval.run_explore import run_explore_command
 
-    assert explorer_accepts("nearest-boundary", "structure")
-    assert explorer_accepts("ma-slam", "structure")
-    assert explorer_accepts("boundary-score", "structure")
-    assert not explorer_accepts("frontier", "structure")
     seen = []
     init = explore_mod.ExplorationRun.__init__
 
@@ -200,6 +195,19 @@ def test_structure_section_reaches_the_explorer_and_the_run(small_world, tmp_pat
         seen.append(self)
 
     monkeypatch.setattr(explore_mod.ExplorationRun, "__init__", spy)
+    return seen
+
+
+def test_structure_section_reaches_the_explorer_and_the_run(small_world, tmp_path, built_runs):
+    from maslam.decision.explorer import explorer_accepts
+    from maslam.eval.config import load_config
+    from maslam.eval.run_explore import run_explore_command
+
+    assert explorer_accepts("nearest-boundary", "structure")
+    assert explorer_accepts("ma-slam", "structure")
+    assert explorer_accepts("boundary-score", "structure")
+    assert not explorer_accepts("frontier", "structure")
+    seen = built_runs
     cfg = load_config(None)
     cfg = cfg.model_copy(
         update={"structure": cfg.structure.model_copy(update={"bandwidth_quantile": 0.1})}
@@ -341,19 +349,11 @@ def test_paths_csv_has_a_row_per_followed_path(run_a):
     assert arrived.any() and np.median(gap) < 0.3
 
 
-def test_body_check_settings_reach_the_run(small_world, tmp_path, monkeypatch):
-    from maslam.eval import explore as explore_mod
+def test_body_check_settings_reach_the_run(small_world, tmp_path, built_runs):
     from maslam.eval.config import load_config
     from maslam.eval.run_explore import run_explore_command
 
-    seen = []
-    init = explore_mod.ExplorationRun.__init__
-
-    def spy(self, *a, **k):
-        init(self, *a, **k)
-        seen.append(self)
-
-    monkeypatch.setattr(explore_mod.ExplorationRun, "__init__", spy)
+    seen = built_runs
     cfg = load_config(None)
     assert cfg.eval.explore_body_check_m == 0.0  # off by default
     cfg = cfg.model_copy(
