@@ -90,7 +90,8 @@ class EvalConfig(StrictModel):
         description="physics mode: stop and re-plan when driving this far (m) straight on "
         "would bring a scan point inside the robot's footprint (sim.robot_radius_m), "
         "although the path ahead is clear (the body off the path at a door jamb); 0: off "
-        "(ours, session 34: 0.1 m moved half of env2's runs, see docs/explore.md)",
+        "(ours, session 34: 0.1 m moved half of env2's runs, and one frontier run re-planned "
+        "177 times beside a wall; see docs/explore.md)",
     )
     explore_retire_view_fraction: float = Field(
         0.0,
