@@ -32,7 +32,7 @@ from typing import Annotated, Any
 import numpy as np
 import typer
 
-from maslam.eval.bench_explore import dumps
+from maslam.eval.bench_explore import dumps, reached_93
 from maslam.eval.errors import EvalError
 from maslam.slam.plots import save_figure
 
@@ -108,10 +108,6 @@ def load_bench_runs(source: Path) -> dict[RunKey, dict[str, Any]]:
     return runs
 
 
-def _reached(m: Mapping[str, Any]) -> bool:
-    return m.get("time_to_93_s") is not None and m.get("length_to_93_m") is not None
-
-
 def same_run(a: Mapping[str, Any], b: Mapping[str, Any], tol: float = DEFAULT_TOL) -> bool:
     """True when the two runs' stop and 93 % metrics agree within ``tol`` (a metric missing
     or None on both sides agrees; on one side only, it does not)."""
@@ -154,7 +150,7 @@ def compare_runs(
     moved: list[dict[str, Any]] = []
     for method, world in sorted({(k[0], k[1]) for k in common}):
         keys = [k for k in common if k[0] == method and k[1] == world]
-        both = [k for k in keys if _reached(a[k]) and _reached(b[k])]
+        both = [k for k in keys if reached_93(a[k]) and reached_93(b[k])]
         la = [float(a[k]["length_to_93_m"]) for k in both]
         lb = [float(b[k]["length_to_93_m"]) for k in both]
         ta = [float(a[k]["time_to_93_s"]) for k in both]
@@ -166,7 +162,7 @@ def compare_runs(
             if same_run(a[k], b[k], tol):
                 n_same += 1
                 continue
-            ra, rb = _reached(a[k]), _reached(b[k])
+            ra, rb = reached_93(a[k]), reached_93(b[k])
             moved.append(
                 {
                     "method": method,
@@ -186,8 +182,8 @@ def compare_runs(
         cells.setdefault(method, {})[world] = {
             "pairs": len(keys),
             "same": n_same,
-            "failures_a": sum(not _reached(a[k]) for k in keys),
-            "failures_b": sum(not _reached(b[k]) for k in keys),
+            "failures_a": sum(not reached_93(a[k]) for k in keys),
+            "failures_b": sum(not reached_93(b[k]) for k in keys),
             "reached_both": len(both),
             "length_a_m": float(np.mean(la)) if la else None,
             "length_b_m": float(np.mean(lb)) if lb else None,
@@ -273,7 +269,7 @@ def plot_compare(
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    keys = [k for k in sorted(set(a) & set(b)) if _reached(a[k]) and _reached(b[k])]
+    keys = [k for k in sorted(set(a) & set(b)) if reached_93(a[k]) and reached_93(b[k])]
     if not keys:
         raise EvalError("no run reached 93 % in both sets: nothing to plot")
     methods = list(dict.fromkeys(k[0] for k in keys))

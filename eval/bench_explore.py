@@ -489,6 +489,12 @@ def aggregate(
     }
 
 
+def reached_93(run: Mapping[str, Any]) -> bool:
+    """Whether a run's record (``metrics.json`` or a summary row) has a time and a path
+    length to 93 %."""
+    return run.get("time_to_93_s") is not None and run.get("length_to_93_m") is not None
+
+
 def paired_ratios(
     runs: Sequence[Mapping[str, Any]],
     *,
@@ -506,10 +512,6 @@ def paired_ratios(
     """
     method_order, world_order = _orders(runs, methods, worlds, "paired_ratios")
     baseline = method_order[0]
-
-    def reached(r: Mapping[str, Any]) -> bool:
-        return r.get("time_to_93_s") is not None and r.get("length_to_93_m") is not None
-
     out: dict[str, dict[str, dict[str, Any]]] = {}
     for w in world_order:
         base = {r["seed"]: r for r in runs if r["world"] == w and r["method"] == baseline}
@@ -520,7 +522,7 @@ def paired_ratios(
                 b = base.get(r["seed"])
                 if r["world"] != w or r["method"] != meth or b is None:
                     continue
-                if not (reached(r) and reached(b)):
+                if not (reached_93(r) and reached_93(b)):
                     continue
                 if float(b["time_to_93_s"]) <= 0 or float(b["length_to_93_m"]) <= 0:
                     continue

@@ -694,6 +694,11 @@ class ExplorationRun:
                         limits, v_max=min(limits.v_max, self.tight_speed_mps)
                     )
                     lookahead = min(lookahead, self.tight_lookahead_m)
+                body = (  # the follower's body check, when on
+                    {"body_radius_m": self.body_radius_m, "body_check_m": self.body_check_m}
+                    if self.body_check_m > 0
+                    else {}
+                )
                 follower = Follower(
                     smooth(path, limits),
                     v_max=limits.v_max,
@@ -704,8 +709,7 @@ class ExplorationRun:
                     # the path was planned on this map: checked against it, the part that
                     # leaves an inflated start would read as blocked and re-plan forever
                     map_blockage=False,
-                    body_radius_m=self.body_radius_m if self.body_check_m > 0 else None,
-                    body_check_m=self.body_check_m if self.body_check_m > 0 else 0.1,
+                    **body,
                 )
                 grid_now = self.slam.grid()
             pose = self.pose_estimate()

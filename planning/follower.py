@@ -258,8 +258,9 @@ class Follower:
         return False
 
     def blocking_points(self, scan_points_world: ArrayLike) -> NDArray[np.float64]:
-        """The scan points ``(M, 2)`` within ``blocked_clearance_m`` of the path ahead:
-        what made :meth:`step` report ``blocked_replan`` (none near the path's end)."""
+        """What made :meth:`step` report ``blocked_replan``, ``(M, 2)``: the body check's
+        points when that fired, else the scan points within ``blocked_clearance_m`` of
+        the path ahead (none near the path's end)."""
         if len(self._body_hits):
             return self._body_hits
         if self.s_end - self.s_proj < 0.25:
