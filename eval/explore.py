@@ -79,6 +79,7 @@ class RunRecord:
     decisions: int = 0
     collisions: int = 0
     look_arounds: int = 0  # turns made on arrival towards more unknown (look_around_m2)
+    body_turns: int = 0  # in-place turns towards the path by the follower's body check
     time_s: float = 0.0
     length_m: float = 0.0
     natural_stop: bool = False
@@ -716,7 +717,9 @@ class ExplorationRun:
             # the map (refreshed every recheck period) lets the follower check the space
             # behind it before a stuck-recovery backup (the 180 deg lidar does not see
             # behind); the path ahead is checked against the latest scan
+            turns_before = follower.body_turns
             cmd = follower.step(pose, self.time_s, grid_now, scan_world)
+            self.record.body_turns += follower.body_turns - turns_before
             self.robot.apply_command(cmd.v, cmd.w)
             scans = self.robot.advance(self.dt)
             if scans:
@@ -795,6 +798,7 @@ def summarise(
         "unreachable_targets": record.unreachable,
         "squeezed_decisions": record.squeezed,
         "look_arounds": record.look_arounds,
+        "body_turns": record.body_turns,
         "path_outcomes": dict(sorted(record.outcomes.items())),
         "decision_latency_ms_mean": float(lat.mean()),
         "decision_latency_ms_p95": float(np.percentile(lat, 95)),

@@ -16,8 +16,11 @@ be blocked on it where it leaves an inflated start, so a caller that plans on th
 it passes may turn the map check off and keep the grid for the backup check.
 With ``body_radius_m`` set, a forward command whose next ``body_check_m`` of straight
 driving would bring a scan point inside that radius of the robot's centre (in front of
-it) also gives ``blocked_replan``: the path can be clear while the body, off the path
-by its tracking error, is about to touch a door jamb.
+it) first turns the robot in place towards the path (pure pursuit drives on while up to
+``rotate_in_place_rad`` off it, so a robot that starts facing a wall would push its
+front into it), and gives ``blocked_replan`` only when the robot already faces the
+path to within ``body_align_rad``: the path can be clear while the body, off the path by
+its tracking error, is about to touch a door jamb.
 Stuck: no progress along the path for ``stuck_timeout_s`` -> a
 recovery (back up, then rotate towards the path), at most ``max_recoveries`` times, then
 ``failed``. Also ``failed`` when the robot is more than ``max_deviation_m`` off the path,
@@ -150,6 +153,7 @@ class Follower:
         rotate_s: float = 3.0,
         body_radius_m: float | None = None,
         body_check_m: float = 0.1,
+        body_align_rad: float = 0.15,
     ) -> None:
         for name, val in (
             ("lookahead_m", lookahead_m),
@@ -188,8 +192,11 @@ class Follower:
                 f"Follower body_radius_m and body_check_m must be > 0, got {body_radius_m}, "
                 f"{body_check_m}"
             )
+        if not (math.isfinite(body_align_rad) and 0 <= body_align_rad < math.pi):
+            raise PlanningError(f"Follower body_align_rad must be in [0, pi), got {body_align_rad}")
         self.body_radius_m = None if body_radius_m is None else float(body_radius_m)
         self.body_check_m = float(body_check_m)
+        self.body_align_rad = float(body_align_rad)
         p = trajectory.path
         self._a = p[:-1]
         self._d = p[1:] - p[:-1]
@@ -214,6 +221,8 @@ class Follower:
         self.final: FollowerCommand | None = None
         self.cross_track_m = 0.0
         self._body_hits: NDArray[np.float64] = np.zeros((0, 2))
+        self._body_turn = False  # turning in place towards the path after a body hit
+        self.body_turns = 0  # how often the body check turned the robot instead of stopping
 
     # --------------------------------------------------------------- geometry
     def _project(self, xy: NDArray[np.float64]) -> tuple[float, float]:
@@ -379,7 +388,9 @@ class Follower:
         v_des = max(v_des, 0.05 if remaining > self.goal_tolerance_m else 0.0)
         v_des = min(v_des, self.v_max)
 
-        if abs(alpha) > self.rotate_in_place_rad:
+        if self._body_turn and abs(alpha) <= self.body_align_rad:
+            self._body_turn = False
+        if abs(alpha) > self.rotate_in_place_rad or self._body_turn:
             v = self._limit(0.0, dt)
             w = math.copysign(min(self.w_max, 1.5 * abs(alpha)), alpha)
             if v > 0.0:
@@ -395,6 +406,12 @@ class Follower:
             # the path ahead is clear, but the body, off the path, is about to touch
             # (pure pursuit cuts corners; the map may be a few cm off): stop and re-plan
             hits = self.body_blockers(q, scan_points_world)
+            if len(hits) and abs(alpha) > self.body_align_rad:
+                # facing off the path: turn in place towards it before driving on
+                self._body_turn = True
+                self.body_turns += 1
+                w = math.copysign(max(0.3, min(self.w_max, 1.5 * abs(alpha))), alpha)
+                return self._emit(0.0, w, "following")
             if len(hits):
                 self._body_hits = hits
                 return self._emit(0.0, 0.0, "blocked_replan")

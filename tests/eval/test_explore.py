@@ -367,3 +367,5 @@ def test_body_check_settings_reach_the_run(small_world, tmp_path, built_runs):
         mode="fast", max_time_s=5.0,
     )  # fmt: skip
     assert (seen[0].body_check_m, seen[0].body_radius_m) == (0.2, 0.22)
+    m = json.loads((tmp_path / "r" / "metrics.json").read_text())
+    assert m["body_turns"] == 0  # fast mode has no follower

@@ -146,20 +146,46 @@ def test_polyline_blocked_checks_the_stretch_ahead_only():
     assert not polyline_blocked(path, 3.9, np.array([[2.0, 2.0]]), 0.2)
 
 
-def test_body_check_stops_before_a_jamb_beside_a_clear_path():
-    """The path is clear (the jamb is 0.37 m from it), but the robot, 0.15 m off the path,
-    would touch the jamb within 0.1 m: with ``body_radius_m`` it stops and asks for a
-    re-plan, naming the jamb; a point behind the robot does not count; off, it drives."""
+def test_body_check_turns_towards_the_path_then_drives_past_the_jamb():
+    """The path is clear (the jamb is 0.37 m from it), but the robot, 0.15 m off the path
+    and facing along it, would touch the jamb within 0.1 m: with ``body_radius_m`` it
+    turns in place towards the path instead (no forward speed), and once it faces the
+    path the jamb is out of reach and it drives; off, it drives at once."""
     tr = smooth(np.array([[0.0, 0.0], [5.0, 0.0]]), Limits())
-    pose = (1.0, 0.15, 0.0)
+    pose = np.array([1.0, 0.15, 0.0])
     jamb, behind = [1.15, 0.37], [0.95, 0.33]
+    scan = np.array([jamb, behind])
     on = Follower(tr, body_radius_m=0.25, body_check_m=0.1)
-    cmd = on.step(pose, 0.0, None, np.array([jamb, behind]))
-    assert cmd.status == "blocked_replan" and cmd.v == 0.0
-    np.testing.assert_allclose(on.blocking_points(np.array([jamb, behind])), [jamb])
-    assert Follower(tr, body_radius_m=0.25).step(pose, 0.0, None, np.array([behind])).v > 0
+    cmd = on.step(pose, 0.0, None, scan)
+    assert cmd.status == "following" and cmd.v == 0.0 and cmd.w < 0.0  # right, to the path
+    assert on.body_turns == 1
+    t = 0.0
+    for _ in range(50):  # integrate the in-place turn until the follower drives
+        t += 0.1
+        pose[2] += cmd.w * 0.1
+        cmd = on.step(pose, t, None, scan)
+        if cmd.v > 0:
+            break
+    assert cmd.status == "following" and cmd.v > 0.0 and pose[2] < -0.1
+    assert not len(on.body_blockers(pose, scan))
     off = Follower(tr)
-    cmd = off.step(pose, 0.0, None, np.array([jamb, behind]))
+    cmd = off.step(np.array([1.0, 0.15, 0.0]), 0.0, None, scan)
     assert cmd.status == "following" and cmd.v > 0
+
+
+def test_body_check_stops_when_facing_the_path_does_not_clear_the_body():
+    """Facing the path already, with a point within the footprint 0.1 m ahead: stop and
+    ask for a re-plan, naming that point; a point behind the robot does not count."""
+    tr = smooth(np.array([[0.0, 0.0], [5.0, 0.0]]), Limits())
+    pose = (1.0, 0.02, 0.0)
+    post, behind = [1.2, 0.2], [0.9, 0.1]
+    on = Follower(tr, body_radius_m=0.25, body_check_m=0.1)
+    cmd = on.step(pose, 0.0, None, np.array([post, behind]))
+    assert cmd.status == "blocked_replan" and cmd.v == 0.0 and on.body_turns == 0
+    np.testing.assert_allclose(on.blocking_points(np.array([post, behind])), [post])
+    assert Follower(tr, body_radius_m=0.25).step(pose, 0.0, None, np.array([behind])).v > 0
+    assert Follower(tr).step(pose, 0.0, None, np.array([post])).v > 0  # the path is clear
     with pytest.raises(PlanningError, match="body_radius_m"):
         Follower(tr, body_radius_m=0.0)
+    with pytest.raises(PlanningError, match="body_align_rad"):
+        Follower(tr, body_radius_m=0.2, body_align_rad=-0.1)
