@@ -85,13 +85,14 @@ class EvalConfig(StrictModel):
         "(a shorter one cuts corners less in tight doors)",
     )
     explore_body_check_m: float = Field(
-        0.0,
+        0.1,
         ge=0,
-        description="physics mode: stop and re-plan when driving this far (m) straight on "
-        "would bring a scan point inside the robot's footprint (sim.robot_radius_m), "
-        "although the path ahead is clear (the body off the path at a door jamb); 0: off "
-        "(ours, session 34: 0.1 m moved half of env2's runs, and one frontier run re-planned "
-        "177 times beside a wall; see docs/explore.md)",
+        description="physics mode: when driving this far (m) straight on would bring a scan "
+        "point inside the robot's footprint (sim.robot_radius_m) although the path ahead "
+        "is clear (the body off the path at a door jamb), turn in place towards the path, "
+        "or stop and re-plan when already facing it; 0: off (session 35: on by default, "
+        "no contacts and every run at 93 % in issue 8's 180-run benchmark; see "
+        "docs/explore.md)",
     )
     explore_retire_view_fraction: float = Field(
         0.0,

@@ -151,7 +151,7 @@ class ExplorationRun:
         tight_lookahead_m: float = 0.2,
         push_spacing_m: float = 0.25,
         body_radius_m: float = 0.25,
-        body_check_m: float = 0.0,
+        body_check_m: float = 0.1,
         squeeze_m: float = 0.05,
         trapped_fraction: float = 0.1,
         squeeze_frontier_m: float = 2.0,

@@ -355,7 +355,7 @@ def test_body_check_settings_reach_the_run(small_world, tmp_path, built_runs):
 
     seen = built_runs
     cfg = load_config(None)
-    assert cfg.eval.explore_body_check_m == 0.0  # off by default
+    assert cfg.eval.explore_body_check_m == 0.1  # on by default (session 35)
     cfg = cfg.model_copy(
         update={
             "eval": cfg.eval.model_copy(update={"explore_body_check_m": 0.2}),
