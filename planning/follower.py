@@ -404,7 +404,8 @@ class Follower:
         v = max(0.0, self._limit(v, dt))
         if v > 0.0 and scan_points_world is not None and self.body_radius_m is not None:
             # the path ahead is clear, but the body, off the path, is about to touch
-            # (pure pursuit cuts corners; the map may be a few cm off): stop and re-plan
+            # (pure pursuit cuts corners; the map may be a few cm off): turn towards the
+            # path, or stop and re-plan when already facing it
             hits = self.body_blockers(q, scan_points_world)
             if len(hits) and abs(alpha) > self.body_align_rad:
                 # facing off the path: turn in place towards it before driving on
