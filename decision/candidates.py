@@ -95,6 +95,26 @@ def visible_unknown_m2(
     return out
 
 
+def hidden_from_goal(
+    grid: OccupancyGrid, points: NDArray[np.float64], goals: NDArray[np.float64]
+) -> NDArray[np.bool_]:
+    """``(K,)`` bool: the candidates whose straight line from the approach cell ``goals``
+    ``(K, 2)`` to the boundary point ``points`` ``(K, 2)`` (world m) crosses an occupied
+    cell of ``grid`` (sampled every half cell): a point across a wall from the only
+    reachable cell near it, such as a door the planner cannot pass yet."""
+    pts = np.asarray(points, dtype=np.float64).reshape(-1, 2)
+    gls = np.asarray(goals, dtype=np.float64).reshape(-1, 2)
+    out = np.zeros(len(pts), dtype=bool)
+    occ = grid.occupied_mask()
+    step = 0.5 * grid.resolution
+    for k, (a, b) in enumerate(zip(gls, pts, strict=True)):
+        n = max(2, int(np.ceil(np.hypot(*(b - a)) / step)) + 1)
+        cells = grid.world_to_cell(a + np.linspace(0.0, 1.0, n)[:, None] * (b - a))
+        cells = cells[grid.in_bounds(cells)]
+        out[k] = bool(occ[cells[:, 1], cells[:, 0]].any())
+    return out
+
+
 def heading_views_m2(
     grid: OccupancyGrid,
     point: NDArray[np.float64],
@@ -256,6 +276,7 @@ def find_candidates(
     range_m: float = 8.0,
     rays: int = 120,
     repair_m: float = 0.0,
+    hidden_view: bool = False,
 ) -> Candidates:
     """The candidates of one decision (see the module).
 
@@ -269,6 +290,9 @@ def find_candidates(
     applied). ``range_m``, ``rays``: the view's lidar. ``repair_m`` (m; 0: off, needs
     ``direct``): an infeasible point of L is replaced by the nearest feasible point of the
     full-resolution L within this distance (flagged ``direct``; see the module).
+    ``hidden_view``: a candidate whose approach cell is across a wall from its point
+    (:func:`hidden_from_goal`) gets the larger of the two views, the point's being what
+    the robot will see once it is through (off: the approach cell's view only).
     """
     if not repair_m >= 0:
         raise DecisionError(f"repair_m must be >= 0 m, got {repair_m}")
@@ -315,6 +339,12 @@ def find_candidates(
             if view
             else np.zeros(len(pts))
         )
+        if view and hidden_view:
+            hid = hidden_from_goal(grid, pts, goals)
+            if hid.any():
+                v[hid] = np.maximum(
+                    v[hid], visible_unknown_m2(grid, pts[hid], range_m=range_m, rays=rays)
+                )
         found.append((pts, goals, c, v, flag))
     if not found:
         return Candidates.empty()

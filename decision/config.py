@@ -170,6 +170,14 @@ class DecisionConfig(StrictModel):
         "feasible point of the full-resolution frontier's L within this distance (m), for "
         "the candidates of the env, of ma-slam and of boundary-gain; 0: off",
     )
+    hidden_view: bool = Field(
+        False,
+        description="ma-slam (ours, session 35): a candidate whose only reachable cell "
+        "within approach_m is across a wall from its boundary point (a door the planner "
+        "cannot pass yet) is scored with the larger of the two views, its point's and "
+        "its approach cell's; off: the approach cell's only, which can show ~1 m^2 for "
+        "the door to half a building",
+    )
     local_first_m: float = Field(
         0.0,
         ge=0,

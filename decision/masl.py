@@ -272,6 +272,7 @@ class MaSlamExplorer(BoundaryTargetBook):
         local_first_min_view_m2: float = 1.0,
         local_first_max_view_m2: float = 10.0,
         local_first_detour_m: float = 1.0,
+        hidden_view: bool = False,
         **_: Any,
     ) -> None:
         if not local_first_m >= 0:
@@ -303,6 +304,9 @@ class MaSlamExplorer(BoundaryTargetBook):
             raise DecisionError(f"boundary_repair_m must be >= 0 m, got {boundary_repair_m}")
         #: stand-ins for L's infeasible points (``decision.boundary_repair_m``; 0: off)
         self.boundary_repair_m = float(boundary_repair_m)
+        #: a candidate across a wall from its approach cell gets its point's view too
+        #: (``decision.hidden_view``; session 35)
+        self.hidden_view = bool(hidden_view)
         #: the learned branch test (:mod:`maslam.decision.branch`; ``decision.branch_model``):
         #: a candidate it marks within its radius goes first, in the rule's order, over the
         #: policy's choice (``None``: the policy alone)
@@ -555,6 +559,7 @@ class MaSlamExplorer(BoundaryTargetBook):
                 or branch is not None
                 or local is not None,
                 repair_m=repair,
+                hidden_view=self.hidden_view,
             )
         self.last_candidates = cands
         obs = self.observation(sm, grid, cands)

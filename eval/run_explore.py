@@ -87,6 +87,7 @@ def run_explore_command(
             local_first_min_view_m2=cfg.decision.local_first_min_view_m2,
             local_first_max_view_m2=cfg.decision.local_first_max_view_m2,
             local_first_detour_m=cfg.decision.local_first_detour_m,
+            hidden_view=cfg.decision.hidden_view,
         )
     elif explorer_accepts(method, "repair_m"):
         kwargs["repair_m"] = cfg.decision.boundary_repair_m

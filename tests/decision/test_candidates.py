@@ -733,3 +733,34 @@ def test_the_learned_explorer_fetches_what_its_move_leaves_behind() -> None:
     assert (
         MaSlamExplorer(local_first_min_view_m2=5.0, local_first_max_view_m2=1.0).local_first is None
     )
+
+
+def _door_grid() -> OccupancyGrid:
+    """10 m x 4 m at 0.1 m: a known room west of a wall at x = 5.0 m whose only opening
+    (0.3 m, at y = 2.0 m) is too narrow to plan through, a strip of known free space
+    just east of the wall, and the unknown beyond x = 5.4 m."""
+    g = half_known_grid(frontier_col=54)
+    d = g.data.copy()
+    d[:, 50] = 100
+    d[19:22, 50] = 0  # the narrow opening
+    return OccupancyGrid(d, g.resolution, g.origin)
+
+
+def test_hidden_view_scores_a_point_across_a_wall_with_its_own_view() -> None:
+    from maslam.decision.candidates import hidden_from_goal
+
+    grid = _door_grid()
+    cm = Costmap.from_grid(grid, robot_radius_m=0.25)
+    state = StructureState()
+    boundary = np.array([[5.3, 1.0], [3.0, 1.5]])  # across the wall; in the room
+    off = find_candidates(boundary, grid, POSE, state, cm, range_m=3.0)
+    on = find_candidates(boundary, grid, POSE, state, cm, range_m=3.0, hidden_view=True)
+    np.testing.assert_array_equal(on.points, off.points)
+    k = int(np.flatnonzero(np.isclose(off.points[:, 0], 5.3))[0])
+    assert off.goals[k, 0] < 5.0  # the only reachable cell near it is in the room
+    hid = hidden_from_goal(grid, off.points, off.goals)
+    assert hid[k] and hid.sum() == 1
+    point_view = visible_unknown_m2(grid, off.points[k : k + 1], range_m=3.0)[0]
+    assert off.view_m2[k] < 1.0 < point_view  # the wall hides the unknown from the goal
+    assert on.view_m2[k] == pytest.approx(point_view)
+    np.testing.assert_allclose(np.delete(on.view_m2, k), np.delete(off.view_m2, k))

@@ -369,3 +369,20 @@ def test_body_check_settings_reach_the_run(small_world, tmp_path, built_runs):
     assert (seen[0].body_check_m, seen[0].body_radius_m) == (0.2, 0.22)
     m = json.loads((tmp_path / "r" / "metrics.json").read_text())
     assert m["body_turns"] == 0  # fast mode has no follower
+
+
+def test_hidden_view_setting_reaches_the_ma_slam_explorer(small_world, tmp_path, built_runs):
+    from maslam.eval.config import load_config
+    from maslam.eval.run_explore import run_explore_command
+
+    cfg = load_config(None)
+    assert cfg.decision.hidden_view is False  # off by default
+    for n, flag in enumerate((False, True)):
+        run_explore_command(
+            cfg.model_copy(
+                update={"decision": cfg.decision.model_copy(update={"hidden_view": flag})}
+            ),
+            world=str(small_world), method="ma-slam", seed=0, out=tmp_path / str(n),
+            mode="fast", max_time_s=5.0,
+        )  # fmt: skip
+        assert built_runs[n].explorer.hidden_view is flag
