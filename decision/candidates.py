@@ -32,6 +32,7 @@ Pure numpy (no torch): usable by the environment and by other stacks.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -42,7 +43,7 @@ from scipy import ndimage
 from maslam.decision.aou import approach_point, feasible_mask, reachable_mask
 from maslam.decision.errors import DecisionError
 from maslam.decision.frontier import path_cost_field
-from maslam.planning.costmap import Costmap
+from maslam.planning.costmap import Costmap, segment_clear
 from maslam.sim.raycast import GridRaycaster
 from maslam.slam.grid import OccupancyGrid
 
@@ -100,19 +101,24 @@ def hidden_from_goal(
 ) -> NDArray[np.bool_]:
     """``(K,)`` bool: the candidates whose straight line from the approach cell ``goals``
     ``(K, 2)`` to the boundary point ``points`` ``(K, 2)`` (world m) crosses an occupied
-    cell of ``grid`` (sampled every half cell): a point across a wall from the only
+    cell of ``grid`` (the planner's exact cell traversal,
+    :func:`maslam.planning.costmap.segment_clear`): a point across a wall from the only
     reachable cell near it, such as a door the planner cannot pass yet."""
     pts = np.asarray(points, dtype=np.float64).reshape(-1, 2)
     gls = np.asarray(goals, dtype=np.float64).reshape(-1, 2)
-    out = np.zeros(len(pts), dtype=bool)
-    occ = grid.occupied_mask()
-    step = 0.5 * grid.resolution
-    for k, (a, b) in enumerate(zip(gls, pts, strict=True)):
-        n = max(2, int(np.ceil(np.hypot(*(b - a)) / step)) + 1)
-        cells = grid.world_to_cell(a + np.linspace(0.0, 1.0, n)[:, None] * (b - a))
-        cells = cells[grid.in_bounds(cells)]
-        out[k] = bool(occ[cells[:, 1], cells[:, 0]].any())
-    return out
+    open_cells = ~grid.occupied_mask()
+    ox, oy, oth = grid.origin
+    c, s = math.cos(oth), math.sin(oth)
+
+    def local(p: NDArray[np.float64]) -> NDArray[np.float64]:  # world -> grid frame (m)
+        dx, dy = p[:, 0] - ox, p[:, 1] - oy
+        return np.column_stack([c * dx + s * dy, -s * dx + c * dy])
+
+    a, b = local(gls), local(pts)
+    return np.array(
+        [not segment_clear(open_cells, grid.resolution, a[k], b[k]) for k in range(len(pts))],
+        dtype=bool,
+    )
 
 
 def heading_views_m2(
