@@ -32,7 +32,6 @@ Pure numpy (no torch): usable by the environment and by other stacks.
 
 from __future__ import annotations
 
-import math
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -97,26 +96,18 @@ def visible_unknown_m2(
 
 
 def hidden_from_goal(
-    grid: OccupancyGrid, points: NDArray[np.float64], goals: NDArray[np.float64]
+    cm: Costmap, points: NDArray[np.float64], goals: NDArray[np.float64]
 ) -> NDArray[np.bool_]:
     """``(K,)`` bool: the candidates whose straight line from the approach cell ``goals``
     ``(K, 2)`` to the boundary point ``points`` ``(K, 2)`` (world m) crosses an occupied
-    cell of ``grid`` (the planner's exact cell traversal,
+    cell of the costmap's grid (the planner's exact cell traversal,
     :func:`maslam.planning.costmap.segment_clear`): a point across a wall from the only
     reachable cell near it, such as a door the planner cannot pass yet."""
-    pts = np.asarray(points, dtype=np.float64).reshape(-1, 2)
-    gls = np.asarray(goals, dtype=np.float64).reshape(-1, 2)
-    open_cells = ~grid.occupied_mask()
-    ox, oy, oth = grid.origin
-    c, s = math.cos(oth), math.sin(oth)
-
-    def local(p: NDArray[np.float64]) -> NDArray[np.float64]:  # world -> grid frame (m)
-        dx, dy = p[:, 0] - ox, p[:, 1] - oy
-        return np.column_stack([c * dx + s * dy, -s * dx + c * dy])
-
-    a, b = local(gls), local(pts)
+    a = cm.to_local(np.asarray(goals, dtype=np.float64).reshape(-1, 2))
+    b = cm.to_local(np.asarray(points, dtype=np.float64).reshape(-1, 2))
+    open_cells = ~cm.occupied
     return np.array(
-        [not segment_clear(open_cells, grid.resolution, a[k], b[k]) for k in range(len(pts))],
+        [not segment_clear(open_cells, cm.resolution, a[k], b[k]) for k in range(len(b))],
         dtype=bool,
     )
 
@@ -346,7 +337,7 @@ def find_candidates(
             else np.zeros(len(pts))
         )
         if view and hidden_view:
-            hid = hidden_from_goal(grid, pts, goals)
+            hid = hidden_from_goal(cm, pts, goals)
             if hid.any():
                 v[hid] = np.maximum(
                     v[hid], visible_unknown_m2(grid, pts[hid], range_m=range_m, rays=rays)

@@ -758,7 +758,7 @@ def test_hidden_view_scores_a_point_across_a_wall_with_its_own_view() -> None:
     np.testing.assert_array_equal(on.points, off.points)
     k = int(np.flatnonzero(np.isclose(off.points[:, 0], 5.3))[0])
     assert off.goals[k, 0] < 5.0  # the only reachable cell near it is in the room
-    hid = hidden_from_goal(grid, off.points, off.goals)
+    hid = hidden_from_goal(cm, off.points, off.goals)
     assert hid[k] and hid.sum() == 1
     point_view = visible_unknown_m2(grid, off.points[k : k + 1], range_m=3.0)[0]
     assert off.view_m2[k] < 1.0 < point_view  # the wall hides the unknown from the goal
