@@ -80,6 +80,7 @@ RUN_KEYS = (
     "collisions",
     "decisions",
     "ate_rmse_m",
+    "anchored_error_max_m",
     "wall_s",
 )
 
@@ -248,6 +249,12 @@ def _row(runs: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
         for r in runs
         if r.get("ate_rmse_m") is not None and math.isfinite(float(r["ate_rmse_m"]))
     ]
+    anchored = [
+        float(r["anchored_error_max_m"])
+        for r in runs
+        if r.get("anchored_error_max_m") is not None
+        and math.isfinite(float(r["anchored_error_max_m"]))
+    ]
     wall = [float(r["wall_s"]) for r in runs if r.get("wall_s") is not None]
     return {
         "n": len(runs),
@@ -261,6 +268,7 @@ def _row(runs: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
         "collisions": int(sum(int(r.get("collisions") or 0) for r in runs)),
         "ate_rmse_m_mean": float(np.mean(ate)) if ate else None,
         "ate_rmse_m_max": float(np.max(ate)) if ate else None,
+        "anchored_error_max_m_max": float(np.max(anchored)) if anchored else None,
         "wall_s_mean": float(np.mean(wall)) if wall else None,
     }
 
@@ -454,8 +462,9 @@ def aggregate(
     Per world and method: ``n`` runs, ``failures`` (``time_to_93_s`` None: never reached
     93 %), ``time_to_93_s_mean`` / ``_std`` (s) and ``length_to_93_m_mean`` / ``_std``
     (m) over the runs that reached 93 % (population std, None when no run did),
-    ``collisions`` summed over all runs, ``ate_rmse_m_mean`` / ``_max`` (m, finite values)
-    and ``wall_s_mean`` (s), and ``time_ratio`` / ``length_ratio``: the method's mean
+    ``collisions`` summed over all runs, ``ate_rmse_m_mean`` / ``_max`` (m, finite values),
+    ``anchored_error_max_m_max`` (m: the largest unaligned pose error of any run, where
+    recorded) and ``wall_s_mean`` (s), and ``time_ratio`` / ``length_ratio``: the method's mean
     over the baseline's mean on the same world (None for the baseline itself, and where
     either mean is None). The baseline is the first of ``methods`` (default: the order in
     which methods first appear in ``runs``; ``worlds`` likewise orders the worlds).

@@ -43,15 +43,22 @@ def eval_ate(
     est: Annotated[Path, typer.Argument(metavar="EST", help="estimated trajectory (TUM/JSON)")],
     ref: Annotated[Path, typer.Argument(metavar="REF", help="reference trajectory (TUM/JSON)")],
     tol_ms: Annotated[float, typer.Option(help="time matching tolerance (ms)")] = 1.0,
+    align: Annotated[
+        bool,
+        typer.Option(
+            help="fit EST to REF by an SE(2) transform first; --no-align compares them "
+            "as given (both must be in one frame)"
+        ),
+    ] = True,
 ) -> None:
-    """ATE after SE(2) alignment on matched timestamps: n, rmse_m, mean_m, max_m."""
+    """ATE on matched timestamps: n, rmse_m, mean_m, max_m, yaw_rmse_rad, yaw_max_rad."""
     import json
 
     from maslam.eval.trajectory_metrics import ate, load_trajectory
 
     te, pe = load_trajectory(est)
     tr, pr = load_trajectory(ref)
-    typer.echo(json.dumps(ate(te, pe, tr, pr, tol_ns=int(tol_ms * 1e6))))
+    typer.echo(json.dumps(ate(te, pe, tr, pr, tol_ns=int(tol_ms * 1e6), align=align)))
 
 
 # ---------------------------------------------------------------------- the drive

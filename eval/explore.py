@@ -774,9 +774,14 @@ def summarise(
     gt = np.asarray(record.gt_poses).reshape(-1, 3)
     odom = np.asarray(record.odom_poses).reshape(-1, 3)
     ate_slam = ate_odom = float("nan")
+    anchored = {"rmse_m": float("nan"), "max_m": float("nan"), "yaw_rmse_rad": float("nan")}
     if len(times) >= 2 and len(gt_t) >= 2:
-        ate_slam = ate(times, pose2.compose(map_to_world, est), gt_t, gt)["rmse_m"]
+        est_world = pose2.compose(map_to_world, est)
+        ate_slam = ate(times, est_world, gt_t, gt)["rmse_m"]
         ate_odom = ate(gt_t, odom, gt_t, gt)["rmse_m"]
+        # the same trajectory unaligned: the frame coverage is scored in (the SLAM frame
+        # anchored at the start), where a map turned about the start loses coverage
+        anchored = ate(times, est_world, gt_t, gt, align=False)
     lat = np.asarray(record.decision_ms) if record.decision_ms else np.zeros(1)
     cov = record.coverage.coverage
     return {
@@ -804,6 +809,9 @@ def summarise(
         "decision_latency_ms_p95": float(np.percentile(lat, 95)),
         "ate_rmse_m": ate_slam,
         "odometry_ate_rmse_m": ate_odom,
+        "anchored_error_rmse_m": anchored["rmse_m"],
+        "anchored_error_max_m": anchored["max_m"],
+        "anchored_yaw_error_rmse_rad": anchored["yaw_rmse_rad"],
         "natural_stop": record.natural_stop,
         "stop_reason": record.stop_reason,
         "partial": record.partial,

@@ -123,8 +123,18 @@ def ate(
     ref_poses: NDArray[np.float64],
     *,
     tol_ns: int = 1_000_000,
+    align: bool = True,
 ) -> dict[str, float]:
-    """ATE after SE(2) alignment on matched times: ``n, rmse_m, mean_m, max_m``."""
+    """Absolute trajectory error on matched times: ``n, rmse_m, mean_m, max_m`` (m) and
+    ``yaw_rmse_rad, yaw_max_rad`` (heading error, rad).
+
+    With ``align`` (the default) the estimate is first moved by the SE(2) transform that
+    best fits its positions to the reference's (the usual ATE: it scores the shape of the
+    trajectory). With ``align=False`` it is compared in the frame it is given in, so an
+    estimate that is right in shape but turned about its start (heading drift that no
+    loop closure corrected) shows its full error. Both trajectories must then be in one
+    frame, e.g. the SLAM frame composed with the start pose.
+    """
     order = np.argsort(ref_times_ns, kind="stable")
     rt = np.asarray(ref_times_ns, dtype=np.int64)[order]
     rp = np.asarray(ref_poses, dtype=np.float64)[order]
@@ -134,14 +144,17 @@ def ate(
         raise EvalError(f"only {int(ok.sum())} estimated poses match a reference time")
     e = np.asarray(est_poses, dtype=np.float64)[ok]
     r = rp[idx[ok]]
-    tr = align_se2(e[:, :2], r[:, :2])
-    aligned = pose2.compose(tr, e)
-    d = np.hypot(aligned[:, 0] - r[:, 0], aligned[:, 1] - r[:, 1])
+    if align:
+        e = pose2.compose(align_se2(e[:, :2], r[:, :2]), e)
+    d = np.hypot(e[:, 0] - r[:, 0], e[:, 1] - r[:, 1])
+    dyaw = np.abs(pose2.wrap_angle(e[:, 2] - r[:, 2]))
     return {
         "n": int(ok.sum()),
         "rmse_m": float(np.sqrt(np.mean(d**2))),
         "mean_m": float(d.mean()),
         "max_m": float(d.max()),
+        "yaw_rmse_rad": float(np.sqrt(np.mean(dyaw**2))),
+        "yaw_max_rad": float(dyaw.max()),
     }
 
 

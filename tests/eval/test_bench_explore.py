@@ -47,6 +47,7 @@ def m(world, method, seed, t93, l93, collisions=0, ate=0.05):
         "failure": t93 is None,
         "collisions": collisions,
         "ate_rmse_m": ate,
+        "anchored_error_max_m": 4 * ate,
         "wall_s": 10.0,
     }
 
@@ -80,6 +81,7 @@ def test_aggregate_means_stds_failures_and_ratios(runs):
     assert f["collisions"] == 3
     assert f["time_ratio"] is None and f["length_ratio"] is None  # the baseline itself
     assert f["ate_rmse_m_mean"] == pytest.approx(0.05)  # the NaN is left out
+    assert f["anchored_error_max_m_max"] == pytest.approx(0.2)
     s = agg["table"]["env2"]["ma-slam"]
     assert s["n"] == 2 and s["failures"] == 0
     assert s["time_to_93_s_mean"] == pytest.approx(200.0)

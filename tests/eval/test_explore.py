@@ -50,6 +50,10 @@ def test_metrics_consistent(run_a):
     assert m["decisions"] > 0 and m["decision_latency_ms_mean"] > 0
     # SLAM in the loop beats dead reckoning.
     assert m["ate_rmse_m"] < m["odometry_ate_rmse_m"]
+    # the same error unaligned (the frame coverage is scored in) is never smaller
+    assert m["anchored_error_rmse_m"] >= m["ate_rmse_m"] - 1e-9
+    assert m["anchored_error_max_m"] >= m["anchored_error_rmse_m"]
+    assert 0 <= m["anchored_yaw_error_rmse_rad"] < 0.2
     # the back-end's counters come along
     assert 0 < m["slam"]["keyframes"] <= m["slam"]["scans"]
     assert m["slam"]["loop_closures_accepted"] >= 0

@@ -34,6 +34,24 @@ def test_ate_is_invariant_to_a_rigid_transform_and_sees_noise():
     assert 0.05 < r["rmse_m"] < 0.2 and r["max_m"] > 0.8 and r["n"] == 50
 
 
+def test_unaligned_ate_sees_a_trajectory_turned_about_its_start():
+    t, p = _traj()
+    turn = np.radians(5.0)
+    turned = pose2.compose(np.array([0.0, 0.0, turn]), p)  # right shape, turned at the start
+    aligned = ate(t, turned, t, p)
+    assert aligned["rmse_m"] < 1e-9 and aligned["yaw_max_rad"] < 1e-9
+    raw = ate(t, turned, t, p, align=False)
+    # each pose is off by 2 r sin(turn / 2), r its distance from the start
+    r = np.hypot(p[:, 0], p[:, 1])
+    assert raw["max_m"] == pytest.approx(2 * r.max() * np.sin(turn / 2))
+    assert raw["yaw_max_rad"] == pytest.approx(turn) and raw["yaw_rmse_rad"] == pytest.approx(turn)
+    # unaligned, the truth itself scores zero, and a wrapped heading is no error
+    same = p.copy()
+    same[:, 2] += 2 * np.pi
+    assert ate(t, same, t, p, align=False)["max_m"] == 0.0
+    assert ate(t, same, t, p, align=False)["yaw_max_rad"] < 1e-9
+
+
 def test_align_recovers_the_transform():
     _, p = _traj()
     tr = np.array([1.0, 2.0, -0.7])

@@ -111,6 +111,9 @@ def test_cli_replay_and_eval(tmp_path, capsys, loop_drive):
     assert main(["eval", "ate", str(traj), str(log)]) == 0
     res = json.loads(capsys.readouterr().out.strip())
     assert res["n"] == 50 and res["rmse_m"] >= 0
+    assert main(["eval", "ate", str(traj), str(log), "--no-align"]) == 0
+    raw = json.loads(capsys.readouterr().out.strip())
+    assert raw["n"] == 50 and raw["rmse_m"] >= res["rmse_m"] - 1e-12 and "yaw_max_rad" in raw
 
 
 def test_convert_cli(tmp_path, capsys, loop_drive):
