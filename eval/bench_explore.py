@@ -238,23 +238,20 @@ def _ratio(num: float | None, den: float | None) -> float | None:
     return num / den
 
 
+def _finite(runs: Sequence[Mapping[str, Any]], key: str) -> list[float]:
+    """The finite values of ``key`` over ``runs`` (absent, None and NaN left out)."""
+    vals = (r.get(key) for r in runs)
+    return [float(v) for v in vals if v is not None and math.isfinite(float(v))]
+
+
 def _row(runs: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
     """The aggregate of one (world, method) cell; see :func:`aggregate`."""
     reached = [r for r in runs if r.get("time_to_93_s") is not None]
     t_mean, t_std = _stats([float(r["time_to_93_s"]) for r in reached])
     lengths = [float(r["length_to_93_m"]) for r in reached if r.get("length_to_93_m") is not None]
     l_mean, l_std = _stats(lengths)
-    ate = [
-        float(r["ate_rmse_m"])
-        for r in runs
-        if r.get("ate_rmse_m") is not None and math.isfinite(float(r["ate_rmse_m"]))
-    ]
-    anchored = [
-        float(r["anchored_error_max_m"])
-        for r in runs
-        if r.get("anchored_error_max_m") is not None
-        and math.isfinite(float(r["anchored_error_max_m"]))
-    ]
+    ate = _finite(runs, "ate_rmse_m")
+    anchored = _finite(runs, "anchored_error_max_m")
     wall = [float(r["wall_s"]) for r in runs if r.get("wall_s") is not None]
     return {
         "n": len(runs),
