@@ -18,7 +18,13 @@ its boundary ROI, which can be more than ``approach_m`` from every reachable cel
 the frontier it stands for is within reach (a room seen through a door the map drew
 narrow). Such an infeasible point is replaced by the nearest feasible point of the
 full-resolution L within ``repair_m``, so the region it marks stays a candidate instead of
-waiting for the end-game (``docs/decision-history.md``, session 24).
+waiting for the end-game (``docs/decision-history.md``, session 24). Given the
+full-resolution frontier's cells (``cells``, the direct set's screened points, as
+:class:`DirectBoundary` gives them), the stand-in is the nearest feasible *cell*
+instead: the full-resolution L is MeanShift representatives too, and when one frontier
+runs both through a reachable gap and along a part the robot cannot reach (a corridor
+seen only at a grazing angle from the start), both sets can put every representative on
+the unreachable part, so neither offers the gap (session 37).
 
 **Pockets left behind** (:func:`local_first_choice`, ours, session 32; ma-slam's
 ``decision.local_first_m``, off): a small view within reach that the chosen move would
@@ -45,6 +51,7 @@ from maslam.decision.frontier import path_cost_field
 from maslam.planning.costmap import Costmap, segment_clear
 from maslam.sim.raycast import GridRaycaster
 from maslam.slam.grid import OccupancyGrid
+from maslam.structure.boundary import BoundarySets, direct_boundary_sets
 
 
 def _beam_cells(
@@ -237,6 +244,27 @@ class Candidates:
         return np.vstack([np.asarray(boundary).reshape(-1, 2), self.points[self.direct]])
 
 
+class DirectBoundary:
+    """The full-resolution frontier's boundary sets of one decision, computed on first
+    use (one MeanShift for both): :meth:`points` its L, :meth:`cells` its screened
+    frontier cells not in Q (L_b), world ``(N, 2)`` m."""
+
+    def __init__(self, grid: OccupancyGrid, params: object, state: object) -> None:
+        self._args = (grid, params, state)
+        self._sets: BoundarySets | None = None
+
+    def _get(self) -> BoundarySets:
+        if self._sets is None:
+            self._sets = direct_boundary_sets(*self._args)  # type: ignore[arg-type]
+        return self._sets
+
+    def points(self) -> NDArray[np.float64]:
+        return self._get().points
+
+    def cells(self) -> NDArray[np.float64]:
+        return self._get().feasible
+
+
 def approach_costs(
     pts: NDArray[np.float64],
     grid: OccupancyGrid,
@@ -274,6 +302,7 @@ def find_candidates(
     rays: int = 120,
     repair_m: float = 0.0,
     hidden_view: bool = False,
+    cells: NDArray[np.float64] | Callable[[], NDArray[np.float64]] | None = None,
 ) -> Candidates:
     """The candidates of one decision (see the module).
 
@@ -286,7 +315,9 @@ def find_candidates(
     ``view=False`` skips the view (``view_m2`` zeros; then ``min_view_m2`` is not
     applied). ``range_m``, ``rays``: the view's lidar. ``repair_m`` (m; 0: off, needs
     ``direct``): an infeasible point of L is replaced by the nearest feasible point of the
-    full-resolution L within this distance (flagged ``direct``; see the module).
+    full-resolution L within this distance (flagged ``direct``; see the module), or of
+    ``cells`` (the full-resolution frontier's screened cells ``(M, 2)``, or a function
+    that computes them) when given.
     ``hidden_view``: a candidate whose approach cell is across a wall from its point
     (:func:`hidden_from_goal`) gets the larger of the two views, the point's being what
     the robot will see once it is through (off: the approach cell's view only).
@@ -323,7 +354,8 @@ def find_candidates(
             ok &= ~(pts[:, None, :] == stand_ins[None, :, :]).all(axis=2).any(axis=1)
         flag = np.full(int(ok.sum()), n > 0)
         if n == 0 and repair_m > 0 and direct is not None and not ok.all():
-            stand_ins = _stand_ins(pts[~ok], full_l(), feasible, repair_m)
+            source = full_l() if cells is None else (cells() if callable(cells) else cells)
+            stand_ins = _stand_ins(pts[~ok], np.asarray(source, float), feasible, repair_m)
             pts = np.vstack([pts[ok], stand_ins])
             flag = np.r_[flag, np.ones(len(stand_ins), dtype=bool)]
         else:
@@ -362,6 +394,11 @@ def _stand_ins(
     full-resolution L ``full`` within ``repair_m`` (m) of each, each point once, in the
     order of ``full``."""
     if len(infeasible) == 0 or len(full) == 0:
+        return np.zeros((0, 2))
+    full = full.reshape(-1, 2)
+    near = np.hypot(*(infeasible[:, None, :] - full[None, :, :]).transpose(2, 0, 1))
+    full = full[(near <= repair_m).any(axis=0)]  # only these can be stand-ins
+    if len(full) == 0:
         return np.zeros((0, 2))
     full = full[feasible(full)]
     if len(full) == 0:

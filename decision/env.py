@@ -68,6 +68,7 @@ from maslam.decision.aou import (
 )
 from maslam.decision.candidates import (
     Candidates,
+    DirectBoundary,
     branch_choice,
     find_candidates,
     gain_choice,
@@ -413,6 +414,7 @@ class ExploreEnv(gym.Env):
         cfg = self.cfg
         endgame = cfg.endgame_min_view_m2
         repair = cfg.boundary_repair_m
+        full = DirectBoundary(self.grid, self.structure, self.state)
         return find_candidates(
             self.sm.boundary_points,
             self.grid,
@@ -420,14 +422,13 @@ class ExploreEnv(gym.Env):
             self.state,
             cm,
             approach_m=cfg.approach_m,
-            direct=(lambda: direct_boundary_points(self.grid, self.structure, self.state))
-            if endgame > 0 or repair > 0
-            else None,
+            direct=full.points if endgame > 0 or repair > 0 else None,
             min_view_m2=endgame,
             view=cfg.candidate_scores
             or cfg.demonstrator in ("boundary-gain", "rollout", "branch", "branch-model")
             or endgame > 0,
             repair_m=repair,
+            cells=full.cells if repair > 0 else None,
         )
 
     def feasible_points(self) -> NDArray[np.float64]:

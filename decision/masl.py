@@ -42,6 +42,7 @@ from maslam.decision.aou import (
 )
 from maslam.decision.candidates import (
     Candidates,
+    DirectBoundary,
     check_local_first,
     find_candidates,
     local_first_choice,
@@ -542,6 +543,7 @@ class MaSlamExplorer(BoundaryTargetBook):
             or branch is not None
             or local is not None
         ):
+            full = DirectBoundary(grid, state.params, state)
             cands = find_candidates(
                 boundary,
                 grid,
@@ -550,9 +552,10 @@ class MaSlamExplorer(BoundaryTargetBook):
                 cm,
                 reachable=reach,
                 approach_m=self.approach_m,
-                direct=(lambda: direct_boundary_points(grid, state.params, state))
+                direct=full.points
                 if (endgame > 0 or repair > 0) and not fallback and self.direct_fallback
                 else None,
+                cells=full.cells if repair > 0 else None,
                 min_view_m2=endgame,
                 view=self.candidate_scores
                 or endgame > 0

@@ -26,6 +26,7 @@ from maslam.decision.actions import world_to_actions
 from maslam.decision.aou import feasible_mask, reachable_mask
 from maslam.decision.candidates import (
     Candidates,
+    DirectBoundary,
     approach_costs,
     find_candidates,
     gain_choice,
@@ -329,6 +330,7 @@ class BoundaryGainExplorer(NearestBoundaryExplorer):
         reach: NDArray[np.bool_],
     ) -> Candidates:
         """This decision's candidates (L, and the full-resolution L in the end-game)."""
+        full = DirectBoundary(grid, state.params, state)
         return find_candidates(
             boundary,
             grid,
@@ -337,13 +339,12 @@ class BoundaryGainExplorer(NearestBoundaryExplorer):
             cm,
             reachable=reach,
             approach_m=self.approach_m,
-            direct=(lambda: direct_boundary_points(grid, state.params, state))
-            if self.direct_fallback
-            else None,
+            direct=full.points if self.direct_fallback else None,
             min_view_m2=self.min_view_m2,
             range_m=self.range_m,
             rays=self.rays,
             repair_m=self.repair_m,
+            cells=full.cells if self.repair_m > 0 else None,
         )
 
     def decide(

@@ -9,6 +9,7 @@ from _decision_grids import half_known_grid, small_training_config
 from maslam.decision.actions import candidate_space, candidate_table
 from maslam.decision.candidates import (
     Candidates,
+    DirectBoundary,
     find_candidates,
     gain_choice,
     gain_ranking,
@@ -185,6 +186,64 @@ def test_stand_ins_replace_the_infeasible_points_of_L() -> None:
         cands(-1.0)
 
 
+def test_stand_ins_from_the_frontier_cells() -> None:
+    """With the full-resolution frontier's cells given, a stand-in is the nearest feasible
+    cell: it is found where every MeanShift representative lies beyond ``repair_m``
+    (session 37's stalled corridor start), and a cell in Q or out of reach is skipped."""
+    grid = half_known_grid()
+    cm = Costmap.from_grid(grid, robot_radius_m=0.25)
+    state = StructureState()
+    near, deep = np.array([3.0, 1.5]), np.array([6.3, 2.0])
+    boundary = np.vstack([near, deep])
+    reps = np.array([[4.9, 5.5]])  # the full-resolution L: one representative, far off
+    cells = np.array([[4.9, 3.9], [4.9, 2.2], [4.9, 2.9], [7.0, 2.0]])
+
+    def cands(**kw: object) -> Candidates:
+        return find_candidates(
+            boundary, grid, POSE, state, cm, direct=reps, repair_m=2.5, range_m=3.0, **kw
+        )
+
+    # representatives only: nothing within 2.5 m of the deep point stands in for it
+    np.testing.assert_array_equal(cands().points, near[None])
+    # cells: the nearest feasible one (1.42 m) does; the cell in the unknown (7.0, 2.0) is
+    # nearer (0.7 m) but has no reachable cell within approach_m
+    got = cands(cells=cells)
+    np.testing.assert_array_equal(got.points, np.vstack([near, cells[1]]))
+    assert got.direct.tolist() == [False, True]
+    # a function is called for them; a cell in Q gives way to the next nearest (Q's
+    # radius, 0.5 m, does not cover it)
+    state.exclude(cells[1])
+    got = cands(cells=lambda: cells)
+    np.testing.assert_array_equal(got.points, np.vstack([near, cells[2]]))
+    # without repair_m the cells are not used
+    off = find_candidates(boundary, grid, POSE, state, cm, direct=reps, cells=cells, range_m=3.0)
+    np.testing.assert_array_equal(off.points, near[None])
+
+
+def test_direct_boundary_computes_once_and_matches_the_direct_set(monkeypatch) -> None:
+    """:class:`DirectBoundary` gives the direct set's L and its screened cells, from one
+    MeanShift, and only when asked."""
+    import maslam.decision.candidates as cmod
+    from maslam.structure.boundary import direct_boundary_sets
+
+    grid = half_known_grid()
+    state = StructureState()
+    calls: list[int] = []
+    real = cmod.direct_boundary_sets
+
+    def counting(*args: object):
+        calls.append(1)
+        return real(*args)
+
+    monkeypatch.setattr(cmod, "direct_boundary_sets", counting)
+    full = DirectBoundary(grid, state.params, state)
+    assert calls == []
+    want = direct_boundary_sets(grid, state.params, state)
+    np.testing.assert_array_equal(full.points(), want.points)
+    np.testing.assert_array_equal(full.cells(), want.feasible)
+    assert len(calls) == 1 and len(full.cells()) > len(full.points()) > 0
+
+
 def test_the_rule_and_the_env_take_the_stand_ins(monkeypatch) -> None:
     """boundary-gain and the env pass ``repair_m`` / ``decision.boundary_repair_m`` on."""
     from maslam.decision.teacher import BoundaryGainExplorer
@@ -205,6 +264,7 @@ def test_the_rule_and_the_env_take_the_stand_ins(monkeypatch) -> None:
     def spy(*args: object, **kw: object) -> Candidates:
         calls.append(float(kw["repair_m"]))
         assert kw["direct"] is not None  # the full-resolution L is there to stand in
+        assert callable(kw["cells"])  # and its cells, to stand in from
         return real(*args, **kw)
 
     monkeypatch.setattr(env_module, "find_candidates", spy)
