@@ -163,12 +163,13 @@ class DecisionConfig(StrictModel):
         "candidates (the AOU's, the demonstrator's, the candidate table's); 0: off",
     )
     boundary_repair_m: float = Field(
-        0.0,
+        2.5,
         ge=0,
-        description="stand-ins (ours, session 24): a point of L that is not feasible (no "
-        "reachable cell within approach_m of its ROI centre) is replaced by the nearest "
-        "feasible point of the full-resolution frontier's L within this distance (m), for "
-        "the candidates of the env, of ma-slam and of boundary-gain; 0: off",
+        description="stand-ins (ours, sessions 24 and 37): a point of L that is not feasible "
+        "(no reachable cell within approach_m of its ROI centre) is replaced by the nearest "
+        "feasible cell of the full-resolution frontier within this distance (m), for the "
+        "candidates of the env, of ma-slam and of boundary-gain; 0: off (the shipped "
+        "weights were trained with 0)",
     )
     hidden_view: bool = Field(
         False,

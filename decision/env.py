@@ -410,6 +410,11 @@ class ExploreEnv(gym.Env):
             return False
         return len(direct_boundary_points(self.grid, self.structure, self.state)) > 0
 
+    def _adds_points(self) -> bool:
+        """Whether the candidates can hold points that are not in L (the end-game's, the
+        stand-ins), which the AOU then snaps to as well."""
+        return self.cfg.endgame_min_view_m2 > 0 or self.cfg.boundary_repair_m > 0
+
     def _find_candidates(self, cm: Costmap) -> Candidates:
         cfg = self.cfg
         endgame = cfg.endgame_min_view_m2
@@ -545,7 +550,7 @@ class ExploreEnv(gym.Env):
         cm = self._costmap()
         reach = reachable_mask(cm, pose)
         snap = self.sm.boundary_points
-        if self.cfg.endgame_min_view_m2 > 0:  # only the end-game adds points to L
+        if self._adds_points():  # the end-game's points and the stand-ins join L
             snap = self.candidates().snap_set(snap)
         res: AouResult = self.aou(raw, snap, self.grid, self.state, reachable=reach)
         if res.target is None and len(snap) and self.cfg.follow_checks:

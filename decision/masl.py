@@ -266,7 +266,7 @@ class MaSlamExplorer(BoundaryTargetBook):
         window_scale: int = 2,
         aou_refine_m: float = 0.0,
         endgame_min_view_m2: float | None = None,
-        boundary_repair_m: float = 0.0,
+        boundary_repair_m: float = 2.5,
         branch_model: Any = None,
         branch_threshold: float | None = None,
         local_first_m: float = 0.0,

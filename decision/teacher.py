@@ -284,7 +284,7 @@ class BoundaryGainExplorer(NearestBoundaryExplorer):
         range_m: float = 8.0,
         rays: int = 120,
         min_view_m2: float = 2.0,
-        repair_m: float = 0.0,
+        repair_m: float = 2.5,
         branch_model: Any = None,
         branch_threshold: float | None = None,
         structure: StructureParams | None = None,

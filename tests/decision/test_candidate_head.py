@@ -223,6 +223,10 @@ def test_rollout_demonstrations_record_the_costs_and_clone_softly(
             "rollout_candidates": 3,
             "rollout_done_completeness": 0.9,
             "episode_length": 4,
+            # a stand-in and the point beside it can roll out the same run: a tie, which
+            # a soft target splits and the hard choice does not; this test is about the
+            # target's temperature, so its demonstrations have none (checked below)
+            "boundary_repair_m": 0.0,
         }
     )
     with caplog.at_level(logging.INFO, logger="maslam.decision.imitation"):
@@ -237,6 +241,7 @@ def test_rollout_demonstrations_record_the_costs_and_clone_softly(
             if ok.sum() >= 2:  # the teacher's choice is the cheapest rollout
                 rolled += 1
                 assert ok.sum() <= 3 and int(np.nanargmin(c)) == int(e["choice"][t])
+                assert np.count_nonzero(c[ok] == np.nanmin(c)) == 1  # no tie
     assert rolled >= 2
     # the boundary-gain demonstrator records no costs, so there is no soft target
     plain = collect_demonstrations(CFG, 1, seed=5)

@@ -115,8 +115,11 @@ def test_follow_checks_squeeze_a_robot_out_of_a_room_with_a_narrow_door() -> Non
     mid, half = d.shape[0] // 2, 4
     d[mid - half : mid + half, wall] = 0
     world = make_world("narrow-door", OccupancyGrid(d, res, np.zeros(3)), start=[0.9, 2.1, 0.0])
+    # the squeeze is what this test is about: a stand-in for room B's infeasible points
+    # (decision.boundary_repair_m, on by default) would take the robot to the door's
+    # near side without it
     for checks, moved in ((True, True), (False, False)):
-        env = ExploreEnv(worlds=[world], follow_checks=checks)
+        env = ExploreEnv(worlds=[world], follow_checks=checks, boundary_repair_m=0.0)
         env.reset(seed=0)
         _, _, term, _, info = env.step(np.array([0.8, 0.0], dtype=np.float32))
         assert info["squeezed"] is moved
@@ -128,7 +131,12 @@ def test_follow_checks_squeeze_a_robot_out_of_a_room_with_a_narrow_door() -> Non
     # the demonstrator sees the door as the step does: with the checks it names a point
     # of room B (the squeezed footprint's candidates), without them none
     for checks in (True, False):
-        env = ExploreEnv(worlds=[world], follow_checks=checks, demonstrator="boundary-gain")
+        env = ExploreEnv(
+            worlds=[world],
+            follow_checks=checks,
+            demonstrator="boundary-gain",
+            boundary_repair_m=0.0,
+        )
         env.reset(seed=0)
         point = env.demonstrated_point()
         assert (point is not None) is checks
@@ -138,6 +146,17 @@ def test_follow_checks_squeeze_a_robot_out_of_a_room_with_a_narrow_door() -> Non
             # squeezed towards it: into the doorway (x 1.8-1.9 m) from x = 0.9 m
             assert info["squeezed"] and info["target"] is not None
             assert info["path_length_m"] > 0.5 and env.robot.ground_truth_pose()[0] > 1.7
+    # without the checks but with stand-ins (the default, no end-game), the step snaps to
+    # the demonstrator's stand-in as well: a frontier cell of room B whose approach cell
+    # is on room A's side of the door
+    env = ExploreEnv(worlds=[world], follow_checks=False, demonstrator="boundary-gain")
+    env.reset(seed=0)
+    assert env.cfg.boundary_repair_m > 0 and env.cfg.endgame_min_view_m2 == 0
+    point = env.demonstrated_point()
+    assert point is not None and point[0] > 1.9 and env.candidates().direct.all()
+    _, _, term, _, info = env.step(env.action_for(point))
+    assert not term and np.allclose(info["target"], point) and not info["squeezed"]
+    assert 1.0 < env.robot.ground_truth_pose()[0] < 1.8
 
 
 def test_episode_ends_at_the_decision_limit_or_when_L_is_empty(long_hall: World) -> None:
@@ -187,6 +206,7 @@ def test_end_game_goes_on_while_the_full_resolution_L_has_a_feasible_point() -> 
         endgame_min_view_m2=2.0,
         episode_done_completeness=0.93,
         episode_length=300,
+        boundary_repair_m=0.0,  # the episode of session 28, before stand-ins were on
     )
     env.reset(seed=1)
     went_on = 0

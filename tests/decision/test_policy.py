@@ -240,9 +240,15 @@ def test_direct_L_takes_over_when_no_structured_point_is_feasible(
     g = half_known_grid(50)
     off = MaSlamExplorer(weights=trained / "model.zip", direct_fallback=False)
     assert off.decide(g, POSE, StructureState()) is None
-    on = MaSlamExplorer(weights=trained / "model.zip")
+    on = MaSlamExplorer(weights=trained / "model.zip", boundary_repair_m=0.0)
     dec = on.decide(g, POSE, StructureState())
     assert dec is not None and dec.info["direct_fallback"] and on.fallbacks == 1
+    assert dec.look_at is not None and 4.0 < dec.look_at[0] < 5.2
+    # with stand-ins (the default) the far point's stand-in, a frontier cell within
+    # 2.5 m of it, is a candidate already: no fallback is needed
+    dflt = MaSlamExplorer(weights=trained / "model.zip")
+    dec = dflt.decide(g, POSE, StructureState())
+    assert dec is not None and not dec.info["direct_fallback"] and dflt.fallbacks == 0
     assert dec.look_at is not None and 4.0 < dec.look_at[0] < 5.2
 
 

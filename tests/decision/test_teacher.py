@@ -113,6 +113,7 @@ def _differs_from_nearest(demonstrator: str, score: Any, *, seed: int, steps: in
         generated_area_m2=120.0,
         env1_probability=0.0,
         demonstrator=demonstrator,
+        boundary_repair_m=0.0,  # choices among L's own points only (no stand-ins)
     )
     env = ExploreEnv(cfg)
     env.reset(seed=seed)
