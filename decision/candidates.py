@@ -51,7 +51,7 @@ from maslam.decision.frontier import path_cost_field
 from maslam.planning.costmap import Costmap, segment_clear
 from maslam.sim.raycast import GridRaycaster
 from maslam.slam.grid import OccupancyGrid
-from maslam.structure.boundary import BoundarySets, direct_boundary_sets
+from maslam.structure.boundary import BoundarySets, direct_boundary_cells, direct_boundary_sets
 
 
 def _beam_cells(
@@ -246,23 +246,27 @@ class Candidates:
 
 class DirectBoundary:
     """The full-resolution frontier's boundary sets of one decision, computed on first
-    use (one MeanShift for both): :meth:`points` its L, :meth:`cells` its screened
-    frontier cells not in Q (L_b), world ``(N, 2)`` m."""
+    use: :meth:`points` its L (one MeanShift), :meth:`cells` its screened frontier cells
+    not in Q (L_b; the screening alone when the points are not needed), world ``(N, 2)``
+    m."""
 
     def __init__(self, grid: OccupancyGrid, params: object, state: object) -> None:
         self._args = (grid, params, state)
         self._sets: BoundarySets | None = None
-
-    def _get(self) -> BoundarySets:
-        if self._sets is None:
-            self._sets = direct_boundary_sets(*self._args)  # type: ignore[arg-type]
-        return self._sets
+        self._cells: NDArray[np.float64] | None = None
 
     def points(self) -> NDArray[np.float64]:
-        return self._get().points
+        if self._sets is None:
+            self._sets = direct_boundary_sets(*self._args)  # type: ignore[arg-type]
+        return self._sets.points
 
     def cells(self) -> NDArray[np.float64]:
-        return self._get().feasible
+        """The screened cells; without the MeanShift unless :meth:`points` ran it."""
+        if self._sets is not None:
+            return self._sets.feasible
+        if self._cells is None:
+            self._cells = direct_boundary_cells(*self._args)  # type: ignore[arg-type]
+        return self._cells
 
 
 def approach_costs(
@@ -396,17 +400,22 @@ def _stand_ins(
     if len(infeasible) == 0 or len(full) == 0:
         return np.zeros((0, 2))
     full = full.reshape(-1, 2)
-    near = np.hypot(*(infeasible[:, None, :] - full[None, :, :]).transpose(2, 0, 1))
-    full = full[(near <= repair_m).any(axis=0)]  # only these can be stand-ins
-    if len(full) == 0:
-        return np.zeros((0, 2))
-    full = full[feasible(full)]
-    if len(full) == 0:
-        return np.zeros((0, 2))
     dist = np.hypot(*(infeasible[:, None, :] - full[None, :, :]).transpose(2, 0, 1))
-    j = np.argmin(dist, axis=1)
-    j = np.unique(j[dist[np.arange(len(j)), j] <= repair_m])
-    return full[j]
+    # nearest first, each point tested at most once: the test is per point (a window
+    # of the reachable mask), and a stand-in is mostly among the first few
+    tested: dict[int, bool] = {}
+    picks: list[int] = []
+    for row in dist:
+        for m in np.argsort(row, kind="stable"):
+            if row[m] > repair_m:
+                break
+            m = int(m)
+            if m not in tested:
+                tested[m] = bool(feasible(full[m][None])[0])
+            if tested[m]:
+                picks.append(m)
+                break
+    return full[np.unique(np.asarray(picks, dtype=np.int64))]
 
 
 def gain_ranking(

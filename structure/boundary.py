@@ -45,6 +45,37 @@ class BoundarySets:
     bandwidth: float
 
 
+def _screen(
+    lp: NDArray[np.float64], p: StructureParams, state: StructureState | None
+) -> tuple[NDArray[np.int64], NDArray[np.bool_]]:
+    """Steps 1-2 for points ``lp`` ``(N, 2)``, N > 0: ``(neighbour counts, excluded)``."""
+    counts = np.asarray(
+        cKDTree(lp).query_ball_point(lp, p.feasibility_radius_m, return_length=True),
+        dtype=np.int64,
+    )
+    excluded = (
+        state.is_excluded(lp)
+        if state is not None and len(state.exclusion)
+        else np.zeros(len(lp), bool)
+    )
+    return counts, excluded
+
+
+def screened_points(
+    candidates: NDArray[np.float64],
+    params: StructureParams | None = None,
+    state: StructureState | None = None,
+) -> NDArray[np.float64]:
+    """``L_b`` of candidate points ``(N, 2)`` (world m): steps 1-2 only, without the
+    MeanShift (:attr:`BoundarySets.feasible` of :func:`process_boundary_points`)."""
+    p = params if params is not None else StructureParams()
+    lp = np.asarray(candidates, dtype=np.float64).reshape(-1, 2)
+    if len(lp) == 0:
+        return _EMPTY
+    counts, excluded = _screen(lp, p, state)
+    return lp[(counts >= p.min_neighbours) & ~excluded]
+
+
 def process_boundary_points(
     candidates: NDArray[np.float64],
     params: StructureParams | None = None,
@@ -57,13 +88,7 @@ def process_boundary_points(
     if n == 0:
         z = np.zeros(0, dtype=np.int64)
         return BoundarySets(lp, z, z.astype(bool), _EMPTY, _EMPTY, _EMPTY, 0.0)
-    counts = np.asarray(
-        cKDTree(lp).query_ball_point(lp, p.feasibility_radius_m, return_length=True),
-        dtype=np.int64,
-    )
-    excluded = (
-        state.is_excluded(lp) if state is not None and len(state.exclusion) else np.zeros(n, bool)
-    )
+    counts, excluded = _screen(lp, p, state)
     lb = lp[(counts >= p.min_neighbours) & ~excluded]
     if len(lb) == 0:
         return BoundarySets(lp, counts, excluded, _EMPTY, _EMPTY, _EMPTY, 0.0)
@@ -164,6 +189,17 @@ def direct_boundary_sets(
     """The direct-extraction baseline: frontier cells + the same screening and MeanShift."""
     p = params if params is not None else StructureParams()
     return process_boundary_points(frontier_points(grid, p.frontier_connectivity), p, state)
+
+
+def direct_boundary_cells(
+    grid: OccupancyGrid,
+    params: StructureParams | None = None,
+    state: StructureState | None = None,
+) -> NDArray[np.float64]:
+    """The direct set's screened frontier cells not in Q (its ``L_b``), ``(M, 2)`` world
+    metres, without its MeanShift."""
+    p = params if params is not None else StructureParams()
+    return screened_points(frontier_points(grid, p.frontier_connectivity), p, state)
 
 
 def direct_boundary_points(

@@ -221,8 +221,8 @@ def test_stand_ins_from_the_frontier_cells() -> None:
 
 
 def test_direct_boundary_computes_once_and_matches_the_direct_set(monkeypatch) -> None:
-    """:class:`DirectBoundary` gives the direct set's L and its screened cells, from one
-    MeanShift, and only when asked."""
+    """:class:`DirectBoundary` gives the direct set's L and its screened cells, with at
+    most one MeanShift, and only when the points are asked for."""
     import maslam.decision.candidates as cmod
     from maslam.structure.boundary import direct_boundary_sets
 
@@ -236,9 +236,14 @@ def test_direct_boundary_computes_once_and_matches_the_direct_set(monkeypatch) -
         return real(*args)
 
     monkeypatch.setattr(cmod, "direct_boundary_sets", counting)
-    full = DirectBoundary(grid, state.params, state)
-    assert calls == []
     want = direct_boundary_sets(grid, state.params, state)
+    # the cells alone need no MeanShift
+    full = DirectBoundary(grid, state.params, state)
+    np.testing.assert_array_equal(full.cells(), want.feasible)
+    assert calls == []
+    # the points run it once, and the cells are then the sets' own
+    full = DirectBoundary(grid, state.params, state)
+    np.testing.assert_array_equal(full.points(), want.points)
     np.testing.assert_array_equal(full.points(), want.points)
     np.testing.assert_array_equal(full.cells(), want.feasible)
     assert len(calls) == 1 and len(full.cells()) > len(full.points()) > 0

@@ -8,10 +8,13 @@ from maslam.structure import (
     StructuredMap,
     StructureParams,
     StructureState,
+    direct_boundary_cells,
     direct_boundary_points,
+    direct_boundary_sets,
     frontier_mask,
     frontier_points,
     process_boundary_points,
+    screened_points,
 )
 from maslam.structure.meanshift import bin_seeds, estimate_bandwidth, mean_shift
 
@@ -151,6 +154,27 @@ def test_direct_baseline_finds_the_same_frontier():
     sm = StructuredMap.from_grid(g, [1.0, 2.0, 0.0])
     assert len(sm.boundary_points) >= 1
     np.testing.assert_allclose(sm.boundary_points[:, 0], 4.2)  # ROI column 10 centre
+
+
+def test_the_screening_alone_gives_the_sets_feasible_points():
+    """``screened_points`` / ``direct_boundary_cells`` are steps 1-2 of the processing:
+    the same ``L_b`` as the full sets, screening and Q included, without the MeanShift."""
+    pts = np.vstack([line(0, 0, 5), line(0, 3, 2), [[10.0, 10.0]]])
+    state = StructureState()
+    state.exclude([0.0, 0.0])  # Q takes the first point of the long line (radius 0.5 m)
+    got = screened_points(pts, StructureParams(), state)
+    want = process_boundary_points(pts, StructureParams(), state).feasible
+    np.testing.assert_array_equal(got, want)
+    np.testing.assert_allclose(got, line(0.8, 0, 3))  # the short line and the loner fail
+    assert screened_points(np.zeros((0, 2))).shape == (0, 2)
+    d = np.zeros((40, 80), np.int8)
+    d[:, 42:] = U
+    d[[0, -1], :42] = W
+    d[:, 0] = W
+    g = OccupancyGrid(d, 0.1)
+    cells = direct_boundary_cells(g, StructureParams(), state)
+    np.testing.assert_array_equal(cells, direct_boundary_sets(g, StructureParams(), state).feasible)
+    assert len(cells) > len(direct_boundary_points(g)) >= 1
 
 
 def test_a_frontier_on_an_roi_edge_has_no_boundary_roi():
