@@ -52,6 +52,8 @@ from maslam.planning.costmap import Costmap, segment_clear
 from maslam.sim.raycast import GridRaycaster
 from maslam.slam.grid import OccupancyGrid
 from maslam.structure.boundary import BoundarySets, direct_boundary_cells, direct_boundary_sets
+from maslam.structure.config import StructureParams
+from maslam.structure.state import StructureState
 
 
 def _beam_cells(
@@ -250,14 +252,19 @@ class DirectBoundary:
     not in Q (L_b; the screening alone when the points are not needed), world ``(N, 2)``
     m."""
 
-    def __init__(self, grid: OccupancyGrid, params: object, state: object) -> None:
+    def __init__(
+        self,
+        grid: OccupancyGrid,
+        params: StructureParams | None,
+        state: StructureState | None,
+    ) -> None:
         self._args = (grid, params, state)
         self._sets: BoundarySets | None = None
         self._cells: NDArray[np.float64] | None = None
 
     def points(self) -> NDArray[np.float64]:
         if self._sets is None:
-            self._sets = direct_boundary_sets(*self._args)  # type: ignore[arg-type]
+            self._sets = direct_boundary_sets(*self._args)
         return self._sets.points
 
     def cells(self) -> NDArray[np.float64]:
@@ -265,7 +272,7 @@ class DirectBoundary:
         if self._sets is not None:
             return self._sets.feasible
         if self._cells is None:
-            self._cells = direct_boundary_cells(*self._args)  # type: ignore[arg-type]
+            self._cells = direct_boundary_cells(*self._args)
         return self._cells
 
 
@@ -394,9 +401,9 @@ def _stand_ins(
     feasible: Callable[[NDArray[np.float64]], NDArray[np.bool_]],
     repair_m: float,
 ) -> NDArray[np.float64]:
-    """For the infeasible points of L ``(K, 2)``: the nearest feasible point of the
-    full-resolution L ``full`` within ``repair_m`` (m) of each, each point once, in the
-    order of ``full``."""
+    """For the infeasible points of L ``(K, 2)``: the nearest feasible point of ``full``
+    (the full-resolution L, or its screened frontier cells) within ``repair_m`` (m) of
+    each, each point once, in the order of ``full``."""
     if len(infeasible) == 0 or len(full) == 0:
         return np.zeros((0, 2))
     full = full.reshape(-1, 2)
