@@ -26,6 +26,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from maslam.decision._kernels import near_reachable
 from maslam.decision.errors import DecisionError
 from maslam.slam.grid import OccupancyGrid
 
@@ -85,20 +86,21 @@ def _near_reachable(
     out = np.zeros(len(xy), dtype=bool)
     if len(xy) == 0:
         return out
-    h, w = reachable.shape
     r = max(0, math.ceil(radius_m / grid.resolution))
     cells = grid.world_to_cell(xy)
-    for k, (i, j) in enumerate(cells):
-        i0, i1 = max(0, int(i) - r), min(w, int(i) + r + 1)
-        j0, j1 = max(0, int(j) - r), min(h, int(j) + r + 1)
-        if i0 >= i1 or j0 >= j1:
-            continue
-        jj, ii = np.nonzero(reachable[j0:j1, i0:i1])
-        if len(ii) == 0:
-            continue
-        c = grid.cell_to_world(np.column_stack([ii + i0, jj + j0]))
-        out[k] = bool((((c - xy[k]) ** 2).sum(axis=1) <= radius_m**2 + 1e-12).any())
-    return out
+    ox, oy, yaw = (float(v) for v in grid.origin)
+    return near_reachable(
+        np.ascontiguousarray(reachable, dtype=bool),
+        cells,
+        np.ascontiguousarray(xy, dtype=np.float64),
+        r,
+        ox,
+        oy,
+        math.cos(yaw),
+        math.sin(yaw),
+        float(grid.resolution),
+        radius_m**2 + 1e-12,
+    )
 
 
 def feasible_mask(

@@ -38,6 +38,7 @@ Pure numpy (no torch): usable by the environment and by other stacks.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -45,6 +46,7 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy import ndimage
 
+from maslam.decision._kernels import count_seen_unknown
 from maslam.decision.aou import approach_point, feasible_mask, reachable_mask
 from maslam.decision.errors import DecisionError
 from maslam.decision.frontier import path_cost_field
@@ -97,10 +99,21 @@ def visible_unknown_m2(
         return out
     rc = GridRaycaster(grid, pad_m=range_m + 0.5)
     angles = np.linspace(-np.pi, np.pi, rays, endpoint=False)
-    unknown = grid.unknown_mask().ravel()
+    steps = np.arange(0.5 * grid.resolution, range_m, 0.5 * grid.resolution)
+    dirs = np.stack([np.cos(angles), np.sin(angles)], axis=-1)
+    unknown = np.ascontiguousarray(grid.unknown_mask().ravel())
+    stamp = np.zeros(unknown.size, dtype=np.int64)
+    ox, oy, yaw = (float(v) for v in grid.origin)
+    c, s = math.cos(yaw), math.sin(yaw)
     for k, p in enumerate(pts):
-        cells = np.unique(_beam_cells(rc, grid, p, angles, range_m)[0])
-        out[k] = float(np.count_nonzero(unknown[cells])) * grid.cell_area_m2
+        r = rc.cast([p[0], p[1], 0.0], angles, range_m)
+        r = np.where(np.isfinite(r), r, range_m)
+        # the samples of _beam_cells, each distinct cell counted once (compiled)
+        n = count_seen_unknown(
+            float(p[0]), float(p[1]), steps, dirs, r, ox, oy, c, s,
+            float(grid.resolution), grid.width, grid.height, unknown, stamp, k + 1,
+        )  # fmt: skip
+        out[k] = float(n) * grid.cell_area_m2
     return out
 
 
@@ -408,19 +421,19 @@ def _stand_ins(
         return np.zeros((0, 2))
     full = full.reshape(-1, 2)
     dist = np.hypot(*(infeasible[:, None, :] - full[None, :, :]).transpose(2, 0, 1))
-    # nearest first, each point tested at most once: the test is per point (a window
-    # of the reachable mask), and a stand-in is mostly among the first few
-    tested: dict[int, bool] = {}
+    # every point within reach of an infeasible one is tested in one call (the test is
+    # per point, so the picks are those of testing nearest first)
+    near = np.flatnonzero((dist <= repair_m).any(axis=0))
+    ok = np.zeros(len(full), dtype=bool)
+    if len(near):
+        ok[near] = feasible(full[near])
     picks: list[int] = []
     for row in dist:
         for m in np.argsort(row, kind="stable"):
             if row[m] > repair_m:
                 break
-            m = int(m)
-            if m not in tested:
-                tested[m] = bool(feasible(full[m][None])[0])
-            if tested[m]:
-                picks.append(m)
+            if ok[m]:
+                picks.append(int(m))
                 break
     return full[np.unique(np.asarray(picks, dtype=np.int64))]
 
