@@ -83,9 +83,8 @@ def _near_reachable(
     grid: OccupancyGrid, reachable: NDArray[np.bool_], xy: NDArray[np.float64], radius_m: float
 ) -> NDArray[np.bool_]:
     """Per point: a ``reachable`` cell within ``radius_m`` (m) of it."""
-    out = np.zeros(len(xy), dtype=bool)
     if len(xy) == 0:
-        return out
+        return np.zeros(0, dtype=bool)
     r = max(0, math.ceil(radius_m / grid.resolution))
     cells = grid.world_to_cell(xy)
     ox, oy, yaw = (float(v) for v in grid.origin)

@@ -58,6 +58,24 @@ from maslam.structure.config import StructureParams
 from maslam.structure.state import StructureState
 
 
+def _beam_samples(
+    grid: OccupancyGrid, angles: NDArray[np.float64], range_m: float
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """The sample distances along a beam (m, every half cell below ``range_m``) and the
+    beams' unit directions ``(rays, 2)``."""
+    steps = np.arange(0.5 * grid.resolution, range_m, 0.5 * grid.resolution)
+    return steps, np.stack([np.cos(angles), np.sin(angles)], axis=-1)
+
+
+def _beam_ranges(
+    rc: GridRaycaster, point: NDArray[np.float64], angles: NDArray[np.float64], range_m: float
+) -> NDArray[np.float32]:
+    """Per beam from ``point`` (world m): the distance (m) to its first wall, ``range_m``
+    when none is within it."""
+    r = rc.cast([point[0], point[1], 0.0], angles, range_m)
+    return np.where(np.isfinite(r), r, range_m)
+
+
 def _beam_cells(
     rc: GridRaycaster,
     grid: OccupancyGrid,
@@ -68,10 +86,8 @@ def _beam_cells(
     """The flat indices of the cells that beams from ``point`` (world m) at ``angles``
     (rad) cross before their first wall on ``grid``, sampled every half cell up to
     ``range_m``, and the beam of each sample (one entry per sample, cells repeated)."""
-    steps = np.arange(0.5 * grid.resolution, range_m, 0.5 * grid.resolution)
-    dirs = np.stack([np.cos(angles), np.sin(angles)], axis=-1)
-    r = rc.cast([point[0], point[1], 0.0], angles, range_m)
-    r = np.where(np.isfinite(r), r, range_m)
+    steps, dirs = _beam_samples(grid, angles, range_m)
+    r = _beam_ranges(rc, point, angles, range_m)
     seen = steps[None, :] < r[:, None]  # (rays, steps): before the first wall
     ray_of = np.broadcast_to(np.arange(len(angles))[:, None], seen.shape)[seen]
     xy = point + steps[None, :, None] * dirs[:, None, :]
@@ -99,15 +115,13 @@ def visible_unknown_m2(
         return out
     rc = GridRaycaster(grid, pad_m=range_m + 0.5)
     angles = np.linspace(-np.pi, np.pi, rays, endpoint=False)
-    steps = np.arange(0.5 * grid.resolution, range_m, 0.5 * grid.resolution)
-    dirs = np.stack([np.cos(angles), np.sin(angles)], axis=-1)
+    steps, dirs = _beam_samples(grid, angles, range_m)
     unknown = np.ascontiguousarray(grid.unknown_mask().ravel())
     stamp = np.zeros(unknown.size, dtype=np.int64)
     ox, oy, yaw = (float(v) for v in grid.origin)
     c, s = math.cos(yaw), math.sin(yaw)
     for k, p in enumerate(pts):
-        r = rc.cast([p[0], p[1], 0.0], angles, range_m)
-        r = np.where(np.isfinite(r), r, range_m)
+        r = _beam_ranges(rc, p, angles, range_m)
         # the samples of _beam_cells, each distinct cell counted once (compiled)
         n = count_seen_unknown(
             float(p[0]), float(p[1]), steps, dirs, r, ox, oy, c, s,
