@@ -47,8 +47,9 @@ class BoundarySets:
 
 def _screen(
     lp: NDArray[np.float64], p: StructureParams, state: StructureState | None
-) -> tuple[NDArray[np.int64], NDArray[np.bool_]]:
-    """Steps 1-2 for points ``lp`` ``(N, 2)``, N > 0: ``(neighbour counts, excluded)``."""
+) -> tuple[NDArray[np.int64], NDArray[np.bool_], NDArray[np.bool_]]:
+    """Steps 1-2 for points ``lp`` ``(N, 2)``, N > 0: ``(neighbour counts, excluded,
+    kept)``, ``kept`` the mask of ``L_b``."""
     counts = np.asarray(
         cKDTree(lp).query_ball_point(lp, p.feasibility_radius_m, return_length=True),
         dtype=np.int64,
@@ -58,7 +59,7 @@ def _screen(
         if state is not None and len(state.exclusion)
         else np.zeros(len(lp), bool)
     )
-    return counts, excluded
+    return counts, excluded, (counts >= p.min_neighbours) & ~excluded
 
 
 def screened_points(
@@ -72,8 +73,7 @@ def screened_points(
     lp = np.asarray(candidates, dtype=np.float64).reshape(-1, 2)
     if len(lp) == 0:
         return _EMPTY
-    counts, excluded = _screen(lp, p, state)
-    return lp[(counts >= p.min_neighbours) & ~excluded]
+    return lp[_screen(lp, p, state)[2]]
 
 
 def process_boundary_points(
@@ -88,8 +88,8 @@ def process_boundary_points(
     if n == 0:
         z = np.zeros(0, dtype=np.int64)
         return BoundarySets(lp, z, z.astype(bool), _EMPTY, _EMPTY, _EMPTY, 0.0)
-    counts, excluded = _screen(lp, p, state)
-    lb = lp[(counts >= p.min_neighbours) & ~excluded]
+    counts, excluded, kept = _screen(lp, p, state)
+    lb = lp[kept]
     if len(lb) == 0:
         return BoundarySets(lp, counts, excluded, _EMPTY, _EMPTY, _EMPTY, 0.0)
     if len(lb) == 1:
