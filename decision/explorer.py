@@ -23,11 +23,18 @@ from maslam.slam.grid import OccupancyGrid
 @dataclass(frozen=True)
 class Decision:
     """One explorer decision: a target (m, SLAM map frame), optionally a point to face on
-    arrival (so a limited-FOV lidar sees the frontier), and why it was chosen."""
+    arrival (so a limited-FOV lidar sees the frontier), and why it was chosen.
+
+    ``hold``: drive to the target even when the map around it is already known (the run
+    loops then do not retire it on the way; for a target chosen for what the map cannot
+    show yet, as the privileged ``oracle`` does). ``look_around_m2``: on arrival, look
+    round with this threshold (m^2) instead of the run's ``decision.look_around_m2``."""
 
     target: NDArray[np.float64]
     look_at: NDArray[np.float64] | None = None
     info: dict[str, Any] = field(default_factory=dict)
+    hold: bool = False
+    look_around_m2: float | None = None
 
 
 #: a target is retired once no unknown cell is left this close (m) to it
@@ -126,4 +133,4 @@ def explorer_accepts(name: str, keyword: str) -> bool:
 
 def _load_builtin() -> None:
     # Importing the modules registers their explorers.
-    from maslam.decision import frontier, masl, teacher  # noqa: F401
+    from maslam.decision import frontier, masl, oracle, teacher  # noqa: F401

@@ -182,6 +182,8 @@ class ExplorationRun:
             raise EvalError(f"retire_view_fraction must be in [0, 1), got {retire_view_fraction}")
         self.retire_view_fraction = float(retire_view_fraction)
         self._target_view0_m2 = 0.0  # the current target's visible unknown area when chosen
+        self._hold = False  # the current target is held (Decision.hold): never retired
+        self._look_around_now: float | None = None  # the current decision's look-round
         # on arrival, after facing the boundary, turn on to the heading whose field of
         # view holds the most unknown area, while that is at least this much more than
         # the current heading's (m^2; 0: off). Turning costs time, not path length.
@@ -340,6 +342,8 @@ class ExplorationRun:
             if res.ok and res.path is not None and len(res.path) >= 2:
                 self.record.targets.append(np.asarray(decision.target, dtype=np.float64))
                 self._look_at = decision.look_at
+                self._hold = decision.hold
+                self._look_around_now = decision.look_around_m2
                 if self.retire_view_fraction > 0:
                     self._target_view0_m2 = self._target_view_m2(grid, decision.target)
                 self._open_path(pose, decision.target, res.path)
@@ -620,7 +624,7 @@ class ExplorationRun:
             self.slam.grid,
             self.pose_estimate,
             lambda t: self._turn_in_place(t, w_max),
-            self.look_around_m2,
+            self.look_around_m2 if self._look_around_now is None else self._look_around_now,
             fov_rad=self.lidar_fov_rad,
             range_m=self.lidar_range_m,
         )
@@ -660,9 +664,11 @@ class ExplorationRun:
         return float(visible_unknown_m2(grid, np.asarray(target, dtype=np.float64)[:2])[0])
 
     def _target_still_useful(self, grid: OccupancyGrid, target: FloatArray) -> bool:
-        """True while unknown cells remain within ~1 m of the target and (with
-        ``retire_view_fraction``) the unknown area visible from it is at least that
-        fraction of what it was when the target was chosen."""
+        """True while the target is held (:attr:`Decision.hold`), or while unknown cells
+        remain within ~1 m of it and (with ``retire_view_fraction``) the unknown area
+        visible from it is at least that fraction of what it was when it was chosen."""
+        if self._hold:
+            return True  # the explorer asked to drive there whatever the map shows
         if not unknown_near(grid, target, self.retire_radius_m):
             return False
         if self.retire_view_fraction > 0 and self._target_view0_m2 > 0:

@@ -95,6 +95,14 @@ def run_explore_command(
         kwargs.update(
             branch_model=cfg.decision.branch_model, branch_threshold=cfg.decision.branch_threshold
         )
+    if explorer_accepts(method, "world"):
+        # a privileged explorer (oracle): the truth, and the lidar it plans its views for
+        kwargs.update(
+            world=w,
+            coverage=cfg.eval.stop_at_completeness or 0.93,
+            range_m=cfg.sim.lidar_range_m,
+            fov_rad=cfg.sim.lidar_fov_rad,
+        )
     if explorer_accepts(method, "structure"):
         # the structured map the explorer builds follows the config's structure section
         kwargs["structure"] = cfg.structure

@@ -390,3 +390,12 @@ def test_hidden_view_setting_reaches_the_ma_slam_explorer(small_world, tmp_path,
             mode="fast", max_time_s=5.0,
         )  # fmt: skip
         assert built_runs[n].explorer.hidden_view is flag
+
+
+def test_the_oracle_explores_with_the_truth(small_world, tmp_path):
+    """The privileged oracle plans on the world file's truth and reaches 93 %."""
+    r = explore(small_world, tmp_path, "--method", "oracle")
+    assert r.returncode == 0, r.stderr[-2000:]
+    m = json.loads((tmp_path / "metrics.json").read_text())
+    assert m["method"] == "oracle" and m["time_to_93_s"] is not None
+    assert m["length_to_93_m"] > 0 and m["decisions"] > 0

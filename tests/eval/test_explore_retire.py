@@ -277,3 +277,40 @@ def test_look_around_threshold_is_checked():
 
     with pytest.raises(EvalError, match="look_around_m2"):
         _arrive(-1.0)
+
+
+class _HeldTarget(_OneTarget):
+    """:class:`_OneTarget`, its target held (``Decision.hold``), looking round with its
+    own threshold on arrival."""
+
+    def __init__(self, look_around_m2: float | None = None) -> None:
+        super().__init__()
+        self.look_around_m2 = look_around_m2
+
+    def decide(self, grid, pose, context):
+        self.asked += 1
+        if self.asked > 1:
+            return None
+        return Decision(target=np.array([4.8, 1.6]), hold=True, look_around_m2=self.look_around_m2)
+
+
+def test_a_held_target_is_driven_to_even_when_its_boundary_was_seen():
+    robot = _Robot()
+    explorer = _HeldTarget()
+    run = _fast_run(
+        robot, _Slam(robot, 1.0), explorer, planner="grid", squeeze_m=0.0, fast_check_every_m=0.5
+    )
+    run._run_fast()
+    # the map is fully known after 1 m, which retires an ordinary target (above)
+    assert run.record.outcomes == {"arrived": 1}
+    assert robot.distance_m > 3.5 and len(explorer.reached) == 1
+
+
+def test_a_decision_can_set_its_own_look_round_threshold():
+    robot = _TurningRobot()
+    robot.pose[:] = [4.5, 1.6, 0.0]
+    run = _fast_run(robot, _WestUnknownSlam(robot, 0.0), _HeldTarget(2.0), planner="grid")
+    assert run.look_around_m2 == 0.0  # the run's own setting: off
+    assert run._decide_and_plan() is not None
+    run.explorer_reached(np.array([4.8, 1.6]))
+    assert run.record.look_arounds == 1 and len(robot.turns) == 1  # the decision's 2 m^2

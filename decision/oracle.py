@@ -1,0 +1,450 @@
+"""A privileged reference explorer: a short route planned on the world's true map.
+
+The ``oracle`` method knows what no online explorer knows, the world itself. Before the
+run it plans a route that would see a target fraction of the explorable area
+(:func:`plan_oracle_route`); during the run it drives that route through the same loop,
+planner and follower as every other method (:class:`OracleExplorer`). Its path length
+to 93 % is a yardstick for a world: how much shorter than nearest-frontier an explorer
+could be with perfect knowledge, so an online explorer's gain can be read as a share of
+that headroom. It is a study tool, not an explorer to deploy.
+
+The route, in four steps, all on the truth (``world.grid``, occupied cells blocking):
+
+1. **Viewpoints**: the cells of a ``lattice_m`` lattice the robot (radius plus margin)
+   can stand on and reach from the start.
+2. **Views**: the explorable cells a 360-degree lidar of ``range_m`` sees from each
+   (the robot turns in place on arrival, which costs no path).
+3. **Cover and tour**: greedy set cover up to the target fraction plus ``cover_slack``;
+   an open tour from the start over the chosen viewpoints (nearest neighbour, then
+   2-opt and single-node moves) on shortest-path distances.
+4. **Prune**: viewpoints are dropped, those adding least of their own first, while the
+   route, counting what a forward ``fov_rad`` lidar sees every ``along_every_m`` on
+   the way as well as the 360-degree views at the stops, still sees the target.
+
+The result is not an optimum (the problem is a watchman route, NP-hard); it is a
+short route found with the truth, so it bounds from above what a clairvoyant explorer
+needs.
+"""
+
+from __future__ import annotations
+
+import itertools
+import logging
+import math
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from maslam.decision.candidates import visible_unknown_m2
+from maslam.decision.errors import DecisionError
+from maslam.decision.explorer import Decision, register_explorer
+from maslam.decision.frontier import FrontierExplorer
+from maslam.planning import _kernels as planning_kernels
+from maslam.planning.costmap import Costmap
+from maslam.sim.raycast import GridRaycaster
+from maslam.sim.worlds import World
+from maslam.slam import pose2
+from maslam.slam.grid import OccupancyGrid
+
+log = logging.getLogger(__name__)
+
+FloatArray = NDArray[np.float64]
+IntArray = NDArray[np.int64]
+
+
+@dataclass(frozen=True)
+class OracleRoute:
+    """A route planned on a world's true map.
+
+    ``points``: the viewpoints in visiting order (K, 2), world frame (m), the start not
+    included. ``length_m``: the tour's shortest-path length on the truth from the start
+    (m). ``coverage``: the fraction of the explorable cells the route sees by the
+    planner's own sensor model (not a driven run's coverage)."""
+
+    points: FloatArray
+    length_m: float
+    coverage: float
+
+
+def open_tour(dist: FloatArray) -> tuple[list[int], float]:
+    """A short open tour over all nodes of the (n, n) distance matrix ``dist``, starting
+    at node 0 and ending anywhere: nearest neighbour, then 2-opt reversals and single-node
+    moves until neither shortens it. Returns the order (``order[0] == 0``) and length."""
+    d = np.asarray(dist, dtype=np.float64)
+    n = len(d)
+    if d.shape != (n, n) or n == 0:
+        raise DecisionError(f"open_tour needs a square, non-empty matrix, got {d.shape}")
+    order = [0]
+    left = set(range(1, n))
+    while left:
+        nxt = min(left, key=lambda k: (d[order[-1], k], k))
+        order.append(nxt)
+        left.remove(nxt)
+
+    def length(o: list[int]) -> float:
+        return float(sum(d[o[a], o[a + 1]] for a in range(len(o) - 1)))
+
+    best = length(order)
+    improved = True
+    while improved:
+        improved = False
+        for a in range(1, n - 1):
+            for b in range(a + 1, n):
+                cand = order[:a] + order[a : b + 1][::-1] + order[b + 1 :]
+                if (cl := length(cand)) < best - 1e-9:
+                    order, best, improved = cand, cl, True
+        for a in range(1, n):
+            for b in range(1, n):
+                if a == b:
+                    continue
+                cand = order[:a] + order[a + 1 :]
+                cand.insert(b, order[a])
+                if (cl := length(cand)) < best - 1e-9:
+                    order, best, improved = cand, cl, True
+    return order, best
+
+
+class _TrueViews:
+    """What a lidar sees on a world's true map, as indices of its explorable cells."""
+
+    def __init__(self, world: World, range_m: float, rays: int) -> None:
+        g = world.grid
+        if abs(float(g.origin[2])) > 1e-9:
+            raise DecisionError("the oracle needs a world grid without rotation")
+        self.grid = g
+        self.range_m = float(range_m)
+        self.rays = int(rays)
+        h, w = g.data.shape
+        flat = np.flatnonzero(world.explorable_mask.ravel())
+        if len(flat) == 0:
+            raise DecisionError(f"world {world.name!r} has no explorable cells")
+        self.n_cells = len(flat)
+        self._index = np.full(h * w, -1, dtype=np.int64)
+        self._index[flat] = np.arange(len(flat))
+        self._rc = GridRaycaster(g, pad_m=range_m + 0.5)
+        self._steps = np.arange(0.5 * g.resolution, range_m, 0.5 * g.resolution)
+
+    def seen(
+        self, xy: FloatArray, heading: float | None = None, fov_rad: float = 2 * math.pi
+    ) -> IntArray:
+        """Explorable cells seen from ``xy`` (world m): all round (``heading`` None) or
+        within ``fov_rad`` centred on ``heading`` (rad). A beam's samples up to its first
+        wall count, the wall's own cell included."""
+        g = self.grid
+        if heading is None:
+            ang = np.linspace(-math.pi, math.pi, self.rays, endpoint=False)
+        else:
+            k = max(2, round(self.rays * fov_rad / (2 * math.pi)))
+            ang = heading + np.linspace(-fov_rad / 2, fov_rad / 2, k)
+        r = self._rc.cast([xy[0], xy[1], 0.0], ang, self.range_m)
+        r = np.where(np.isfinite(r), r, self.range_m)
+        dirs = np.stack([np.cos(ang), np.sin(ang)], axis=-1)
+        mask = self._steps[None, :] < r[:, None] + 0.5 * g.resolution
+        pts = xy[None, None, :] + self._steps[None, :, None] * dirs[:, None, :]
+        pts = pts[mask]
+        i = np.floor((pts[:, 0] - g.origin[0]) / g.resolution).astype(np.int64)
+        j = np.floor((pts[:, 1] - g.origin[1]) / g.resolution).astype(np.int64)
+        h, w = g.data.shape
+        ok = (i >= 0) & (i < w) & (j >= 0) & (j < h)
+        e = self._index[j[ok] * w + i[ok]]
+        return np.unique(e[e >= 0])
+
+
+class _TruePaths:
+    """Shortest paths on the truth's traversable cells, one Dijkstra sweep per goal."""
+
+    def __init__(self, grid: OccupancyGrid, robot_radius_m: float, margin_m: float) -> None:
+        self.grid = grid
+        self.traversable = Costmap.from_grid(
+            grid, robot_radius_m=robot_radius_m, margin_m=margin_m
+        ).traversable
+        self._sweeps: dict[tuple[int, int], tuple[FloatArray, IntArray]] = {}
+
+    def _cell(self, xy: FloatArray) -> tuple[int, int]:
+        i, j = self.grid.world_to_cell(np.asarray(xy, dtype=np.float64).reshape(1, 2))[0]
+        return int(i), int(j)
+
+    def sweep(self, goal_xy: FloatArray) -> tuple[FloatArray, IntArray]:
+        key = self._cell(goal_xy)
+        if key not in self._sweeps:
+            self._sweeps[key] = planning_kernels.grid_dijkstra(
+                self.traversable, key[0], key[1], self.grid.resolution, -1, -1, np.inf
+            )
+        return self._sweeps[key]
+
+    def distance(self, a_xy: FloatArray, b_xy: FloatArray) -> float:
+        d, _ = self.sweep(b_xy)
+        i, j = self._cell(a_xy)
+        return float(d[j, i])
+
+    def path(self, a_xy: FloatArray, b_xy: FloatArray) -> FloatArray:
+        """Cell centres (N, 2) from ``a`` to ``b`` (world m); ``a`` moved to the nearest
+        cell ``b`` is reachable from when its own is not (inside the inflation)."""
+        d, pred = self.sweep(b_xy)
+        h, w = d.shape
+        ai, aj = self._cell(a_xy)
+        inside = 0 <= ai < w and 0 <= aj < h
+        if not (inside and np.isfinite(d[aj, ai])):
+            jj, ii = np.nonzero(np.isfinite(d))
+            if len(ii) == 0:
+                return np.asarray(b_xy, dtype=np.float64).reshape(1, 2)
+            k = int(np.argmin((ii - ai) ** 2 + (jj - aj) ** 2))
+            ai, aj = int(ii[k]), int(jj[k])
+        bi, bj = self._cell(b_xy)
+        cells = []
+        k = aj * w + ai
+        flat_pred = pred.ravel()
+        while k >= 0:
+            cells.append((k % w, k // w))
+            if k == bj * w + bi:
+                break
+            k = int(flat_pred[k])
+        return self.grid.cell_to_world(np.asarray(cells, dtype=np.int64))
+
+
+def plan_oracle_route(
+    world: World,
+    *,
+    coverage: float = 0.93,
+    range_m: float = 8.0,
+    fov_rad: float = math.pi,
+    lattice_m: float = 0.5,
+    robot_radius_m: float = 0.25,
+    margin_m: float = 0.05,
+    cover_slack: float = 0.03,
+    along_every_m: float = 0.25,
+    rays: int = 180,
+) -> OracleRoute:
+    """Plan a short route that sees ``coverage`` of ``world``'s explorable cells, on its
+    true map (the module docstring has the steps). ``range_m`` and ``fov_rad``: the
+    lidar's range (m) and field of view (rad) while driving; ``lattice_m``: viewpoint
+    spacing (m); ``robot_radius_m + margin_m``: the clearance a viewpoint and a leg need."""
+    if not 0.0 < coverage < 1.0:
+        raise DecisionError(f"coverage must be in (0, 1), got {coverage}")
+    if not (range_m > 0 and lattice_m > 0 and along_every_m > 0 and 0 < fov_rad <= 2 * math.pi):
+        raise DecisionError(
+            "range_m, lattice_m and along_every_m must be > 0 and fov_rad in (0, 2 pi]"
+        )
+    views = _TrueViews(world, range_m, rays)
+    paths = _TruePaths(world.grid, robot_radius_m, margin_m)
+    g = world.grid
+    start = np.asarray(world.start, dtype=np.float64)[:2]
+    d0, _ = paths.sweep(start)
+    step = max(1, round(lattice_m / g.resolution))
+    jj, ii = np.mgrid[0 : g.data.shape[0] : step, 0 : g.data.shape[1] : step]
+    ok = np.isfinite(d0[jj, ii]) & paths.traversable[jj, ii]
+    if not ok.any():
+        raise DecisionError(f"world {world.name!r}: no viewpoint reachable from the start")
+    vp = g.cell_to_world(np.column_stack([ii[ok], jj[ok]]).astype(np.int64))
+    seen_by = [views.seen(p) for p in vp]
+    covered = np.zeros(views.n_cells, dtype=bool)
+    covered[views.seen(start)] = True
+    chosen: list[int] = []
+    goal = min(0.995, coverage + cover_slack)
+    while covered.mean() < goal:
+        gains = np.array([np.count_nonzero(~covered[s]) for s in seen_by])
+        k = int(np.argmax(gains))
+        if gains[k] == 0:
+            break
+        chosen.append(k)
+        covered[seen_by[k]] = True
+    log.info(
+        "oracle route on %s: %d viewpoints of %d cover %.3f",
+        world.name,
+        len(chosen),
+        len(vp),
+        covered.mean(),
+    )
+
+    def evaluate(sel: list[int]) -> tuple[list[int], float, float]:
+        nodes = np.vstack([start[None], vp[sel]])
+        n = len(nodes)
+        dist = np.array([[paths.distance(nodes[a], nodes[b]) for b in range(n)] for a in range(n)])
+        order, length = open_tour(dist)
+        seen = np.zeros(views.n_cells, dtype=bool)
+        seen[views.seen(start)] = True
+        for a, b in itertools.pairwise(order):
+            leg = paths.path(nodes[a], nodes[b])
+            run = 0.0
+            for q in range(1, len(leg)):
+                seg = leg[q] - leg[q - 1]
+                run += math.hypot(seg[0], seg[1])
+                if run >= along_every_m:
+                    run = 0.0
+                    seen[views.seen(leg[q], math.atan2(seg[1], seg[0]), fov_rad)] = True
+            seen[seen_by[sel[b - 1]]] = True
+        return order, length, float(seen.mean())
+
+    sel = list(chosen)
+    order, length, cov = evaluate(sel)
+    tried: set[int] = set()
+    while True:
+        count = np.zeros(views.n_cells, dtype=np.int32)
+        for k in sel:
+            count[seen_by[k]] += 1
+        own = {k: int(np.count_nonzero(count[seen_by[k]] == 1)) for k in sel}
+        dropped = False
+        for k in sorted((k for k in sel if k not in tried), key=lambda k: (own[k], k))[:8]:
+            tried.add(k)
+            rest = [x for x in sel if x != k]
+            o2, l2, c2 = evaluate(rest)
+            if c2 >= coverage:
+                sel, order, length, cov, dropped = rest, o2, l2, c2, True
+                break
+        if not dropped:
+            break
+    points = vp[[sel[b - 1] for b in order[1:]]] if sel else np.zeros((0, 2))
+    log.info(
+        "oracle route on %s: %d viewpoints, %.1f m, sees %.3f", world.name, len(sel), length, cov
+    )
+    return OracleRoute(points=np.asarray(points, dtype=np.float64), length_m=length, coverage=cov)
+
+
+@register_explorer("oracle")
+class OracleExplorer:
+    """Drives a route planned on the true map (:func:`plan_oracle_route`), then, when the
+    route is done, mops up with the frontier explorer. Privileged: it needs the world.
+
+    Each decision heads for the current viewpoint along the truth's shortest path, as
+    far as the SLAM map already shows it free (``stand_off_m`` short of the first
+    unknown cell), so the run loop's planner can reach it; such targets are held (not
+    retired on the way, :attr:`Decision.hold`). A viewpoint is passed over once its view
+    shows under ``seen_m2`` of unknown area on the map, after two failed plans, or when
+    three decisions in a row make no headway. On arrival the robot looks round
+    (``look_around_m2``, m^2): the route counts 360-degree views at its stops, and
+    turning costs no path. ``map_to_world``: the SLAM map frame's
+    pose in the world (default: the world's start, where the SLAM map is anchored).
+    """
+
+    name = "oracle"
+
+    def __init__(
+        self,
+        *,
+        world: World | None = None,
+        robot_radius_m: float = 0.25,
+        coverage: float = 0.93,
+        range_m: float = 8.0,
+        fov_rad: float = math.pi,
+        map_to_world: FloatArray | None = None,
+        stand_off_m: float = 0.3,
+        seen_m2: float = 1.0,
+        look_around_m2: float = 0.5,
+    ) -> None:
+        if world is None:
+            raise DecisionError(
+                "the oracle explorer needs the world (world=...): it plans on the true map"
+            )
+        self.world = world
+        self.robot_radius_m = robot_radius_m
+        self.route = plan_oracle_route(
+            world,
+            coverage=coverage,
+            range_m=range_m,
+            fov_rad=fov_rad,
+            robot_radius_m=robot_radius_m,
+        )
+        self._paths = _TruePaths(world.grid, robot_radius_m, 0.05)
+        t = world.start if map_to_world is None else map_to_world
+        self._t = np.asarray(t, dtype=np.float64)
+        self.stand_off_m = float(stand_off_m)
+        self.seen_m2 = float(seen_m2)
+        self.look_around_m2 = float(look_around_m2)
+        self.frontier = FrontierExplorer(robot_radius_m=robot_radius_m)
+        self.reset()
+
+    def reset(self, seed: int | None = None) -> None:
+        self.frontier.reset(seed)
+        self._next = 0  # index of the current viewpoint
+        self._fails = 0
+        self._repeats = 0
+        self._last: FloatArray | None = None
+        self.on_route = True
+        self.passed_over = 0
+
+    def _pass_over(self) -> None:
+        self._next += 1
+        self._fails = self._repeats = 0
+        self.passed_over += 1
+
+    def report_unreachable(self, target: FloatArray) -> None:
+        self.frontier.report_unreachable(target)
+        if self.on_route and self._next < len(self.route.points):
+            self._fails += 1
+            if self._fails >= 2:
+                self._pass_over()
+
+    def report_reached(self, target: FloatArray) -> None:
+        self.frontier.report_reached(target)
+
+    def decide(self, grid: OccupancyGrid, pose: FloatArray, context: Any = None) -> Decision | None:
+        pose = np.asarray(pose, dtype=np.float64)
+        h, w = grid.data.shape
+        free = grid.free_mask()
+        known = free | grid.occupied_mask()
+        while self._next < len(self.route.points):
+            v_world = self.route.points[self._next]
+            v = pose2.transform_points(pose2.inverse(self._t), v_world[None])[0]
+            vi, vj = grid.world_to_cell(v[None])[0]
+            if 0 <= vi < w and 0 <= vj < h and free[vj, vi]:
+                if visible_unknown_m2(grid, v[None])[0] < self.seen_m2:
+                    self._pass_over()  # already seen: nothing left to go there for
+                    continue
+            robot_world = pose2.transform_points(self._t, pose[None, :2])[0]
+            path_world = self._paths.path(robot_world, v_world)
+            path = pose2.transform_points(pose2.inverse(self._t), path_world)
+            ij = grid.world_to_cell(path)
+            inside = (ij[:, 0] >= 0) & (ij[:, 0] < w) & (ij[:, 1] >= 0) & (ij[:, 1] < h)
+            ok = np.zeros(len(path), dtype=bool)
+            ok[inside] = known[ij[inside, 1], ij[inside, 0]]  # a wall cell: the map's drift
+            ok |= np.hypot(*(path - pose[:2]).T) < 0.4  # the robot's own (maybe unseen) cells
+            bad = np.flatnonzero(~ok)
+            end = len(path) - 1
+            if len(bad):
+                end = max(0, int(bad[0]) - round(self.stand_off_m / grid.resolution))
+            if len(bad) and math.hypot(*(path[end] - pose[:2])) < 0.3:
+                self.on_route = False  # no known way on yet: let frontier open one
+                return self.frontier.decide(grid, pose, context)
+            target = self._snap(grid, path[end])
+            if target is None:
+                self.on_route = False
+                return self.frontier.decide(grid, pose, context)
+            if self._last is not None and math.hypot(*(target - self._last)) < 0.3:
+                self._repeats += 1
+            else:
+                self._repeats = 0
+            self._last = target
+            if self._repeats >= 3:
+                self._pass_over()
+                continue
+            if len(bad) == 0:
+                self._next += 1  # the last leg: the viewpoint itself
+                self._fails = 0
+            self.on_route = True
+            return Decision(
+                target=target,
+                hold=True,
+                look_around_m2=self.look_around_m2,
+                info={"oracle_viewpoint": self._next},
+            )
+        self.on_route = False
+        return self.frontier.decide(grid, pose, context)
+
+    def _snap(self, grid: OccupancyGrid, point: FloatArray) -> FloatArray | None:
+        """The traversable cell of the map (robot radius inflated) nearest ``point``
+        within 0.6 m, or None."""
+        cm = Costmap.from_grid(grid, robot_radius_m=self.robot_radius_m, margin_m=0.05)
+        trav = cm.traversable
+        i, j = grid.world_to_cell(point[None])[0]
+        r = round(0.6 / grid.resolution)
+        h, w = trav.shape
+        j0, j1, i0, i1 = max(0, j - r), min(h, j + r + 1), max(0, i - r), min(w, i + r + 1)
+        if j0 >= j1 or i0 >= i1:
+            return None
+        jj, ii = np.nonzero(trav[j0:j1, i0:i1])
+        if len(ii) == 0:
+            return None
+        k = int(np.argmin((ii + i0 - i) ** 2 + (jj + j0 - j) ** 2))
+        return grid.cell_to_world(np.array([[ii[k] + i0, jj[k] + j0]], dtype=np.int64))[0]

@@ -1,0 +1,115 @@
+"""The privileged oracle: a route planned on the true map, and the explorer driving it."""
+
+import math
+
+import numpy as np
+import pytest
+
+from maslam.decision.errors import DecisionError
+from maslam.decision.explorer import explorer_names, make_explorer
+from maslam.decision.oracle import OracleExplorer, _TrueViews, open_tour, plan_oracle_route
+from maslam.planning.costmap import Costmap
+from maslam.sim.generator import generate_office
+from maslam.slam.grid import OccupancyGrid
+
+
+@pytest.fixture(scope="module")
+def office():
+    return generate_office(1, target_area_m2=40, flavour="rooms")
+
+
+@pytest.fixture(scope="module")
+def route(office):
+    return plan_oracle_route(office)
+
+
+def _distances(pts):
+    return np.hypot(*(pts[:, None, :] - pts[None, :, :]).transpose(2, 0, 1))
+
+
+def test_open_tour_on_a_line_visits_in_order_from_the_start():
+    xs = np.array([0.0, 5.0, 1.0, 4.0, 2.0, 3.0])
+    order, length = open_tour(np.abs(xs[:, None] - xs[None, :]))
+    assert order[0] == 0
+    assert [xs[k] for k in order] == [0.0, 1.0, 2.0, 3.0, 4.0, 5.0]
+    assert length == pytest.approx(5.0)
+
+
+def test_open_tour_is_near_the_brute_force_optimum():
+    from itertools import pairwise, permutations
+
+    rng = np.random.default_rng(3)
+    exact = 0
+    for _ in range(20):
+        pts = rng.uniform(0, 10, (7, 2))
+        d = _distances(pts)
+        order, length = open_tour(d)
+        assert sorted(order) == list(range(7)) and order[0] == 0
+        assert length == pytest.approx(sum(d[a, b] for a, b in pairwise(order)))
+        best = min(sum(d[a, b] for a, b in pairwise((0, *p))) for p in permutations(range(1, 7)))
+        assert length <= 1.1 * best
+        exact += length <= best + 1e-9
+    assert exact >= 15
+    with pytest.raises(DecisionError, match="square"):
+        open_tour(np.zeros((2, 3)))
+
+
+def test_route_sees_the_target_by_its_own_model(office, route):
+    assert route.coverage >= 0.93
+    assert len(route.points) >= 1 and route.length_m > 0
+    # every viewpoint is a cell the inflated robot can stand on in the truth
+    trav = Costmap.from_grid(office.grid, robot_radius_m=0.25, margin_m=0.05).traversable
+    ij = office.grid.world_to_cell(route.points)
+    assert trav[ij[:, 1], ij[:, 0]].all()
+    # the tour is no shorter than the straight lines between its stops
+    stops = np.vstack([office.start[None, :2], route.points])
+    assert route.length_m >= np.hypot(*np.diff(stops, axis=0).T).sum() - 1e-6
+    # a lower target needs no longer a route; the planner is deterministic
+    low = plan_oracle_route(office, coverage=0.6)
+    assert low.length_m <= route.length_m + 1e-9 and low.coverage >= 0.6
+    again = plan_oracle_route(office)
+    np.testing.assert_array_equal(again.points, route.points)
+
+
+def test_views_stop_at_walls(office):
+    views = _TrueViews(office, 8.0, 180)
+    start = np.asarray(office.start[:2], dtype=np.float64)
+    all_round = views.seen(start)
+    ahead = views.seen(start, heading=0.0, fov_rad=math.radians(60))
+    assert 0 < len(ahead) < len(all_round)
+    assert np.isin(ahead, all_round).mean() > 0.95
+    # nothing beyond a wall: a far shorter range sees a subset
+    near = _TrueViews(office, 1.0, 180).seen(start)
+    assert len(near) < len(all_round) and np.isin(near, all_round).mean() > 0.95
+
+
+def test_bad_arguments_raise(office):
+    with pytest.raises(DecisionError, match="coverage"):
+        plan_oracle_route(office, coverage=1.0)
+    with pytest.raises(DecisionError, match="needs the world"):
+        make_explorer("oracle")
+    assert "oracle" in explorer_names()
+
+
+def test_the_explorer_heads_along_the_route_within_the_known_map(office, route):
+    # the SLAM map frame taken as the world frame (map_to_world identity)
+    ex = OracleExplorer(world=office, coverage=0.93, map_to_world=np.zeros(3))
+    g = office.grid
+    start = np.asarray(office.start, dtype=np.float64)
+    # the map: the truth within 2 m of the start, unknown elsewhere
+    jj, ii = np.mgrid[0 : g.data.shape[0], 0 : g.data.shape[1]]
+    xy = g.cell_to_world(np.column_stack([ii.ravel(), jj.ravel()])).reshape(*ii.shape, 2)
+    near = np.hypot(*(xy - start[:2]).transpose(2, 0, 1)) < 2.0
+    data = np.full_like(g.data, -1)
+    data[near] = g.data[near]
+    known = OccupancyGrid(data, g.resolution, g.origin)
+    d = ex.decide(known, start)
+    assert d is not None and d.hold and d.look_around_m2 == ex.look_around_m2
+    assert np.hypot(*(d.target - start[:2])) < 2.0
+    cell = known.world_to_cell(d.target[None])[0]
+    assert known.free_mask()[cell[1], cell[0]]  # a target the run's planner can reach
+    # with the whole truth known, every viewpoint's view is seen: frontier takes over
+    ex.reset()
+    d = ex.decide(OccupancyGrid(g.data.copy(), g.resolution, g.origin), start)
+    assert ex._next == len(route.points) and not ex.on_route
+    assert d is None or not d.hold
