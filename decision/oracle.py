@@ -106,6 +106,14 @@ def open_tour(dist: FloatArray) -> tuple[list[int], float]:
     return order, best
 
 
+def explorable_cells(world: World) -> FloatArray:
+    """The centres (N, 2) (world m) of ``world``'s explorable cells, in the order the
+    oracle's ``seen`` masks use."""
+    flat = np.flatnonzero(world.explorable_mask.ravel())
+    w = world.grid.data.shape[1]
+    return world.grid.cell_to_world(np.column_stack([flat % w, flat // w]).astype(np.int64))
+
+
 class _TrueViews:
     """What a lidar sees on a world's true map, as indices of its explorable cells."""
 
@@ -174,6 +182,19 @@ class _TruePaths:
             )
         return self._sweeps[key]
 
+    def nearest_traversable(self, xy: FloatArray) -> FloatArray:
+        """``xy`` (world m) itself when its cell is traversable, else the nearest
+        traversable cell's centre."""
+        i, j = self._cell(xy)
+        h, w = self.traversable.shape
+        if 0 <= i < w and 0 <= j < h and self.traversable[j, i]:
+            return np.asarray(xy, dtype=np.float64)[:2]
+        jj, ii = np.nonzero(self.traversable)
+        if len(ii) == 0:
+            raise DecisionError("the true map has no cell the robot fits in")
+        k = int(np.argmin((ii - i) ** 2 + (jj - j) ** 2))
+        return self.grid.cell_to_world(np.array([[ii[k], jj[k]]], dtype=np.int64))[0]
+
     def distance(self, a_xy: FloatArray, b_xy: FloatArray) -> float:
         d, _ = self.sweep(b_xy)
         i, j = self._cell(a_xy)
@@ -216,21 +237,40 @@ def plan_oracle_route(
     cover_slack: float = 0.03,
     along_every_m: float = 0.25,
     rays: int = 180,
+    start_xy: FloatArray | None = None,
+    seen: NDArray[np.bool_] | None = None,
+    views: _TrueViews | None = None,
+    paths: _TruePaths | None = None,
 ) -> OracleRoute:
     """Plan a short route that sees ``coverage`` of ``world``'s explorable cells, on its
     true map (the module docstring has the steps). ``range_m`` and ``fov_rad``: the
     lidar's range (m) and field of view (rad) while driving; ``lattice_m``: viewpoint
-    spacing (m); ``robot_radius_m + margin_m``: the clearance a viewpoint and a leg need."""
+    spacing (m); ``robot_radius_m + margin_m``: the clearance a viewpoint and a leg need.
+
+    To plan the rest of a run: ``start_xy`` (world m, default the world's start) and
+    ``seen``, the explorable cells already seen (a mask in :func:`explorable_cells`'
+    order; default what the first scan at the start sees). ``views`` and ``paths`` reuse
+    a previous call's raycaster and shortest-path sweeps."""
     if not 0.0 < coverage < 1.0:
         raise DecisionError(f"coverage must be in (0, 1), got {coverage}")
     if not (range_m > 0 and lattice_m > 0 and along_every_m > 0 and 0 < fov_rad <= 2 * math.pi):
         raise DecisionError(
             "range_m, lattice_m and along_every_m must be > 0 and fov_rad in (0, 2 pi]"
         )
-    views = _TrueViews(world, range_m, rays)
-    paths = _TruePaths(world.grid, robot_radius_m, margin_m)
+    views = views or _TrueViews(world, range_m, rays)
+    paths = paths or _TruePaths(world.grid, robot_radius_m, margin_m)
     g = world.grid
-    start = np.asarray(world.start, dtype=np.float64)[:2]
+    start = np.asarray(world.start if start_xy is None else start_xy, dtype=np.float64)[:2]
+    if seen is None:
+        seen0 = np.zeros(views.n_cells, dtype=bool)
+        seen0[views.seen(start)] = True
+    else:
+        seen0 = np.asarray(seen, dtype=bool).copy()
+        if seen0.shape != (views.n_cells,):
+            raise DecisionError(
+                f"seen must hold one flag per explorable cell ({views.n_cells}), got {seen0.shape}"
+            )
+    start = paths.nearest_traversable(start)
     d0, _ = paths.sweep(start)
     step = max(1, round(lattice_m / g.resolution))
     jj, ii = np.mgrid[0 : g.data.shape[0] : step, 0 : g.data.shape[1] : step]
@@ -239,8 +279,7 @@ def plan_oracle_route(
         raise DecisionError(f"world {world.name!r}: no viewpoint reachable from the start")
     vp = g.cell_to_world(np.column_stack([ii[ok], jj[ok]]).astype(np.int64))
     seen_by = [views.seen(p) for p in vp]
-    covered = np.zeros(views.n_cells, dtype=bool)
-    covered[views.seen(start)] = True
+    covered = seen0.copy()
     chosen: list[int] = []
     goal = min(0.995, coverage + cover_slack)
     while covered.mean() < goal:
@@ -263,8 +302,7 @@ def plan_oracle_route(
         n = len(nodes)
         dist = np.array([[paths.distance(nodes[a], nodes[b]) for b in range(n)] for a in range(n)])
         order, length = open_tour(dist)
-        seen = np.zeros(views.n_cells, dtype=bool)
-        seen[views.seen(start)] = True
+        seen = seen0.copy()
         for a, b in itertools.pairwise(order):
             leg = paths.path(nodes[a], nodes[b])
             run = 0.0
@@ -302,19 +340,34 @@ def plan_oracle_route(
     return OracleRoute(points=np.asarray(points, dtype=np.float64), length_m=length, coverage=cov)
 
 
+def _first_long_run(mask: NDArray[np.bool_], n: int) -> int | None:
+    """Index of the first element of the first run of at least ``n`` True values in
+    ``mask`` (1-D), or None."""
+    run = 0
+    for k, v in enumerate(mask):
+        run = run + 1 if v else 0
+        if run >= n:
+            return k - n + 1
+    return None
+
+
 @register_explorer("oracle")
 class OracleExplorer:
     """Drives a route planned on the true map (:func:`plan_oracle_route`), then, when the
     route is done, mops up with the frontier explorer. Privileged: it needs the world.
 
     Each decision heads for the current viewpoint along the truth's shortest path, as
-    far as the SLAM map already shows it free (``stand_off_m`` short of the first
-    unknown cell), so the run loop's planner can reach it; such targets are held (not
-    retired on the way, :attr:`Decision.hold`). A viewpoint is passed over once its view
-    shows under ``seen_m2`` of unknown area on the map, after two failed plans, or when
-    three decisions in a row make no headway. On arrival the robot looks round
-    (``look_around_m2``, m^2): the route counts 360-degree views at its stops, and
-    turning costs no path. ``map_to_world``: the SLAM map frame's
+    far as the SLAM map already shows it known (``stand_off_m`` short of the first run of
+    unknown cells longer than ``gap_m``), so the run loop's planner can reach it; such
+    targets are held (not retired on the way, :attr:`Decision.hold`). When that makes no
+    headway (the way on unseen, or the same target three times in a row) the frontier
+    explorer makes the decision; after three such stalls, or two failed plans, the
+    viewpoint is passed over, as it is once its view shows under ``seen_m2`` of unknown
+    area on the map. When the route is done and the map (scored against the truth)
+    still holds less than ``coverage``, a new route is planned over what is unseen, from
+    where the robot is, at most ``max_replans`` times; then frontier finishes. On arrival
+    the robot looks round (``look_around_m2``, m^2): the route counts 360-degree views
+    at its stops, and turning costs no path. ``map_to_world``: the SLAM map frame's
     pose in the world (default: the world's start, where the SLAM map is anchored).
     """
 
@@ -332,6 +385,8 @@ class OracleExplorer:
         stand_off_m: float = 0.3,
         seen_m2: float = 1.0,
         look_around_m2: float = 0.5,
+        max_replans: int = 3,
+        gap_m: float = 0.25,
     ) -> None:
         if world is None:
             raise DecisionError(
@@ -339,34 +394,45 @@ class OracleExplorer:
             )
         self.world = world
         self.robot_radius_m = robot_radius_m
-        self.route = plan_oracle_route(
-            world,
+        self.coverage = float(coverage)
+        self.max_replans = int(max_replans)
+        self._views = _TrueViews(world, range_m, 180)
+        self._paths = _TruePaths(world.grid, robot_radius_m, 0.05)
+        self._plan = dict(
             coverage=coverage,
             range_m=range_m,
             fov_rad=fov_rad,
             robot_radius_m=robot_radius_m,
+            views=self._views,
+            paths=self._paths,
         )
-        self._paths = _TruePaths(world.grid, robot_radius_m, 0.05)
+        self.first_route = plan_oracle_route(world, **self._plan)
+        self.route = self.first_route
+        self._cells = explorable_cells(world)
         t = world.start if map_to_world is None else map_to_world
         self._t = np.asarray(t, dtype=np.float64)
         self.stand_off_m = float(stand_off_m)
         self.seen_m2 = float(seen_m2)
         self.look_around_m2 = float(look_around_m2)
+        self.gap_m = float(gap_m)
         self.frontier = FrontierExplorer(robot_radius_m=robot_radius_m)
         self.reset()
 
     def reset(self, seed: int | None = None) -> None:
         self.frontier.reset(seed)
-        self._next = 0  # index of the current viewpoint
+        self.route = self.first_route
+        self.replans = 0
+        self._next = 0  # index of the current viewpoint in self.route
         self._fails = 0
         self._repeats = 0
+        self._stalls = 0
         self._last: FloatArray | None = None
         self.on_route = True
         self.passed_over = 0
 
     def _pass_over(self) -> None:
         self._next += 1
-        self._fails = self._repeats = 0
+        self._fails = self._repeats = self._stalls = 0
         self.passed_over += 1
 
     def report_unreachable(self, target: FloatArray) -> None:
@@ -400,37 +466,76 @@ class OracleExplorer:
             ok = np.zeros(len(path), dtype=bool)
             ok[inside] = known[ij[inside, 1], ij[inside, 0]]  # a wall cell: the map's drift
             ok |= np.hypot(*(path - pose[:2]).T) < 0.4  # the robot's own (maybe unseen) cells
-            bad = np.flatnonzero(~ok)
-            end = len(path) - 1
-            if len(bad):
-                end = max(0, int(bad[0]) - round(self.stand_off_m / grid.resolution))
-            if len(bad) and math.hypot(*(path[end] - pose[:2])) < 0.3:
-                self.on_route = False  # no known way on yet: let frontier open one
-                return self.frontier.decide(grid, pose, context)
+            # unknown runs shorter than gap_m (a cell the lidar has not hit yet) do not
+            # stop the way on; the run loop's planner goes round them
+            bad = _first_long_run(~ok, max(1, round(self.gap_m / grid.resolution)))
+            end = (
+                len(path) - 1
+                if bad is None
+                else max(0, bad - round(self.stand_off_m / grid.resolution))
+            )
             target = self._snap(grid, path[end])
-            if target is None:
+            stalled = bad is not None and math.hypot(*(path[end] - pose[:2])) < 0.3
+            if target is not None and not stalled:
+                if self._last is not None and math.hypot(*(target - self._last)) < 0.3:
+                    self._repeats += 1
+                else:
+                    self._repeats = 0
+                self._last = target
+                stalled = self._repeats >= 3
+            if stalled or target is None:
+                # no known way on yet: frontier opens one; after three such, the
+                # viewpoint is passed over
+                self._stalls += 1
+                self._repeats = 0
+                self._last = None
+                if self._stalls > 3:
+                    self._pass_over()
+                    continue
                 self.on_route = False
                 return self.frontier.decide(grid, pose, context)
-            if self._last is not None and math.hypot(*(target - self._last)) < 0.3:
-                self._repeats += 1
-            else:
-                self._repeats = 0
-            self._last = target
-            if self._repeats >= 3:
-                self._pass_over()
-                continue
-            if len(bad) == 0:
+            if bad is None:
                 self._next += 1  # the last leg: the viewpoint itself
-                self._fails = 0
+                self._fails = self._stalls = 0
             self.on_route = True
             return Decision(
                 target=target,
+                # face the way on: the unknown cells the route goes through next
+                look_at=None if bad is None else path[bad],
                 hold=True,
                 look_around_m2=self.look_around_m2,
-                info={"oracle_viewpoint": self._next},
+                info={"oracle_viewpoint": self._next, "oracle_replans": self.replans},
             )
+        if self.replans < self.max_replans and self._replan(grid, pose):
+            return self.decide(grid, pose, context)
         self.on_route = False
         return self.frontier.decide(grid, pose, context)
+
+    def seen_mask(self, grid: OccupancyGrid) -> NDArray[np.bool_]:
+        """Per explorable cell of the world (:func:`explorable_cells`): known (free or
+        occupied) on the SLAM map ``grid``."""
+        xy = pose2.transform_points(pose2.inverse(self._t), self._cells)
+        ij = grid.world_to_cell(xy)
+        h, w = grid.data.shape
+        inside = (ij[:, 0] >= 0) & (ij[:, 0] < w) & (ij[:, 1] >= 0) & (ij[:, 1] < h)
+        out = np.zeros(len(xy), dtype=bool)
+        out[inside] = grid.data[ij[inside, 1], ij[inside, 0]] >= 0
+        return out
+
+    def _replan(self, grid: OccupancyGrid, pose: FloatArray) -> bool:
+        """The route is done but the map short of the target: a new route over what is
+        still unseen, from here. False when the map already holds the target."""
+        seen = self.seen_mask(grid)
+        if seen.mean() >= self.coverage:
+            return False
+        self.replans += 1
+        here = pose2.transform_points(self._t, np.asarray(pose, dtype=np.float64)[None, :2])[0]
+        self.route = plan_oracle_route(self.world, start_xy=here, seen=seen, **self._plan)
+        self._next = self._fails = self._repeats = self._stalls = 0
+        self._last = None
+        n = len(self.route.points)
+        log.debug("oracle: re-planned %d viewpoints with %.3f seen", n, seen.mean())
+        return n > 0
 
     def _snap(self, grid: OccupancyGrid, point: FloatArray) -> FloatArray | None:
         """The traversable cell of the map (robot radius inflated) nearest ``point``

@@ -113,3 +113,26 @@ def test_the_explorer_heads_along_the_route_within_the_known_map(office, route):
     d = ex.decide(OccupancyGrid(g.data.copy(), g.resolution, g.origin), start)
     assert ex._next == len(route.points) and not ex.on_route
     assert d is None or not d.hold
+
+
+def test_the_rest_of_a_run_is_planned_from_what_was_seen(office, route):
+    from maslam.decision.oracle import explorable_cells
+
+    cells = explorable_cells(office)
+    assert len(cells) == int(office.explorable_mask.sum())
+    # half the office seen (the cells west of the median): the route covers the rest
+    seen = cells[:, 0] < np.median(cells[:, 0])
+    here = np.asarray(office.start[:2], dtype=np.float64)
+    rest = plan_oracle_route(office, start_xy=here, seen=seen)
+    assert rest.coverage >= 0.93 and len(rest.points) >= 1
+    # everything seen: nothing left to plan
+    done = plan_oracle_route(office, start_xy=here, seen=np.ones(len(cells), dtype=bool))
+    assert len(done.points) == 0 and done.length_m == 0.0
+    with pytest.raises(DecisionError, match="one flag per explorable cell"):
+        plan_oracle_route(office, seen=np.ones(3, dtype=bool))
+    # the explorer reads the same mask off a SLAM map: the truth itself is all seen
+    ex = OracleExplorer(world=office, map_to_world=np.zeros(3))
+    g = office.grid
+    assert ex.seen_mask(OccupancyGrid(g.data.copy(), g.resolution, g.origin)).all()
+    blank = OccupancyGrid(np.full_like(g.data, -1), g.resolution, g.origin)
+    assert not ex.seen_mask(blank).any()
