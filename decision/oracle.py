@@ -40,7 +40,7 @@ from numpy.typing import NDArray
 from maslam.decision.candidates import visible_unknown_m2
 from maslam.decision.errors import DecisionError
 from maslam.decision.explorer import Decision, register_explorer
-from maslam.decision.frontier import FrontierExplorer
+from maslam.decision.frontier import FrontierExplorer, path_cost_field
 from maslam.planning import _kernels as planning_kernels
 from maslam.planning.costmap import Costmap
 from maslam.sim.raycast import GridRaycaster
@@ -357,18 +357,20 @@ class OracleExplorer:
     route is done, mops up with the frontier explorer. Privileged: it needs the world.
 
     Each decision heads for the current viewpoint along the truth's shortest path, as
-    far as the SLAM map already shows it known (``stand_off_m`` short of the first run of
-    unknown cells longer than ``gap_m``), so the run loop's planner can reach it; such
-    targets are held (not retired on the way, :attr:`Decision.hold`). When that makes no
-    headway (the way on unseen, or the same target three times in a row) the frontier
-    explorer makes the decision; after three such stalls, or two failed plans, the
-    viewpoint is passed over, as it is once its view shows under ``seen_m2`` of unknown
-    area on the map. When the route is done and the map (scored against the truth)
-    still holds less than ``coverage``, a new route is planned over what is unseen, from
-    where the robot is, at most ``max_replans`` times; then frontier finishes. On arrival
-    the robot looks round (``look_around_m2``, m^2): the route counts 360-degree views
-    at its stops, and turning costs no path. ``map_to_world``: the SLAM map frame's
-    pose in the world (default: the world's start, where the SLAM map is anchored).
+    far as the SLAM map already shows it known (``stand_off_m`` short of the first run
+    of unknown cells longer than ``gap_m``, or of wall cells longer than ``wall_m``), at
+    the farthest point of that stretch the run loop's planner can reach on the map (bare
+    footprint); such targets are held (not retired on the way, :attr:`Decision.hold`).
+    When that makes no headway (the way on unseen, or the same target three times in a
+    row) the frontier explorer makes the decision; after three such stalls, or two
+    failed plans, the viewpoint is passed over, as it is once its view shows under
+    ``seen_m2`` of unknown area on the map. When the route is done and the map (scored
+    against the truth) still holds less than ``coverage``, a new route is planned over
+    what is unseen, from where the robot is, at most ``max_replans`` times; then
+    frontier finishes. On arrival the robot looks round (``look_around_m2``, m^2): the
+    route counts 360-degree views at its stops, and turning costs no path.
+    ``map_to_world``: the SLAM map frame's pose in the world (default: the world's
+    start, where the SLAM map is anchored).
     """
 
     name = "oracle"
@@ -387,6 +389,7 @@ class OracleExplorer:
         look_around_m2: float = 0.5,
         max_replans: int = 3,
         gap_m: float = 0.25,
+        wall_m: float = 0.15,
     ) -> None:
         if world is None:
             raise DecisionError(
@@ -415,6 +418,7 @@ class OracleExplorer:
         self.seen_m2 = float(seen_m2)
         self.look_around_m2 = float(look_around_m2)
         self.gap_m = float(gap_m)
+        self.wall_m = float(wall_m)
         self.frontier = FrontierExplorer(robot_radius_m=robot_radius_m)
         self.reset()
 
@@ -449,7 +453,10 @@ class OracleExplorer:
         pose = np.asarray(pose, dtype=np.float64)
         h, w = grid.data.shape
         free = grid.free_mask()
-        known = free | grid.occupied_mask()
+        occupied = grid.occupied_mask()
+        known = free | occupied
+        bare = Costmap.from_grid(grid, robot_radius_m=self.robot_radius_m, margin_m=0.0)
+        reach = np.isfinite(path_cost_field(bare, pose))
         while self._next < len(self.route.points):
             v_world = self.route.points[self._next]
             v = pose2.transform_points(pose2.inverse(self._t), v_world[None])[0]
@@ -463,19 +470,33 @@ class OracleExplorer:
             path = pose2.transform_points(pose2.inverse(self._t), path_world)
             ij = grid.world_to_cell(path)
             inside = (ij[:, 0] >= 0) & (ij[:, 0] < w) & (ij[:, 1] >= 0) & (ij[:, 1] < h)
+            near_robot = np.hypot(*(path - pose[:2]).T) < 0.4  # its own (maybe unseen) cells
+            unseen = np.ones(len(path), dtype=bool)
+            unseen[inside] = ~known[ij[inside, 1], ij[inside, 0]]
+            walled = np.zeros(len(path), dtype=bool)
+            walled[inside] = occupied[ij[inside, 1], ij[inside, 0]]
+            # the way on ends at the first run of unknown cells longer than gap_m (one
+            # the lidar has not hit yet does not stop it; the run loop's planner goes
+            # round it) or of wall cells longer than wall_m (a wall cell or two: the map's
+            # drift against the truth; more: the map shows no way through)
+            runs = [
+                _first_long_run(unseen & ~near_robot, max(1, round(self.gap_m / grid.resolution))),
+                _first_long_run(walled & ~near_robot, max(1, round(self.wall_m / grid.resolution))),
+            ]
+            bad = min((r for r in runs if r is not None), default=None)
+            end = len(path) - 1
+            if bad is not None:
+                end = max(0, bad - round(self.stand_off_m / grid.resolution))
+            # the farthest point of that stretch the run loop's planner can reach on the
+            # map (bare footprint): a door the map shows narrower than the truth is not
+            # aimed through
             ok = np.zeros(len(path), dtype=bool)
-            ok[inside] = known[ij[inside, 1], ij[inside, 0]]  # a wall cell: the map's drift
-            ok |= np.hypot(*(path - pose[:2]).T) < 0.4  # the robot's own (maybe unseen) cells
-            # unknown runs shorter than gap_m (a cell the lidar has not hit yet) do not
-            # stop the way on; the run loop's planner goes round them
-            bad = _first_long_run(~ok, max(1, round(self.gap_m / grid.resolution)))
-            end = (
-                len(path) - 1
-                if bad is None
-                else max(0, bad - round(self.stand_off_m / grid.resolution))
-            )
-            target = self._snap(grid, path[end])
-            stalled = bad is not None and math.hypot(*(path[end] - pose[:2])) < 0.3
+            ok[inside] = reach[ij[inside, 1], ij[inside, 0]]
+            ok[end + 1 :] = False
+            far = np.flatnonzero(ok)
+            target = path[far[-1]] if len(far) else None
+            last_leg = bad is None and len(far) > 0 and far[-1] == len(path) - 1
+            stalled = target is None or (not last_leg and math.hypot(*(target - pose[:2])) < 0.3)
             if target is not None and not stalled:
                 if self._last is not None and math.hypot(*(target - self._last)) < 0.3:
                     self._repeats += 1
@@ -483,7 +504,7 @@ class OracleExplorer:
                     self._repeats = 0
                 self._last = target
                 stalled = self._repeats >= 3
-            if stalled or target is None:
+            if stalled:
                 # no known way on yet: frontier opens one; after three such, the
                 # viewpoint is passed over
                 self._stalls += 1
@@ -494,7 +515,7 @@ class OracleExplorer:
                     continue
                 self.on_route = False
                 return self.frontier.decide(grid, pose, context)
-            if bad is None:
+            if last_leg:
                 self._next += 1  # the last leg: the viewpoint itself
                 self._fails = self._stalls = 0
             self.on_route = True
@@ -536,20 +557,3 @@ class OracleExplorer:
         n = len(self.route.points)
         log.debug("oracle: re-planned %d viewpoints with %.3f seen", n, seen.mean())
         return n > 0
-
-    def _snap(self, grid: OccupancyGrid, point: FloatArray) -> FloatArray | None:
-        """The traversable cell of the map (robot radius inflated) nearest ``point``
-        within 0.6 m, or None."""
-        cm = Costmap.from_grid(grid, robot_radius_m=self.robot_radius_m, margin_m=0.05)
-        trav = cm.traversable
-        i, j = grid.world_to_cell(point[None])[0]
-        r = round(0.6 / grid.resolution)
-        h, w = trav.shape
-        j0, j1, i0, i1 = max(0, j - r), min(h, j + r + 1), max(0, i - r), min(w, i + r + 1)
-        if j0 >= j1 or i0 >= i1:
-            return None
-        jj, ii = np.nonzero(trav[j0:j1, i0:i1])
-        if len(ii) == 0:
-            return None
-        k = int(np.argmin((ii + i0 - i) ** 2 + (jj + j0 - j) ** 2))
-        return grid.cell_to_world(np.array([[ii[k] + i0, jj[k] + j0]], dtype=np.int64))[0]
