@@ -496,17 +496,24 @@ class OracleExplorer:
             far = np.flatnonzero(ok)
             target = path[far[-1]] if len(far) else None
             last_leg = bad is None and len(far) > 0 and far[-1] == len(path) - 1
-            stalled = target is None or (not last_leg and math.hypot(*(target - pose[:2])) < 0.3)
-            if target is not None and not stalled:
+            # the map shows the way on but the planner cannot take it (a door narrower
+            # in the map than in the truth): no decision here opens it, so the
+            # viewpoint is passed over; a re-plan comes back for what it would have seen
+            walled_in = len(far) > 0 and far[-1] < end - round(self.stand_off_m / grid.resolution)
+            near = target is not None and math.hypot(*(target - pose[:2])) < 0.3
+            if target is not None and not (near and not last_leg):
                 if self._last is not None and math.hypot(*(target - self._last)) < 0.3:
                     self._repeats += 1
                 else:
                     self._repeats = 0
                 self._last = target
-                stalled = self._repeats >= 3
-            if stalled:
-                # no known way on yet: frontier opens one; after three such, the
-                # viewpoint is passed over
+            if (near and walled_in) or self._repeats >= 3:
+                self._pass_over()
+                self._last = None
+                continue
+            if target is None or (near and not last_leg):
+                # the way on is not seen yet: frontier opens one; after three such
+                # decisions the viewpoint is passed over
                 self._stalls += 1
                 self._repeats = 0
                 self._last = None
