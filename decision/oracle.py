@@ -351,6 +351,50 @@ def _first_long_run(mask: NDArray[np.bool_], n: int) -> int | None:
     return None
 
 
+@dataclass(frozen=True)
+class _WayOn:
+    """Where the robot can head next on the way to a viewpoint (SLAM map frame, m)."""
+
+    target: FloatArray | None  # the farthest reachable point of the known stretch
+    look_at: FloatArray | None  # the first unseen (or walled) cell after it
+    last_leg: bool  # the target is the viewpoint itself
+    walled_in: bool  # the planner cannot reach the end of the known stretch
+
+
+class _MapView:
+    """One decision's masks of the SLAM map: free, known, wall, and reachable from the
+    robot by the run loop's planner with the bare footprint."""
+
+    def __init__(self, grid: OccupancyGrid, pose: FloatArray, robot_radius_m: float) -> None:
+        self.grid = grid
+        self.free = grid.free_mask()
+        self.occupied = grid.occupied_mask()
+        self.known = self.free | self.occupied
+        bare = Costmap.from_grid(grid, robot_radius_m=robot_radius_m, margin_m=0.0)
+        self.reach = np.isfinite(path_cost_field(bare, pose))
+
+    def is_free(self, xy: FloatArray) -> bool:
+        i, j = self.grid.world_to_cell(np.asarray(xy, dtype=np.float64).reshape(1, 2))[0]
+        h, w = self.free.shape
+        return bool(0 <= i < w and 0 <= j < h and self.free[j, i])
+
+    def along(
+        self, path: FloatArray
+    ) -> tuple[NDArray[np.bool_], NDArray[np.bool_], NDArray[np.bool_]]:
+        """Per point of ``path`` (N, 2): unseen (off the map counts), wall, reachable."""
+        ij = self.grid.world_to_cell(path)
+        h, w = self.free.shape
+        inside = (ij[:, 0] >= 0) & (ij[:, 0] < w) & (ij[:, 1] >= 0) & (ij[:, 1] < h)
+        jj, ii = ij[inside, 1], ij[inside, 0]
+        unseen = np.ones(len(path), dtype=bool)
+        unseen[inside] = ~self.known[jj, ii]
+        walled = np.zeros(len(path), dtype=bool)
+        walled[inside] = self.occupied[jj, ii]
+        reach = np.zeros(len(path), dtype=bool)
+        reach[inside] = self.reach[jj, ii]
+        return unseen, walled, reach
+
+
 @register_explorer("oracle")
 class OracleExplorer:
     """Drives a route planned on the true map (:func:`plan_oracle_route`), then, when the
@@ -450,68 +494,32 @@ class OracleExplorer:
         self.frontier.report_reached(target)
 
     def decide(self, grid: OccupancyGrid, pose: FloatArray, context: Any = None) -> Decision | None:
+        """The next target (SLAM map frame, m) on the way to the current viewpoint, held;
+        or frontier's decision where the route has no way on (see the class docstring)."""
         pose = np.asarray(pose, dtype=np.float64)
-        h, w = grid.data.shape
-        free = grid.free_mask()
-        occupied = grid.occupied_mask()
-        known = free | occupied
-        bare = Costmap.from_grid(grid, robot_radius_m=self.robot_radius_m, margin_m=0.0)
-        reach = np.isfinite(path_cost_field(bare, pose))
+        view = _MapView(grid, pose, self.robot_radius_m)
         while self._next < len(self.route.points):
             v_world = self.route.points[self._next]
             v = pose2.transform_points(pose2.inverse(self._t), v_world[None])[0]
-            vi, vj = grid.world_to_cell(v[None])[0]
-            if 0 <= vi < w and 0 <= vj < h and free[vj, vi]:
-                if visible_unknown_m2(grid, v[None])[0] < self.seen_m2:
-                    self._pass_over()  # already seen: nothing left to go there for
-                    continue
-            robot_world = pose2.transform_points(self._t, pose[None, :2])[0]
-            path_world = self._paths.path(robot_world, v_world)
-            path = pose2.transform_points(pose2.inverse(self._t), path_world)
-            ij = grid.world_to_cell(path)
-            inside = (ij[:, 0] >= 0) & (ij[:, 0] < w) & (ij[:, 1] >= 0) & (ij[:, 1] < h)
-            near_robot = np.hypot(*(path - pose[:2]).T) < 0.4  # its own (maybe unseen) cells
-            unseen = np.ones(len(path), dtype=bool)
-            unseen[inside] = ~known[ij[inside, 1], ij[inside, 0]]
-            walled = np.zeros(len(path), dtype=bool)
-            walled[inside] = occupied[ij[inside, 1], ij[inside, 0]]
-            # the way on ends at the first run of unknown cells longer than gap_m (one
-            # the lidar has not hit yet does not stop it; the run loop's planner goes
-            # round it) or of wall cells longer than wall_m (a wall cell or two: the map's
-            # drift against the truth; more: the map shows no way through)
-            runs = [
-                _first_long_run(unseen & ~near_robot, max(1, round(self.gap_m / grid.resolution))),
-                _first_long_run(walled & ~near_robot, max(1, round(self.wall_m / grid.resolution))),
-            ]
-            bad = min((r for r in runs if r is not None), default=None)
-            end = len(path) - 1
-            if bad is not None:
-                end = max(0, bad - round(self.stand_off_m / grid.resolution))
-            # the farthest point of that stretch the run loop's planner can reach on the
-            # map (bare footprint): a door the map shows narrower than the truth is not
-            # aimed through
-            ok = np.zeros(len(path), dtype=bool)
-            ok[inside] = reach[ij[inside, 1], ij[inside, 0]]
-            ok[end + 1 :] = False
-            far = np.flatnonzero(ok)
-            target = path[far[-1]] if len(far) else None
-            last_leg = bad is None and len(far) > 0 and far[-1] == len(path) - 1
-            # the map shows the way on but the planner cannot take it (a door narrower
-            # in the map than in the truth): no decision here opens it, so the
-            # viewpoint is passed over; a re-plan comes back for what it would have seen
-            walled_in = len(far) > 0 and far[-1] < end - round(self.stand_off_m / grid.resolution)
-            near = target is not None and math.hypot(*(target - pose[:2])) < 0.3
-            if target is not None and not (near and not last_leg):
-                if self._last is not None and math.hypot(*(target - self._last)) < 0.3:
+            if view.is_free(v) and visible_unknown_m2(grid, v[None])[0] < self.seen_m2:
+                self._pass_over()  # already seen: nothing left to go there for
+                continue
+            way = self._way_on(view, pose, v_world)
+            near = way.target is not None and math.hypot(*(way.target - pose[:2])) < 0.3
+            if way.target is not None and not (near and not way.last_leg):
+                if self._last is not None and math.hypot(*(way.target - self._last)) < 0.3:
                     self._repeats += 1
                 else:
                     self._repeats = 0
-                self._last = target
-            if (near and walled_in) or self._repeats >= 3:
+                self._last = way.target
+            if (near and way.walled_in) or self._repeats >= 3:
+                # the map shows the way on but the planner cannot take it (a door
+                # narrower in the map than in the truth), or no headway: no decision
+                # here opens it; a re-plan comes back for what the viewpoint would see
                 self._pass_over()
                 self._last = None
                 continue
-            if target is None or (near and not last_leg):
+            if way.target is None or (near and not way.last_leg):
                 # the way on is not seen yet: frontier opens one; after three such
                 # decisions the viewpoint is passed over
                 self._stalls += 1
@@ -522,14 +530,13 @@ class OracleExplorer:
                     continue
                 self.on_route = False
                 return self.frontier.decide(grid, pose, context)
-            if last_leg:
+            if way.last_leg:
                 self._next += 1  # the last leg: the viewpoint itself
                 self._fails = self._stalls = 0
             self.on_route = True
             return Decision(
-                target=target,
-                # face the way on: the unknown cells the route goes through next
-                look_at=None if bad is None else path[bad],
+                target=way.target,
+                look_at=way.look_at,  # face the way on: the unseen cells next on the route
                 hold=True,
                 look_around_m2=self.look_around_m2,
                 info={"oracle_viewpoint": self._next, "oracle_replans": self.replans},
@@ -538,6 +545,38 @@ class OracleExplorer:
             return self.decide(grid, pose, context)
         self.on_route = False
         return self.frontier.decide(grid, pose, context)
+
+    def _way_on(self, view: _MapView, pose: FloatArray, v_world: FloatArray) -> _WayOn:
+        """How far the map lets the robot follow the truth's path to viewpoint
+        ``v_world`` (world m) now.
+
+        The way on ends at the first run of unknown cells longer than ``gap_m`` (one
+        the lidar has not hit yet does not stop it; the run loop's planner goes round
+        it) or of wall cells longer than ``wall_m`` (a wall cell or two: the map's
+        drift against the truth; more: the map shows no way through), ``stand_off_m``
+        short of it. The target is the farthest point of that stretch the planner can
+        reach on the map (bare footprint)."""
+        res = view.grid.resolution
+        robot_world = pose2.transform_points(self._t, pose[None, :2])[0]
+        path = pose2.transform_points(
+            pose2.inverse(self._t), self._paths.path(robot_world, v_world)
+        )
+        unseen, walled, reach = view.along(path)
+        near_robot = np.hypot(*(path - pose[:2]).T) < 0.4  # its own (maybe unseen) cells
+        runs = [
+            _first_long_run(unseen & ~near_robot, max(1, round(self.gap_m / res))),
+            _first_long_run(walled & ~near_robot, max(1, round(self.wall_m / res))),
+        ]
+        bad = min((r for r in runs if r is not None), default=None)
+        end = len(path) - 1 if bad is None else max(0, bad - round(self.stand_off_m / res))
+        reach[end + 1 :] = False
+        far = np.flatnonzero(reach)
+        return _WayOn(
+            target=path[far[-1]] if len(far) else None,
+            look_at=None if bad is None else path[bad],
+            last_leg=bad is None and len(far) > 0 and far[-1] == len(path) - 1,
+            walled_in=len(far) > 0 and far[-1] < end - round(self.stand_off_m / res),
+        )
 
     def seen_mask(self, grid: OccupancyGrid) -> NDArray[np.bool_]:
         """Per explorable cell of the world (:func:`explorable_cells`): known (free or
