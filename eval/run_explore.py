@@ -99,7 +99,9 @@ def run_explore_command(
         # a privileged explorer (oracle): the truth, and the lidar it plans its views for
         kwargs.update(
             world=w,
-            coverage=cfg.eval.stop_at_completeness or 0.93,
+            # the route is planned for the stop fraction (below 1: the last cells of a
+            # world are never all seen)
+            coverage=min(cfg.eval.stop_at_completeness or 0.93, 0.99),
             range_m=cfg.sim.lidar_range_m,
             fov_rad=cfg.sim.lidar_fov_rad,
         )
