@@ -340,6 +340,60 @@ def plan_oracle_route(
     return OracleRoute(points=np.asarray(points, dtype=np.float64), length_m=length, coverage=cov)
 
 
+class RestPlanner:
+    """Plans, on ``world``'s true map, the rest of a run from a state: the oracle's route
+    (:func:`plan_oracle_route`) from ``start_xy`` over the explorable cells not yet
+    ``seen``. Its raycaster and shortest-path sweeps are built once and reused, so each
+    call costs the lattice's views and the tour (about 1-10 s on env2-4).
+
+    The route's length measures what a run has left behind: the path a driver that
+    knows the map would still need (:mod:`maslam.eval.leftover`)."""
+
+    def __init__(
+        self,
+        world: World,
+        *,
+        coverage: float = 0.93,
+        range_m: float = 8.0,
+        fov_rad: float = math.pi,
+        robot_radius_m: float = 0.25,
+        margin_m: float = 0.05,
+        rays: int = 180,
+    ) -> None:
+        if not 0.0 < coverage < 1.0:
+            raise DecisionError(f"coverage must be in (0, 1), got {coverage}")
+        self.world = world
+        self.views = _TrueViews(world, range_m, rays)
+        self.paths = _TruePaths(world.grid, robot_radius_m, margin_m)
+        self.options = dict(
+            coverage=float(coverage),
+            range_m=float(range_m),
+            fov_rad=float(fov_rad),
+            robot_radius_m=float(robot_radius_m),
+            margin_m=float(margin_m),
+        )
+
+    @property
+    def n_cells(self) -> int:
+        """The number of explorable cells (the length of a ``seen`` mask)."""
+        return self.views.n_cells
+
+    def plan(
+        self, seen: NDArray[np.bool_] | None = None, start_xy: FloatArray | None = None
+    ) -> OracleRoute:
+        """The route from ``start_xy`` (world m; default the world's start) that sees
+        ``coverage`` of the explorable cells, counting ``seen`` (in
+        :func:`explorable_cells`' order; default the first scan's view) as seen."""
+        return plan_oracle_route(
+            self.world,
+            start_xy=start_xy,
+            seen=seen,
+            views=self.views,
+            paths=self.paths,
+            **self.options,
+        )
+
+
 def _first_long_run(mask: NDArray[np.bool_], n: int) -> int | None:
     """Index of the first element of the first run of at least ``n`` True values in
     ``mask`` (1-D), or None."""
@@ -445,17 +499,15 @@ class OracleExplorer:
         self.robot_radius_m = robot_radius_m
         self.coverage = float(coverage)
         self.max_replans = int(max_replans)
-        self._views = _TrueViews(world, range_m, 180)
-        self._paths = _TruePaths(world.grid, robot_radius_m, 0.05)
-        self._plan = dict(
+        self._rest = RestPlanner(
+            world,
             coverage=coverage,
             range_m=range_m,
             fov_rad=fov_rad,
             robot_radius_m=robot_radius_m,
-            views=self._views,
-            paths=self._paths,
         )
-        self.first_route = plan_oracle_route(world, **self._plan)
+        self._paths = self._rest.paths
+        self.first_route = self._rest.plan()
         self.route = self.first_route
         self._cells = explorable_cells(world)
         t = world.start if map_to_world is None else map_to_world
@@ -605,7 +657,7 @@ class OracleExplorer:
             return False
         self.replans += 1
         here = pose2.transform_points(self._t, np.asarray(pose, dtype=np.float64)[None, :2])[0]
-        self.route = plan_oracle_route(self.world, start_xy=here, seen=seen, **self._plan)
+        self.route = self._rest.plan(seen, here)
         self._next = self._fails = self._repeats = self._stalls = 0
         self._last = None
         n = len(self.route.points)

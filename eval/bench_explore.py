@@ -876,6 +876,8 @@ def _record(spec: RunSpec, metrics: Mapping[str, Any], resumed: bool) -> dict[st
     rec["resumed"] = resumed
     rec["dir"] = str(spec.out)
     rec["reach"] = reach_levels(spec.out / "coverage.csv")
+    if metrics.get("leftover") is not None:  # eval.leftover_at
+        rec["leftover"] = metrics["leftover"]
     return rec
 
 
@@ -1011,6 +1013,7 @@ def run_bench_explore(
         "paired": paired,
         "groups": groups,
         "reach": reach,
+        "leftover": leftover_table(runs, methods, labels),
     }
     write_summary(out / "summary.json", _json_safe(summary))
     (out / "results.md").write_text(results_markdown(summary))
@@ -1160,6 +1163,75 @@ def results_markdown(summary: Mapping[str, Any]) -> str:
             if summary.get("reach")
             else ""
         )
+        + leftover_markdown(summary.get("leftover") or {})
+    )
+
+
+def leftover_table(
+    runs: Sequence[Mapping[str, Any]],
+    methods: Sequence[str] | None = None,
+    worlds: Sequence[str] | None = None,
+) -> dict[str, dict[str, dict[str, dict[str, Any]]]]:
+    """Per world, method and level of ``eval.leftover_at`` (:mod:`maslam.eval.leftover`),
+    over the runs that reached the level: ``n``, the path driven to it
+    (``length_m_mean``), the clairvoyant rest as planned (``rest_route_m_mean``) and the
+    path the run then drove to the stop fraction (``driven_rest_m_mean``, over the runs
+    that got there), and ``driven_over_planned``, the ratio of those two means over the
+    runs that have both. Empty when no run was probed."""
+    probed = [r for r in runs if r.get("leftover")]
+    if not probed:
+        return {}
+    method_order, world_order = _orders(probed, methods, worlds, "leftover_table")
+    out: dict[str, dict[str, dict[str, dict[str, Any]]]] = {}
+    for w in world_order:
+        for m in method_order:
+            rows = [
+                x for r in probed if r["world"] == w and r["method"] == m for x in r["leftover"]
+            ]
+            for q in sorted({x["level"] for x in rows}):
+                at = [x for x in rows if x["level"] == q]
+                both = [x for x in at if x.get("driven_rest_m") is not None]
+                planned = sum(x["rest_route_m"] for x in both)
+                cell = {
+                    "n": len(at),
+                    "length_m_mean": float(np.mean([x["length_m"] for x in at])),
+                    "rest_route_m_mean": float(np.mean([x["rest_route_m"] for x in at])),
+                    "driven_rest_m_mean": (
+                        float(np.mean([x["driven_rest_m"] for x in both])) if both else None
+                    ),
+                    "driven_over_planned": (
+                        sum(x["driven_rest_m"] for x in both) / planned if planned > 0 else None
+                    ),
+                }
+                out.setdefault(w, {}).setdefault(m, {})[f"{q:g}"] = cell
+    return out
+
+
+def leftover_markdown(table: Mapping[str, Mapping[str, Mapping[str, Mapping[str, Any]]]]) -> str:
+    """:func:`leftover_table` as markdown ("" when empty)."""
+    if not table:
+        return ""
+
+    def f(x: float | None, fmt: str) -> str:
+        return "-" if x is None else format(x, fmt)
+
+    rows = [
+        f"| {w} | {m} | {100 * float(q):.0f} % | {c['n']} | {c['length_m_mean']:.1f} m | "
+        f"{c['rest_route_m_mean']:.1f} m | {f(c['driven_rest_m_mean'], '.1f')} m | "
+        f"{f(c['driven_over_planned'], '.2f')} |"
+        for w, ms in table.items()
+        for m, lv in ms.items()
+        for q, c in lv.items()
+    ]
+    return (
+        "\nWhat each run left behind (`eval.leftover_at`): at each completeness level, the "
+        "path driven so far, the clairvoyant rest (the oracle's route on the true map from "
+        "the robot's state to the stop fraction) and the path the run then drove there, "
+        "means over the runs that reached the level:\n\n"
+        "| world | method | level | n | driven to it | clairvoyant rest, planned | "
+        "rest, driven | driven / planned |\n|---|---|---|---|---|---|---|---|\n"
+        + "\n".join(rows)
+        + "\n"
     )
 
 

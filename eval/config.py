@@ -13,7 +13,7 @@ from pathlib import Path
 from typing import Any
 
 import yaml
-from pydantic import Field, ValidationError
+from pydantic import Field, ValidationError, field_validator
 
 from maslam.decision.config import DecisionConfig
 from maslam.planning.config import PlanningConfig
@@ -103,6 +103,22 @@ class EvalConfig(StrictModel):
         "view it was chosen for has mostly been seen); 0: only when no unknown cell is "
         "left within 1 m of it (ours, session 22)",
     )
+
+    leftover_at: list[float] = Field(
+        default_factory=list,
+        description="completeness levels (fractions) at which the privileged oracle plans, "
+        "on the true map, the rest of the run from the robot's state to the stop fraction "
+        "(default 0.93); metrics.json's leftover holds each route's length beside the path "
+        "the run then drove (maslam.eval.leftover; ours, session 40); empty: off. Needs "
+        "the world's truth, so only for simulated runs; each level costs one route plan",
+    )
+
+    @field_validator("leftover_at")
+    @classmethod
+    def _leftover_levels(cls, v: list[float]) -> list[float]:
+        if any(not 0.0 < x < 1.0 for x in v):
+            raise ValueError(f"leftover_at levels must lie in (0, 1), got {v}")
+        return sorted(set(v))
 
 
 class MaslamConfig(StrictModel):

@@ -55,6 +55,15 @@ class CoverageScorer:
             self._lookup_key = key
         return self._lookup
 
+    def known_mask(self, slam_grid: OccupancyGrid) -> NDArray[np.bool_]:
+        """Per explorable cell (in row-major order of the truth's grid, the order of
+        :func:`maslam.decision.oracle.explorable_cells`): known on ``slam_grid``."""
+        ij = slam_grid.world_to_cell(self._xy_slam)
+        inside = slam_grid.in_bounds(ij)
+        out = np.zeros(self.n_cells, dtype=bool)
+        out[inside] = slam_grid.data[ij[inside, 1], ij[inside, 0]] >= 0
+        return out
+
     def coverage(self, slam_grid: OccupancyGrid) -> float:
         """Fraction in [0, 1] of explorable cells that ``slam_grid`` marks as known."""
         rows, cols = self._cells(slam_grid)

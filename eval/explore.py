@@ -41,6 +41,7 @@ from maslam.decision.explorer import (
 )
 from maslam.eval.coverage import CoverageLog, CoverageScorer
 from maslam.eval.errors import EvalError
+from maslam.eval.leftover import LeftoverProbe, leftover_metrics
 from maslam.planning import Follower, Limits, plan, polyline_length, smooth
 from maslam.planning.follower import blocked_clearance, polyline_blockers
 from maslam.sim.worlds import World
@@ -92,6 +93,8 @@ class RunRecord:
     # way when the run stopped; replaced, never expected, for a path that got no outcome
     # before the next one started); SLAM-frame metres, robot seconds
     paths: list[tuple[float | str, ...]] = field(default_factory=list)
+    # the clairvoyant rest at completeness levels (maslam.eval.leftover; None: not probed)
+    leftover: list[dict[str, Any]] | None = None
 
 
 #: the columns of ``paths.csv`` (one row per followed path; positions in the SLAM frame,
@@ -160,6 +163,7 @@ class ExplorationRun:
         look_around_m2: float = 0.0,
         lidar_fov_rad: float = math.pi,
         lidar_range_m: float = 8.0,
+        leftover: LeftoverProbe | None = None,
     ) -> None:
         if mode not in ("physics", "fast"):
             raise EvalError(f"mode must be physics or fast, got {mode!r}")
@@ -249,6 +253,10 @@ class ExplorationRun:
         self._est_scan = np.zeros(3)  # SLAM pose at the last scan (SLAM frame)
         self._odom_scan = np.zeros(3)  # odometry at the last scan
         self._next_frame_s = 0.0
+        # the clairvoyant rest, planned when coverage first reaches each of its levels
+        self.leftover = leftover
+        if leftover is not None:
+            self.record.leftover = leftover.rows
         self._look_at: FloatArray | None = None
         self._plan_margin = self.margin_m  # safety margin of the current path (m)
 
@@ -284,6 +292,10 @@ class ExplorationRun:
     def _sample(self, grid: OccupancyGrid) -> float:
         cov = self.scorer.coverage(grid)
         self.record.coverage.add(self.time_s, self.record.length_m, cov)
+        if self.leftover is not None and self.leftover.pending:
+            gts = self.record.gt_poses
+            xy = gts[-1][:2] if gts else np.asarray(self.world.start, dtype=np.float64)[:2]
+            self.leftover.sample(cov, self.scorer, grid, xy, self.time_s, self.record.length_m)
         if self.frame_every_s is not None and self.time_s >= self._next_frame_s:
             self.record.frames.append(self._frame(grid))
             self._next_frame_s = self.time_s + self.frame_every_s
@@ -826,6 +838,11 @@ def summarise(
         # the SLAM back-end's counters (keyframes, loop closures accepted / rejected, ...);
         # its timings stay out, so that a fast-mode run's metrics are repeatable
         "slam": {k: int(v) for k, v in slam.stats.items() if not k.endswith("_ms_total")},
+        **(
+            {}
+            if record.leftover is None
+            else {"leftover": leftover_metrics(record.leftover, record.coverage)}
+        ),
     }
 
 

@@ -101,7 +101,7 @@ def run_explore_command(
             world=w,
             # the route is planned for the stop fraction (below 1: the last cells of a
             # world are never all seen)
-            coverage=min(cfg.eval.stop_at_completeness or 0.93, 0.99),
+            coverage=_planned_to(cfg),
             range_m=cfg.sim.lidar_range_m,
             fov_rad=cfg.sim.lidar_fov_rad,
         )
@@ -118,6 +118,25 @@ def run_explore_command(
     slam = pipeline_from_config(cfg.slam)
     p = cfg.planning
     progress = _Progress() if live_progress else None
+    leftover = None
+    levels = [q for q in cfg.eval.leftover_at if q < _planned_to(cfg)]
+    if len(levels) < len(cfg.eval.leftover_at):
+        log.warning(
+            "eval.leftover_at: levels at or above %.2f (the fraction the rest is planned "
+            "to) are left out",
+            _planned_to(cfg),
+        )
+    if levels:
+        from maslam.eval.leftover import LeftoverProbe
+
+        leftover = LeftoverProbe(
+            w,
+            levels,
+            coverage=_planned_to(cfg),
+            range_m=cfg.sim.lidar_range_m,
+            fov_rad=cfg.sim.lidar_fov_rad,
+            robot_radius_m=cfg.planning.robot_radius_m,
+        )
     run = ExplorationRun(
         w,
         explorer,
@@ -151,6 +170,7 @@ def run_explore_command(
         frame_every_s=10.0 if gif else None,
         progress=progress,
         structure=cfg.structure,
+        leftover=leftover,
     )
     try:
         record = run.run()
@@ -174,6 +194,12 @@ def run_explore_command(
         )
     write_outputs(out, record, slam, w, metrics)
     return metrics
+
+
+def _planned_to(cfg: MaslamConfig) -> float:
+    """The fraction privileged routes are planned to (the oracle's, the leftover's): the
+    stop fraction, or 0.93; below 1, since the last cells of a world are never all seen."""
+    return min(cfg.eval.stop_at_completeness or 0.93, 0.99)
 
 
 def config_as_used(cfg: MaslamConfig, explorer: Any) -> MaslamConfig:
