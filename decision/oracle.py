@@ -460,10 +460,9 @@ class OracleExplorer:
     the farthest point of that stretch the run loop's planner can reach on the map (bare
     footprint); such targets are held (not retired on the way, :attr:`Decision.hold`).
     Where the way on is not seen yet, the frontier explorer makes the decision; after
-    three such stalls, two failed plans, or the same target three times in a row
-    without the robot getting ``headway_m`` (m) nearer to it than it had been, the
-    viewpoint is passed over, as it is once its view shows under ``seen_m2`` of unknown
-    area on the map.
+    three such stalls, two failed plans, or the same target three times in a row with
+    the robot moving less than ``headway_m`` (m) in between, the viewpoint is passed
+    over, as it is once its view shows under ``seen_m2`` of unknown area on the map.
     When the route is done and the map (scored against the truth) still holds less
     than ``coverage``, a new route is planned over what is unseen, from where the robot
     is, at most ``max_replans`` times; then frontier finishes. On arrival the robot
@@ -531,7 +530,7 @@ class OracleExplorer:
         self._repeats = 0
         self._stalls = 0
         self._last: FloatArray | None = None
-        self._best_d = math.inf  # the nearest the robot has been to the repeated target
+        self._last_pose: FloatArray | None = None
         self.on_route = True
         self.passed_over = 0
 
@@ -564,18 +563,15 @@ class OracleExplorer:
             way = self._way_on(view, pose, v_world)
             near = way.target is not None and math.hypot(*(way.target - pose[:2])) < 0.3
             if way.target is not None and not (near and not way.last_leg):
-                d = math.hypot(*(way.target - pose[:2]))
-                if self._last is not None and math.hypot(*(way.target - self._last)) < 0.3:
-                    # the same target again: no headway unless the robot is nearer to it
-                    # than it has been (a long leg the run loop broke off on the way),
-                    # so driving back and forth still counts
-                    if d < self._best_d - self.headway_m:
-                        self._repeats, self._best_d = 0, d
-                    else:
-                        self._repeats += 1
-                else:
-                    self._repeats, self._best_d = 0, d
+                same = self._last is not None and math.hypot(*(way.target - self._last)) < 0.3
+                moved = self._last_pose is not None and (
+                    math.hypot(*(pose[:2] - self._last_pose)) >= self.headway_m
+                )
+                # the same target again counts as no headway only when the robot has not
+                # moved since (a long leg the run loop breaks off on the way is headway)
+                self._repeats = self._repeats + 1 if same and not moved else 0
                 self._last = way.target
+                self._last_pose = pose[:2].copy()
             if (near and way.walled_in) or self._repeats >= 3:
                 # the map shows the way on but the planner cannot take it (a door
                 # narrower in the map than in the truth), or no headway: no decision
