@@ -459,15 +459,14 @@ class OracleExplorer:
     of unknown cells longer than ``gap_m``, or of wall cells longer than ``wall_m``), at
     the farthest point of that stretch the run loop's planner can reach on the map (bare
     footprint); such targets are held (not retired on the way, :attr:`Decision.hold`).
-    Where the way on is not seen yet, the frontier explorer makes the decision; after
-    three such stalls, two failed plans, or the same target three times in a row with
-    the robot moving less than ``headway_m`` (m) in between, the viewpoint is passed
-    over, as it is once its view shows under ``seen_m2`` of unknown area on the map.
-    When the route is done and the map (scored against the truth) still holds less
-    than ``coverage``, a new route is planned over what is unseen, from where the robot
-    is, at most ``max_replans`` times; then frontier finishes. On arrival the robot
-    looks round (``look_around_m2``, m^2): the route counts 360-degree views at its
-    stops, and turning costs no path.
+    When that makes no headway (the way on unseen, or the same target three times in a
+    row) the frontier explorer makes the decision; after three such stalls, or two
+    failed plans, the viewpoint is passed over, as it is once its view shows under
+    ``seen_m2`` of unknown area on the map. When the route is done and the map (scored
+    against the truth) still holds less than ``coverage``, a new route is planned over
+    what is unseen, from where the robot is, at most ``max_replans`` times; then
+    frontier finishes. On arrival the robot looks round (``look_around_m2``, m^2): the
+    route counts 360-degree views at its stops, and turning costs no path.
     ``map_to_world``: the SLAM map frame's pose in the world (default: the world's
     start, where the SLAM map is anchored).
     """
@@ -489,7 +488,6 @@ class OracleExplorer:
         max_replans: int = 3,
         gap_m: float = 0.25,
         wall_m: float = 0.15,
-        headway_m: float = 0.5,
     ) -> None:
         if world is None:
             raise DecisionError(
@@ -517,7 +515,6 @@ class OracleExplorer:
         self.look_around_m2 = float(look_around_m2)
         self.gap_m = float(gap_m)
         self.wall_m = float(wall_m)
-        self.headway_m = float(headway_m)
         self.frontier = FrontierExplorer(robot_radius_m=robot_radius_m)
         self.reset()
 
@@ -530,7 +527,6 @@ class OracleExplorer:
         self._repeats = 0
         self._stalls = 0
         self._last: FloatArray | None = None
-        self._last_pose: FloatArray | None = None
         self.on_route = True
         self.passed_over = 0
 
@@ -563,15 +559,11 @@ class OracleExplorer:
             way = self._way_on(view, pose, v_world)
             near = way.target is not None and math.hypot(*(way.target - pose[:2])) < 0.3
             if way.target is not None and not (near and not way.last_leg):
-                same = self._last is not None and math.hypot(*(way.target - self._last)) < 0.3
-                moved = self._last_pose is not None and (
-                    math.hypot(*(pose[:2] - self._last_pose)) >= self.headway_m
-                )
-                # the same target again counts as no headway only when the robot has not
-                # moved since (a long leg the run loop breaks off on the way is headway)
-                self._repeats = self._repeats + 1 if same and not moved else 0
+                if self._last is not None and math.hypot(*(way.target - self._last)) < 0.3:
+                    self._repeats += 1
+                else:
+                    self._repeats = 0
                 self._last = way.target
-                self._last_pose = pose[:2].copy()
             if (near and way.walled_in) or self._repeats >= 3:
                 # the map shows the way on but the planner cannot take it (a door
                 # narrower in the map than in the truth), or no headway: no decision

@@ -136,33 +136,3 @@ def test_the_rest_of_a_run_is_planned_from_what_was_seen(office, route):
     assert ex.seen_mask(OccupancyGrid(g.data.copy(), g.resolution, g.origin)).all()
     blank = OccupancyGrid(np.full_like(g.data, -1), g.resolution, g.origin)
     assert not ex.seen_mask(blank).any()
-
-
-def test_the_same_target_passes_a_viewpoint_over_only_when_the_robot_makes_no_headway(
-    office, route
-):
-    ex = OracleExplorer(world=office, coverage=0.93, map_to_world=np.zeros(3))
-    g = office.grid
-    start = np.asarray(office.start, dtype=np.float64)
-    jj, ii = np.mgrid[0 : g.data.shape[0], 0 : g.data.shape[1]]
-    xy = g.cell_to_world(np.column_stack([ii.ravel(), jj.ravel()])).reshape(*ii.shape, 2)
-    near = np.hypot(*(xy - start[:2]).transpose(2, 0, 1)) < 2.0
-    data = np.full_like(g.data, -1)
-    data[near] = g.data[near]
-    known = OccupancyGrid(data, g.resolution, g.origin)
-    first = ex.decide(known, start)
-    assert first is not None and first.hold
-    # half-way to the target and back, again and again (a leg the loop breaks off):
-    # the same target, but headway each time, so the viewpoint stays
-    step = (first.target - start[:2]) * 0.5
-    assert np.hypot(*step) >= ex.headway_m
-    for k in range(6):
-        pose = start.copy()
-        pose[:2] += step * (k % 2 == 0)
-        d = ex.decide(known, pose)
-        assert d is not None and np.hypot(*(d.target - first.target)) < 0.3
-    assert ex.passed_over == 0
-    # standing still: the third repeat passes the viewpoint over
-    for _ in range(4):
-        ex.decide(known, start)
-    assert ex.passed_over >= 1
