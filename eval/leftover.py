@@ -6,10 +6,11 @@ left pockets all over it. :class:`LeftoverProbe` measures that. The first time t
 holds a level's fraction of the explorable area, the privileged oracle
 (:class:`maslam.decision.oracle.RestPlanner`) plans, on the true map, a short route from
 the robot's true position that sees the rest up to the run's stop fraction. Its length
-(m) is the leftover: the path a driver that knows the map would still need from that
-state. Comparing it with the path the explorer then drives to the stop fraction splits a
-method's end-game cost into what its sweep left (the leftover) and how it collects it
-(driven / planned).
+(m) is the leftover: about the path a driver that knows the map would still need from
+that state. The planner's route is short, not the shortest, and planned afresh at each
+level, so compare methods at the same level by it; the path a run then drives is
+recorded beside it, but the ratio of the two is no efficiency (the oracle, driving the
+route it planned at the start, needs less than a fresh plan from its own state).
 
 Turned on by ``eval.leftover_at`` (a list of levels; empty: off). Each level costs one
 route plan (about 1-10 s of wall time on env2-4); the run itself is unchanged.
