@@ -373,11 +373,6 @@ class RestPlanner:
             margin_m=float(margin_m),
         )
 
-    @property
-    def n_cells(self) -> int:
-        """The number of explorable cells (the length of a ``seen`` mask)."""
-        return self.views.n_cells
-
     def plan(
         self, seen: NDArray[np.bool_] | None = None, start_xy: FloatArray | None = None
     ) -> OracleRoute:

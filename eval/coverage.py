@@ -42,31 +42,31 @@ class CoverageScorer:
         self.n_cells = len(ii)
         self.area_m2 = self.n_cells * truth.cell_area_m2
         self._lookup_key: tuple | None = None
-        self._lookup: tuple[NDArray[np.int64], NDArray[np.int64]] | None = None
+        self._lookup: tuple[NDArray[np.int64], NDArray[np.int64], NDArray[np.bool_]] | None = None
 
     def _cells(self, g: OccupancyGrid):
-        """Grid rows and columns of the explorable cells inside the grid, cached for as
-        long as the SLAM grid keeps its geometry (it grows rarely)."""
+        """Grid rows and columns of the explorable cells inside the grid, and which
+        explorable cells those are (a mask), cached for as long as the SLAM grid keeps
+        its geometry (it grows rarely)."""
         key = (g.resolution, g.data.shape, tuple(np.asarray(g.origin, dtype=float).tolist()))
         if key != self._lookup_key:
             ij = g.world_to_cell(self._xy_slam)
             inside = g.in_bounds(ij)
-            self._lookup = (ij[inside, 1], ij[inside, 0])
+            self._lookup = (ij[inside, 1], ij[inside, 0], inside)
             self._lookup_key = key
         return self._lookup
 
     def known_mask(self, slam_grid: OccupancyGrid) -> NDArray[np.bool_]:
         """Per explorable cell (in row-major order of the truth's grid, the order of
         :func:`maslam.decision.oracle.explorable_cells`): known on ``slam_grid``."""
-        ij = slam_grid.world_to_cell(self._xy_slam)
-        inside = slam_grid.in_bounds(ij)
+        rows, cols, inside = self._cells(slam_grid)
         out = np.zeros(self.n_cells, dtype=bool)
-        out[inside] = slam_grid.data[ij[inside, 1], ij[inside, 0]] >= 0
+        out[inside] = slam_grid.data[rows, cols] >= 0
         return out
 
     def coverage(self, slam_grid: OccupancyGrid) -> float:
         """Fraction in [0, 1] of explorable cells that ``slam_grid`` marks as known."""
-        rows, cols = self._cells(slam_grid)
+        rows, cols, _ = self._cells(slam_grid)
         return float(np.count_nonzero(slam_grid.data[rows, cols] >= 0)) / self.n_cells
 
 
