@@ -641,3 +641,58 @@ def local_first_choice(
         return None
     idx = np.flatnonzero(left)
     return int(idx[np.argmin(cands.path_m[idx])])
+
+
+def check_behind_first(
+    radius_m: float, min_view_m2: float, max_total_m2: float, max_share: float
+) -> None:
+    """Raise :class:`DecisionError` unless ``radius_m > 0``, ``min_view_m2 >= 0``,
+    ``max_total_m2 >= 0`` and ``max_share >= 0`` (the arguments of
+    :func:`behind_first_choice`)."""
+    if not radius_m > 0:
+        raise DecisionError(f"behind_first_m must be > 0 m, got {radius_m}")
+    if not (min_view_m2 >= 0 and max_total_m2 >= 0 and max_share >= 0):
+        raise DecisionError(
+            "need behind_first_min_view_m2, behind_first_max_m2 and behind_first_share "
+            f">= 0, got {min_view_m2}, {max_total_m2} and {max_share}"
+        )
+
+
+def behind_first_choice(
+    cands: Candidates,
+    chosen: int,
+    robot_xy: NDArray[np.float64],
+    *,
+    radius_m: float,
+    min_view_m2: float = 12.0,
+    max_total_m2: float = 40.0,
+    max_share: float = 0.25,
+) -> int | None:
+    """Finish the side you are leaving (ours, session 41): the candidates that show at
+    least ``min_view_m2`` (m^2: a room, not a sliver) and whose approach cells lie
+    *behind* the move to candidate ``chosen`` (more than 90 degrees from its direction,
+    seen from ``robot_xy``, world m) are the work that move turns its back on. When all
+    of them lie within ``radius_m`` (m of path) and together show at most
+    ``max_total_m2`` and at most ``max_share`` of what the candidates ahead show (a
+    remnant, not a wing whose entrance alone is seen), the nearest of them goes first:
+    a room left there would otherwise cost a trip back across the building. Returns its
+    index, or ``None`` when the move leaves no such remnant. Needs ``cands.view_m2``."""
+    check_behind_first(radius_m, min_view_m2, max_total_m2, max_share)
+    if not 0 <= chosen < len(cands):
+        raise DecisionError(f"chosen candidate {chosen} is not one of {len(cands)}")
+    d = cands.goals - np.asarray(robot_xy, dtype=np.float64).reshape(2)
+    away = d[chosen]
+    n_away = float(np.hypot(*away))
+    if n_away < 0.5:  # a move of less than 0.5 m has no direction to be behind
+        return None
+    cos = (d @ away) / (np.maximum(np.hypot(*d.T), 1e-9) * n_away)
+    big = cands.view_m2 >= min_view_m2
+    behind = big & (cos < 0.0)
+    behind[chosen] = False
+    if not behind.any() or cands.path_m[behind].max() > radius_m:
+        return None
+    total = float(cands.view_m2[behind].sum())
+    if total > max_total_m2 or total > max_share * float(cands.view_m2[big & ~behind].sum()):
+        return None
+    idx = np.flatnonzero(behind)
+    return int(idx[np.argmin(cands.path_m[idx])])

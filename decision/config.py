@@ -202,6 +202,28 @@ class DecisionConfig(StrictModel):
         description="local_first_m: a candidate within this detour (m) of the chosen move's "
         "path is on the way, so it is not fetched first",
     )
+    behind_first_m: float = Field(
+        0.0,
+        ge=0,
+        description="finish the side you are leaving (ours, session 41; ma-slam): when the "
+        "candidates behind the chosen move (over 90 degrees from its direction) that show "
+        "behind_first_min_view_m2 all lie within this path distance (m) and are a remnant "
+        "(behind_first_max_m2, behind_first_share), the nearest goes first; 0: off",
+    )
+    behind_first_min_view_m2: float = Field(
+        12.0, ge=0, description="behind_first_m: the smallest view (m^2) that counts as a room"
+    )
+    behind_first_max_m2: float = Field(
+        40.0,
+        ge=0,
+        description="behind_first_m: the most the candidates behind may show together (m^2)",
+    )
+    behind_first_share: float = Field(
+        0.25,
+        ge=0,
+        description="behind_first_m: the most the candidates behind may show as a share of "
+        "those ahead (a larger share is a wing whose entrance alone is seen, not a remnant)",
+    )
     point_channels: int = Field(8, ge=4, description="point head: per-cell embedding width")
     point_log_std: float = Field(
         -2.0, description="point head: initial log std of the Gaussian action noise"

@@ -43,6 +43,8 @@ from maslam.decision.aou import (
 from maslam.decision.candidates import (
     Candidates,
     DirectBoundary,
+    behind_first_choice,
+    check_behind_first,
     check_local_first,
     find_candidates,
     local_first_choice,
@@ -274,6 +276,10 @@ class MaSlamExplorer(BoundaryTargetBook):
         local_first_max_view_m2: float = 10.0,
         local_first_detour_m: float = 1.0,
         hidden_view: bool = False,
+        behind_first_m: float = 0.0,
+        behind_first_min_view_m2: float = 12.0,
+        behind_first_max_m2: float = 40.0,
+        behind_first_share: float = 0.25,
         **_: Any,
     ) -> None:
         if not local_first_m >= 0:
@@ -296,6 +302,24 @@ class MaSlamExplorer(BoundaryTargetBook):
                 "detour_m": float(local_first_detour_m),
             }
             if local_first_m > 0
+            else None
+        )
+        if not behind_first_m >= 0:
+            raise DecisionError(f"behind_first_m must be >= 0 m (0: off), got {behind_first_m}")
+        if behind_first_m > 0:
+            check_behind_first(
+                behind_first_m, behind_first_min_view_m2, behind_first_max_m2, behind_first_share
+            )
+        #: a remnant room behind the chosen move goes first (``decision.behind_first_m``;
+        #: 0: off; :func:`maslam.decision.candidates.behind_first_choice`)
+        self.behind_first = (
+            {
+                "radius_m": float(behind_first_m),
+                "min_view_m2": float(behind_first_min_view_m2),
+                "max_total_m2": float(behind_first_max_m2),
+                "max_share": float(behind_first_share),
+            }
+            if behind_first_m > 0
             else None
         )
         if not aou_refine_m >= 0:
@@ -426,6 +450,7 @@ class MaSlamExplorer(BoundaryTargetBook):
         self.refined = 0  # decisions whose AOU point the refinement replaced
         self.branch_firsts = 0  # decisions the branch test took over from the policy
         self.local_firsts = 0  # decisions that fetched a pocket left behind first
+        self.behind_firsts = 0  # decisions that finished the side behind first
         if seed is not None:
             import torch
 
@@ -536,12 +561,14 @@ class MaSlamExplorer(BoundaryTargetBook):
         cands = None
         branch = self.branch_model
         local = self.local_first
+        behind = self.behind_first
         if (
             self.max_candidates
             or endgame > 0
             or repair > 0
             or branch is not None
             or local is not None
+            or behind is not None
         ):
             full = DirectBoundary(grid, state.params, state)
             cands = find_candidates(
@@ -560,7 +587,8 @@ class MaSlamExplorer(BoundaryTargetBook):
                 view=self.candidate_scores
                 or endgame > 0
                 or branch is not None
-                or local is not None,
+                or local is not None
+                or behind is not None,
                 repair_m=repair,
                 hidden_view=self.hidden_view,
             )
@@ -601,6 +629,15 @@ class MaSlamExplorer(BoundaryTargetBook):
                 local_first = True
                 raw = np.asarray(cands.points[k], dtype=np.float64)
                 self.local_firsts += 1
+        behind_first = False
+        if behind is not None and cands is not None and len(cands):
+            # the candidate the move aims at (the nearest to its target so far)
+            k0 = int(np.argmin(np.hypot(*(cands.points - raw).T)))
+            k = behind_first_choice(cands, k0, pose[:2], **behind)
+            if k is not None:
+                behind_first = True
+                raw = np.asarray(cands.points[k], dtype=np.float64)
+                self.behind_firsts += 1
         snap = boundary if cands is None else cands.snap_set(boundary)
         res = self.aou(raw, snap, grid, state, reachable=reach)
         if res.target is None and self.direct_fallback and not fallback:
@@ -643,5 +680,6 @@ class MaSlamExplorer(BoundaryTargetBook):
                 "direct_fallback": fallback,
                 "branch_first": branch_first,
                 "local_first": local_first,
+                "behind_first": behind_first,
             },
         )

@@ -87,6 +87,10 @@ def run_explore_command(
             local_first_min_view_m2=cfg.decision.local_first_min_view_m2,
             local_first_max_view_m2=cfg.decision.local_first_max_view_m2,
             local_first_detour_m=cfg.decision.local_first_detour_m,
+            behind_first_m=cfg.decision.behind_first_m,
+            behind_first_min_view_m2=cfg.decision.behind_first_min_view_m2,
+            behind_first_max_m2=cfg.decision.behind_first_max_m2,
+            behind_first_share=cfg.decision.behind_first_share,
             hidden_view=cfg.decision.hidden_view,
         )
     elif explorer_accepts(method, "repair_m"):
@@ -191,6 +195,7 @@ def run_explore_command(
             aou_refined=int(getattr(explorer, "refined", 0)),
             branch_firsts=int(getattr(explorer, "branch_firsts", 0)),
             local_firsts=int(getattr(explorer, "local_firsts", 0)),
+            behind_firsts=int(getattr(explorer, "behind_firsts", 0)),
         )
     write_outputs(out, record, slam, w, metrics)
     return metrics

@@ -829,3 +829,73 @@ def test_hidden_view_scores_a_point_across_a_wall_with_its_own_view() -> None:
     assert off.view_m2[k] < 1.0 < point_view  # the wall hides the unknown from the goal
     assert on.view_m2[k] == pytest.approx(point_view)
     np.testing.assert_allclose(np.delete(on.view_m2, k), np.delete(off.view_m2, k))
+
+
+def test_behind_first_finishes_the_remnant_a_move_turns_its_back_on() -> None:
+    from maslam.decision.candidates import behind_first_choice
+
+    c = _row_of_candidates()  # the robot at x = 1 m on the corridor y = 2 m
+    robot = np.array([1.0, 2.0])
+    big = {"radius_m": 4.0, "min_view_m2": 2.5}
+    # moving east (to x = 9 m) turns its back on the room at x = 0 (3 m^2): a remnant, 3
+    # of the 90 m^2 the three candidates ahead show (x = 2 m shows less than 2.5 m^2)
+    assert behind_first_choice(c, 3, robot, **big) == 0
+    # the same room is not a remnant when it may show at most 2 % of the work ahead
+    assert behind_first_choice(c, 3, robot, **big, max_share=0.02) is None
+    # ... or at most 2 m^2 in all
+    assert behind_first_choice(c, 3, robot, **big, max_total_m2=2.0) is None
+    # a room view of 5 m^2: the 3 m^2 at x = 0 is a sliver, so nothing is left behind
+    assert behind_first_choice(c, 3, robot, radius_m=4.0, min_view_m2=5.0) is None
+    # moving west (to x = 0): the work east of the robot is a wing (90 m^2), not a remnant
+    assert behind_first_choice(c, 0, robot, radius_m=20.0, min_view_m2=2.5) is None
+    # the remnant must lie within the radius
+    assert behind_first_choice(c, 3, robot, radius_m=0.5, min_view_m2=2.5) is None
+    # a move shorter than 0.5 m has no direction, so nothing is behind it
+    c2 = Candidates(c.points, c.goals.copy(), c.path_m, c.view_m2, c.direct)
+    c2.goals[1] = [1.2, 2.0]
+    assert behind_first_choice(c2, 1, robot, radius_m=4.0, min_view_m2=2.5) is None
+    # a candidate at right angles to the move is not behind it (cos = 0 is not < 0)
+    c3 = Candidates(c.points, c.goals.copy(), c.path_m, c.view_m2, c.direct)
+    c3.goals[0] = [1.0, 5.0]
+    assert behind_first_choice(c3, 3, robot, **big) is None
+    # the nearest of two behind goes first: a second room west, 0.5 m of path away
+    c4 = Candidates(c.points, c.goals.copy(), c.path_m.copy(), c.view_m2.copy(), c.direct)
+    c4.goals[1], c4.path_m[1], c4.view_m2[1] = [0.5, 2.5], 0.5, 3.0
+    assert behind_first_choice(c4, 3, robot, **big) == 1
+    for bad in ({"radius_m": 0.0}, {"radius_m": 4.0, "min_view_m2": -1.0}):
+        with pytest.raises(DecisionError):
+            behind_first_choice(c, 3, robot, **bad)
+    with pytest.raises(DecisionError, match="not one of"):
+        behind_first_choice(c, 5, robot, radius_m=4.0)
+
+
+def test_the_learned_explorer_finishes_the_side_it_leaves() -> None:
+    from maslam.decision.masl import MaSlamExplorer
+
+    # the walled corridor of the test above: two candidates, one at each end
+    d = np.full((40, 120), -1, dtype=np.int8)
+    d[:, 30:78] = 0
+    d[[0, -1], 30:78] = 100
+    grid = OccupancyGrid(d, 0.1, (0.0, 0.0, 0.0))
+    pose = np.array([4.0, 2.0, 0.0])
+    base = MaSlamExplorer()
+    d0 = base.decide(grid, pose)
+    assert d0 is not None and not d0.info["behind_first"] and base.behind_firsts == 0
+    # the other end is behind the move; as a share of the one end ahead it is a remnant
+    # only when the share may exceed 1
+    ex = MaSlamExplorer(behind_first_m=10.0, behind_first_min_view_m2=5.0, behind_first_share=2.0)
+    d1 = ex.decide(grid, pose)
+    assert d1 is not None and ex.last_candidates is not None and len(ex.last_candidates) == 2
+    assert d1.info["behind_first"] and ex.behind_firsts == 1
+    assert not np.allclose(d1.look_at, d0.look_at)
+    # the two ends lie on opposite sides of the robot
+    assert (d1.look_at[0] - pose[0]) * (d0.look_at[0] - pose[0]) < 0
+    # with the default share (0.25) one end is not a remnant of the other: the policy's
+    ex2 = MaSlamExplorer(behind_first_m=10.0, behind_first_min_view_m2=5.0)
+    d2 = ex2.decide(grid, pose)
+    assert d2 is not None and not d2.info["behind_first"]
+    np.testing.assert_allclose(d2.look_at, d0.look_at)
+    with pytest.raises(DecisionError, match="behind_first_m"):
+        MaSlamExplorer(behind_first_m=-1.0)
+    with pytest.raises(DecisionError, match="behind_first_share"):
+        MaSlamExplorer(behind_first_m=4.0, behind_first_share=-1.0)

@@ -269,7 +269,7 @@ def test_ma_slam_runs_with_the_structure_of_its_weights_and_records_it(small_wor
         assert recorded["decision"]["action_frame"] != cfg.decision.action_frame
 
 
-def test_local_first_options_reach_the_learned_explorer(small_world, tmp_path, monkeypatch):
+def test_pocket_and_remnant_options_reach_the_learned_explorer(small_world, tmp_path, monkeypatch):
     import json
 
     import maslam.decision.explorer as registry
@@ -287,7 +287,13 @@ def test_local_first_options_reach_the_learned_explorer(small_world, tmp_path, m
     monkeypatch.setattr(registry, "make_explorer", spy)
     cfg = load_config(None)
     dec = cfg.decision.model_copy(
-        update={"local_first_m": 3.5, "local_first_max_view_m2": 6.0, "local_first_detour_m": 0.5}
+        update={
+            "local_first_m": 3.5,
+            "local_first_max_view_m2": 6.0,
+            "local_first_detour_m": 0.5,
+            "behind_first_m": 9.0,
+            "behind_first_share": 0.5,
+        }
     )
     run_explore_command(
         cfg.model_copy(update={"decision": dec}),
@@ -304,8 +310,15 @@ def test_local_first_options_reach_the_learned_explorer(small_world, tmp_path, m
         "max_view_m2": 6.0,
         "detour_m": 0.5,
     }
+    assert made[0].behind_first == {
+        "radius_m": 9.0,
+        "min_view_m2": 12.0,
+        "max_total_m2": 40.0,
+        "max_share": 0.5,
+    }
     metrics = json.loads((tmp_path / "lf" / "metrics.json").read_text())
     assert metrics["local_firsts"] == made[0].local_firsts
+    assert metrics["behind_firsts"] == made[0].behind_firsts
 
 
 def test_stop_at_ends_the_run_at_that_completeness(small_world, run_a, tmp_path):
