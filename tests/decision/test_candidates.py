@@ -757,15 +757,20 @@ def test_local_first_fetches_the_pocket_a_move_leaves_behind() -> None:
         local_first_choice(c, 5, local_m=4.0)
 
 
+def _walled_corridor() -> OccupancyGrid:
+    """A corridor 4 m wide between two walls, known free for x in 3-7.8 m and unknown at
+    both ends (0.1 m cells)."""
+    d = np.full((40, 120), -1, dtype=np.int8)
+    d[:, 30:78] = 0
+    d[[0, -1], 30:78] = 100
+    return OccupancyGrid(d, 0.1, (0.0, 0.0, 0.0))
+
+
 def test_the_learned_explorer_fetches_what_its_move_leaves_behind() -> None:
     from maslam.decision.candidates import local_first_choice
     from maslam.decision.masl import MaSlamExplorer
 
-    # a walled corridor known for x in 3-7.8 m, unknown at both ends: two candidates
-    d = np.full((40, 120), -1, dtype=np.int8)
-    d[:, 30:78] = 0
-    d[[0, -1], 30:78] = 100
-    grid = OccupancyGrid(d, 0.1, (0.0, 0.0, 0.0))
+    grid = _walled_corridor()  # two candidates, one at each end
     for x in (4.0, 6.5):
         pose = np.array([x, 2.0, 0.0])
         base = MaSlamExplorer()
@@ -872,11 +877,7 @@ def test_behind_first_finishes_the_remnant_a_move_turns_its_back_on() -> None:
 def test_the_learned_explorer_finishes_the_side_it_leaves() -> None:
     from maslam.decision.masl import MaSlamExplorer
 
-    # the walled corridor of the test above: two candidates, one at each end
-    d = np.full((40, 120), -1, dtype=np.int8)
-    d[:, 30:78] = 0
-    d[[0, -1], 30:78] = 100
-    grid = OccupancyGrid(d, 0.1, (0.0, 0.0, 0.0))
+    grid = _walled_corridor()  # two candidates, one at each end
     pose = np.array([4.0, 2.0, 0.0])
     base = MaSlamExplorer()
     d0 = base.decide(grid, pose)
