@@ -17,6 +17,13 @@ class SlamConfig(StrictModel):
     map_resolution_m: float = Field(0.1, gt=0, description="occupancy grid cell size (m)")
     keyframe_distance_m: float = Field(0.2, gt=0, description="new keyframe after this travel")
     keyframe_angle_rad: float = Field(0.2, gt=0, description="new keyframe after this turn")
+    keyframe_odometry_factor: float | None = Field(
+        2.0,
+        ge=1,
+        description="with odometry, also a new keyframe when the odometry has moved this "
+        "many times a keyframe threshold since the last one while the estimate has not (a "
+        "scan match stuck on the last keyframe then moves on). null: off",
+    )
     max_range_m: float = Field(8.0, gt=0, description="beams beyond this are not mapped")
     loop_closure: bool = Field(True, description="search for and add loop closures")
     robust_kernel: str = Field("cauchy", description="loop-closure kernel: cauchy or huber")

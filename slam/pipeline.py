@@ -70,6 +70,14 @@ class SlamPipeline:
       map_resolution_m: occupancy cell size; max_range_m: beams beyond are not mapped;
       match_range_m: beams beyond are not used for matching;
       keyframe_distance_m / keyframe_angle_rad: keyframe thresholds;
+      keyframe_odometry_factor: with odometry, a scan also becomes a keyframe when
+        the odometry has moved this many times either threshold since the newest
+        keyframe while the estimate has not. A scan match that keeps snapping back
+        onto the newest keyframe (a corridor whose side walls the local map lacks just
+        past a door: the scan's wall points there match the cross wall) otherwise
+        never adds the keyframe that would fill the gap, and the estimate stands still
+        while the robot drives on. The keyframe takes the matched pose, so wheels
+        spinning against an obstacle only add a keyframe. None: off;
       local_map_keyframes: how many recent keyframes form the matching target at
         least; local_map_travel_m (default None: off): also every older keyframe within
         that much travel of the newest, at most local_map_max_keyframes (a failed match
@@ -141,6 +149,7 @@ class SlamPipeline:
         match_range_m: float = 30.0,
         keyframe_distance_m: float = 0.2,
         keyframe_angle_rad: float = 0.2,
+        keyframe_odometry_factor: float | None = 2.0,
         local_map_keyframes: int = 10,
         local_map_travel_m: float | None = None,
         local_map_max_keyframes: int = 60,
@@ -195,6 +204,11 @@ class SlamPipeline:
         self.match_range_m = match_range_m
         self.kf_dist = keyframe_distance_m
         self.kf_angle = keyframe_angle_rad
+        if keyframe_odometry_factor is not None and not keyframe_odometry_factor >= 1:
+            raise ConfigError(
+                f"keyframe_odometry_factor must be >= 1 or None, got {keyframe_odometry_factor}"
+            )
+        self.kf_odom_factor = keyframe_odometry_factor
         self.local_n = max(1, local_map_keyframes)
         if local_map_travel_m is not None and not local_map_travel_m > 0:
             raise ConfigError(f"local_map_travel_m must be > 0 m or None, got {local_map_travel_m}")
@@ -263,6 +277,7 @@ class SlamPipeline:
         self._rel: list[FloatArray] = []  # pose of each scan in its keyframe's frame
         self._last_pose: FloatArray | None = None
         self._last_odom: FloatArray | None = None
+        self._kf_odom: FloatArray | None = None  # odometry pose at the newest keyframe
         self._last_stamp: int | None = None  # last matched scan
         self._seen_stamp: int | None = None  # last scan of any kind
         self._odom_only_pose: FloatArray | None = None
@@ -272,6 +287,7 @@ class SlamPipeline:
         self.stats: dict[str, float] = {
             "scans": 0,
             "keyframes": 0,
+            "keyframes_by_odometry": 0,
             "loop_closures_accepted": 0,
             "loop_closures_rejected": 0,
             "loop_candidates_tested": 0,
@@ -388,6 +404,7 @@ class SlamPipeline:
         if self._last_pose is None:
             pose = np.zeros(3)
             self._new_keyframe(scan, pts, valid, pose)
+            self._kf_odom = odom
             self.graph.add_prior(0, pose, _info_from_sigmas(1e-3, 1e-3, 1e-4))
             self.graph.optimize()
             self._refresh_estimates()
@@ -426,7 +443,12 @@ class SlamPipeline:
         # keyframe decision
         kf_pose = self._kf_est[-1]
         rel = pose2.between(kf_pose, pose)
-        if np.hypot(rel[0], rel[1]) >= self.kf_dist or abs(rel[2]) >= self.kf_angle or gap:
+        new_kf = np.hypot(rel[0], rel[1]) >= self.kf_dist or abs(rel[2]) >= self.kf_angle or gap
+        if not new_kf and self._odometry_says_keyframe(odom):
+            new_kf = True
+            self.stats["keyframes_by_odometry"] += 1
+        if new_kf:
+            self._kf_odom = odom
             prev = len(self._kfs) - 1
             if res is not None:
                 info = self._floor(res.information, self.match_floor) + prior
@@ -442,6 +464,16 @@ class SlamPipeline:
             pose = self._kf_est[-1].copy()
         self._finish(stamp, pose, odom, t0)
         return pose.copy()
+
+    def _odometry_says_keyframe(self, odom: FloatArray | None) -> bool:
+        """Whether the odometry moved ``keyframe_odometry_factor`` times a keyframe
+        threshold since the newest keyframe (see the class docstring)."""
+        if self.kf_odom_factor is None or odom is None or self._kf_odom is None:
+            return False
+        rel = pose2.between(self._kf_odom, odom)
+        f = self.kf_odom_factor
+        moved = np.hypot(rel[0], rel[1]) >= f * self.kf_dist
+        return bool(moved or abs(rel[2]) >= f * self.kf_angle)
 
     def _register(
         self, pts: FloatArray, guess: FloatArray, prior: FloatArray, dt_ns: int

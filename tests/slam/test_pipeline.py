@@ -2,6 +2,7 @@ import numpy as np
 import pytest
 
 from maslam.eval.trajectory_metrics import ate
+from maslam.slam.errors import ConfigError
 from maslam.slam.grid import OccupancyGrid
 from maslam.slam.pipeline import SlamPipeline
 from maslam.slam.scan import LaserScan
@@ -93,3 +94,36 @@ def test_small_odometry_steps_are_placed_by_odometry_not_matched(loop_drive):
     np.testing.assert_array_equal(t_e, t_g)  # every scan is in the trajectory
     # both stay on the truth's shape (same start frame): per-pose difference is small
     assert np.abs(p_g[:, :2] - p_e[:, :2]).max() < 0.1
+
+
+def test_a_match_stuck_on_the_last_keyframe_adds_keyframes_by_odometry(office, raycast_fn):
+    """The scan does not change while the odometry drives on 2 m (the match wins
+    every time): with the rule a keyframe is added per 2 x 0.2 m of odometry, at the
+    matched pose; without it the first keyframe stays the only one."""
+    angles = -np.pi + np.arange(360) * (2 * np.pi / 360)
+    still = np.array([1.0, 1.0, 0.0])
+    rng = np.random.default_rng(4)
+    runs = {}
+    for factor in (None, 2.0):
+        slam = SlamPipeline(keyframe_odometry_factor=factor, loop_closure=False)
+        for i in range(41):
+            r = raycast_fn(office, still, angles, 8.0)
+            r = r + rng.normal(0, 0.01, 360).astype(np.float32)
+            scan = LaserScan(r, -np.pi, 2 * np.pi / 360, 0.05, 8.0, 1_000_000_000 + i * 10**8)
+            slam.process(scan, np.array([0.05 * i, 0.0, 0.0]))
+        runs[factor] = slam
+    off, on = runs[None], runs[2.0]
+    assert off.stats["keyframes"] == 1 and off.stats["keyframes_by_odometry"] == 0
+    assert on.stats["keyframes_by_odometry"] == on.stats["keyframes"] - 1
+    assert 4 <= on.stats["keyframes_by_odometry"] <= 5  # 2 m / 0.4 m, float edges aside
+    # the keyframes keep the matched pose: wheels spinning in place do not move the map
+    kf = on.keyframe_poses()
+    assert np.abs(kf[:, :2]).max() < 0.05
+    # scans between matches are placed by odometry from the last match (up to 0.2 m
+    # on), not 2 m out as the odometry has it
+    assert np.abs(on.trajectory()[1][:, :2]).max() < 0.25
+
+
+def test_keyframe_odometry_factor_below_one_is_refused():
+    with pytest.raises(ConfigError, match="keyframe_odometry_factor"):
+        SlamPipeline(keyframe_odometry_factor=0.5)

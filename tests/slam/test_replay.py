@@ -70,8 +70,10 @@ def test_bad_input_is_counted_not_fatal(tmp_path, loop_drive):
     assert s["invalid_beams"] >= 90
     assert s["scans"] == 40
     # the drive moves at 1 m/s; a scan matched after odometry-only ones may correct the
-    # pose by a few cm (one 0.1 s step at up to ~1.6 m/s), a diverged pose jumps metres
-    assert s["max_speed_between_scans_mps"] < 2.0
+    # pose (this log's 180 beams of a 360-degree scan read as a 180-degree one lag the
+    # truth by up to 2 m, and a keyframe added by odometry lets one match catch up
+    # 0.28 m in a 0.1 s step), a diverged pose jumps metres
+    assert s["max_speed_between_scans_mps"] < 3.0
 
 
 def test_duplicate_timestamps_in_a_bag(tmp_path, loop_drive):
