@@ -101,6 +101,8 @@ class PoseGraph:
         self._since_full = 0
         self.full_estimates = 0
         self.partial_estimates = 0
+        self._updates = 0  # iSAM2 updates so far (versions the output read-back)
+        self._current: tuple[int, FloatArray] | None = None
         self.robust_kernel = robust_kernel
         self.robust_k = robust_k
         self.n_factors = 0
@@ -168,6 +170,7 @@ class PoseGraph:
                 self._isam.update()
         except RuntimeError as e:  # gtsam raises IndeterminantLinearSystem etc.
             raise SlamError(f"pose-graph optimisation failed: {e}") from e
+        self._updates += 1
         n_old = len(self._est)
         partial = (
             (self._pending_chain or self._pending_loop)
@@ -227,6 +230,31 @@ class PoseGraph:
         rest = [self._initial[k] for k in self._keys[len(self._est) :]]
         return np.vstack([self._est, np.asarray(rest).reshape(-1, 3)])
 
+    def current_estimates(self) -> FloatArray:
+        """Every pose's current iSAM2 estimate ``(N, 3)`` in insertion order, for output.
+
+        Unlike :meth:`estimates` this reads every pose fresh (also those that a partial
+        read left as they were) and changes nothing: neither what :meth:`estimates`
+        returns nor when it next reads everything. So asking for the estimate does not
+        change the later course of a caller that uses :meth:`estimates` (a SLAM front
+        end's loop search). Cached until the next :meth:`optimize`.
+        """
+        if not self._keys:
+            return np.zeros((0, 3))
+        if self._current is None or self._current[0] != self._updates:
+            values = self._isam.calculateEstimate()
+            if self._sequential and values.size() == len(self._keys):
+                arr = np.asarray(gtsam.utilities.extractPose2(values)).reshape(-1, 3)
+            else:
+                arr = np.array(
+                    [
+                        _arr(values.atPose2(k)) if values.exists(k) else self._initial[k]
+                        for k in self._keys
+                    ]
+                ).reshape(-1, 3)
+            self._current = (self._updates, np.array(arr, dtype=np.float64))
+        return self._current[1].copy()
+
     def keys(self) -> list[int]:
         return list(self._keys)
 
@@ -242,8 +270,8 @@ class PoseGraph:
         """Write the graph (Gaussian copies of every factor) and current estimates as g2o."""
         path = Path(path)
         vals = gtsam.Values()
-        for k in self._keys:
-            vals.insert(k, _p2(self.estimate(k)))
+        for k, pose in zip(self._keys, self.current_estimates(), strict=True):
+            vals.insert(k, _p2(pose))
         graph = gtsam.NonlinearFactorGraph()
         for i in range(self._all_factors.size()):
             f = self._all_factors.at(i)

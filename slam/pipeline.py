@@ -333,14 +333,17 @@ class SlamPipeline:
     def _refresh_estimates(self) -> None:
         # Older keyframes may be stale after a loop closure (read back every
         # estimate_full_every keyframes): fine for the local map (the newest ones are
-        # fresh) and the loop-candidate search; the outputs call _sync first.
+        # fresh) and the loop-candidate search. Outputs read their own fresh copy
+        # (_output_estimates), which leaves this cache alone.
         self._kf_est = self.graph.estimates(stale_ok=True)
 
-    def _sync(self) -> None:
-        """Fresh estimates of every keyframe (and the map moved with them)."""
-        if self.graph.stale:
-            self._kf_est = self.graph.estimates()
-            self.mapper.update_poses(self._kf_est)
+    def _output_estimates(self) -> FloatArray:
+        """Every keyframe's current estimate, read fresh for an output (and the map
+        moved with them). It leaves the front end's own cached estimates as they are,
+        so when and how often a caller asks for outputs does not change the run."""
+        est = self.graph.current_estimates()
+        self.mapper.update_poses(est)
+        return est
 
     def _local_start(self) -> int:
         """Index of the oldest keyframe in the scan-matching target: the newest
@@ -460,7 +463,6 @@ class SlamPipeline:
                 self._search_loops(key, pose)
             self.graph.optimize()
             self._refresh_estimates()
-            self.mapper.update_poses(self._kf_est)
             pose = self._kf_est[-1].copy()
         self._finish(stamp, pose, odom, t0)
         return pose.copy()
@@ -808,13 +810,12 @@ class SlamPipeline:
     # ------------------------------------------------------------------ outputs
     def grid(self) -> OccupancyGrid:
         """The current occupancy map (world frame = frame of the first pose)."""
-        self._sync()
+        self._output_estimates()
         return self.mapper.grid()
 
     def keyframe_poses(self) -> FloatArray:
         """Current estimates of all keyframe poses ``(K, 3)``."""
-        self._sync()
-        return self._kf_est.copy()
+        return self._output_estimates()
 
     def keyframe_times(self) -> NDArray[np.int64]:
         return np.array([k.stamp_ns for k in self._kfs], dtype=np.int64)
@@ -823,12 +824,11 @@ class SlamPipeline:
         """``(times_ns (N,), poses (N, 3))`` of every processed scan, graph-corrected."""
         if not self._times:
             return np.zeros(0, dtype=np.int64), np.zeros((0, 3))
-        self._sync()
+        est = self._output_estimates()
         anchor = np.asarray(self._anchor)
-        poses = pose2.compose(self._kf_est[anchor], np.asarray(self._rel))
+        poses = pose2.compose(est[anchor], np.asarray(self._rel))
         return np.asarray(self._times, dtype=np.int64), poses
 
     def write_graph(self, path):
         """Write the pose graph (keyframes) as g2o."""
-        self._sync()
         return self.graph.write_g2o(path)

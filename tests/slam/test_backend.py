@@ -99,6 +99,44 @@ def test_partial_estimates_match_full_ones_in_the_tail_and_after_a_loop():
     assert np.allclose(part.estimate(7), part.estimates()[7])
 
 
+def _lazy_loop_graph(lazy: bool) -> PoseGraph:
+    """A drifting chain of 1 m steps (measured 1.02 m) closed by a loop at key 12."""
+    g = PoseGraph(tail_keys=3, full_every=100, lazy_loops=lazy)
+    info = np.diag([1e4, 1e4, 1e4])
+    g.add_pose(0, np.zeros(3))
+    g.add_prior(0, np.zeros(3), info * 100)
+    g.optimize()
+    for k in range(1, 12):
+        g.add_pose(k, np.array([1.02 * k, 0.0, 0.0]))
+        g.add_between(k - 1, k, np.array([1.02, 0.0, 0.0]), info)
+        g.optimize()
+    g.add_pose(12, np.array([1.02 * 12, 0.0, 0.0]))
+    g.add_between(11, 12, np.array([1.02, 0.0, 0.0]), info)
+    g.add_between(0, 12, np.array([12.0, 0.0, 0.0]), info, robust=True)  # the loop
+    g.optimize()
+    return g
+
+
+def test_current_estimates_are_fresh_and_change_nothing():
+    """The output read-back gives every pose as a full read would, and leaves the stale
+    cache, its flag and the read schedule as they were (looking changes no later step)."""
+    eager, lazy = _lazy_loop_graph(False), _lazy_loop_graph(True)
+    stale = lazy.estimates(stale_ok=True)
+    full_reads = lazy.full_estimates
+    now = lazy.current_estimates()
+    np.testing.assert_allclose(now, eager.estimates(), atol=1e-9)
+    assert np.abs(stale[5, 0] - now[5, 0]) > 1e-3  # it did read the moved older poses
+    assert lazy.stale and lazy.full_estimates == full_reads
+    np.testing.assert_array_equal(lazy.estimates(stale_ok=True), stale)
+    # cached until the next update, then read again
+    assert lazy.current_estimates() is not now
+    np.testing.assert_array_equal(lazy.current_estimates(), now)
+    lazy.add_pose(13, np.array([13.0, 0.0, 0.0]))
+    lazy.add_between(12, 13, np.array([1.0, 0.0, 0.0]), np.diag([1e4, 1e4, 1e4]))
+    lazy.optimize()
+    assert lazy.current_estimates().shape == (14, 3)
+
+
 def test_lazy_loop_reads_are_stale_until_asked_for():
     def build(lazy: bool) -> PoseGraph:
         g = PoseGraph(tail_keys=3, full_every=100, lazy_loops=lazy)

@@ -39,6 +39,28 @@ def test_outputs_and_frames(loop_run, loop_drive):
     assert p.grid() is g  # cheap: cached until the map changes
 
 
+def test_asking_for_outputs_does_not_change_the_run(loop_drive):
+    """A caller that reads the map, keyframes and trajectory after every scan (a live
+    view, the exploration loop) gets the same run, to the bit, as one that reads them
+    only at the end: outputs read the graph fresh and leave the front end's stale
+    estimates (those of the loop search) alone."""
+    quiet = SlamPipeline(estimate_full_every=10)
+    watched = SlamPipeline(estimate_full_every=10)
+    for s, o in zip(loop_drive.scans, loop_drive.odom, strict=True):
+        a, b = quiet.process(s, o), watched.process(s, o)
+        np.testing.assert_array_equal(a, b)
+        watched.grid()
+        watched.keyframe_poses()
+        watched.trajectory()
+    assert watched.graph.partial_estimates > 0  # the lazy read-back was in play
+    assert quiet.stats["loop_closures_accepted"] >= 1
+    np.testing.assert_array_equal(quiet.trajectory()[1], watched.trajectory()[1])
+    np.testing.assert_array_equal(quiet.keyframe_poses(), watched.keyframe_poses())
+    np.testing.assert_array_equal(quiet.grid().data, watched.grid().data)
+    # and the outputs are the graph's full estimate, not the front end's partial cache
+    np.testing.assert_array_equal(quiet.keyframe_poses(), quiet.graph.current_estimates())
+
+
 def test_scan_only_mode(loop_drive):
     p = SlamPipeline()
     n = 120  # first straight and corner
