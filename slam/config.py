@@ -105,8 +105,9 @@ class SlamConfig(StrictModel):
     estimate_full_every: int = Field(
         10,
         ge=1,
-        description="read every pose back from iSAM2 every k-th chain-only keyframe (and "
-        "after each loop closure); the newest ones only in between. 1: every time",
+        description="the front end reads every pose back from iSAM2 every k-th keyframe, "
+        "the newest ones only in between (1: every time). Outputs (map, trajectory) always "
+        "read every pose, without changing the run",
     )
     min_update_distance_m: float = Field(
         0.2,

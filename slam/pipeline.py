@@ -133,12 +133,14 @@ class SlamPipeline:
         convergence tolerance (m and rad per step); front_cap_sigmas: caps the scan
         term's pull against the odometry prior in that ICP (see ``icp_2d``'s
         ``cap_sigmas``; None: uncapped);
-      estimate_full_every: after a keyframe, only the newest ``local_map_keyframes +
-        2`` estimates are read back from iSAM2, all of them every this many keyframes
-        and whenever an output (map, trajectory, keyframe poses, graph) is asked for
-        (1: all of them every time). Between full reads the older poses are those of
-        the last full read, also after a loop closure has moved them a little: the
-        local map uses the fresh newest ones, the loop search tolerates the rest.
+      estimate_full_every: after a keyframe, the front end reads back from iSAM2 only
+        the newest ``local_map_keyframes + 2`` estimates, and all of them every this
+        many keyframes (1: all of them every time). Between full reads its older poses
+        are those of the last full read, also after a loop closure has moved them a
+        little: the local map uses the fresh newest ones, the loop search tolerates the
+        rest. The outputs (``grid``, ``keyframe_poses``, ``trajectory``,
+        ``write_graph``) read every pose fresh, in a copy of their own: when and how
+        often a caller asks for them does not change the run.
     """
 
     def __init__(
