@@ -128,8 +128,10 @@ def test_current_estimates_are_fresh_and_change_nothing():
     assert np.abs(stale[5, 0] - now[5, 0]) > 1e-3  # it did read the moved older poses
     assert lazy.stale and lazy.full_estimates == full_reads
     np.testing.assert_array_equal(lazy.estimates(stale_ok=True), stale)
-    # cached until the next update, then read again
-    assert lazy.current_estimates() is not now
+    # each call hands out its own copy (a caller may write to it), equal until the
+    # next update
+    again = lazy.current_estimates()
+    again[:] = 0.0
     np.testing.assert_array_equal(lazy.current_estimates(), now)
     lazy.add_pose(13, np.array([13.0, 0.0, 0.0]))
     lazy.add_between(12, 13, np.array([1.0, 0.0, 0.0]), np.diag([1e4, 1e4, 1e4]))
@@ -138,23 +140,7 @@ def test_current_estimates_are_fresh_and_change_nothing():
 
 
 def test_lazy_loop_reads_are_stale_until_asked_for():
-    def build(lazy: bool) -> PoseGraph:
-        g = PoseGraph(tail_keys=3, full_every=100, lazy_loops=lazy)
-        info = np.diag([1e4, 1e4, 1e4])
-        g.add_pose(0, np.zeros(3))
-        g.add_prior(0, np.zeros(3), info * 100)
-        g.optimize()
-        for k in range(1, 12):  # a drifting chain: 1 m steps measured 1.02 m
-            g.add_pose(k, np.array([1.02 * k, 0.0, 0.0]))
-            g.add_between(k - 1, k, np.array([1.02, 0.0, 0.0]), info)
-            g.optimize()
-        g.add_pose(12, np.array([1.02 * 12, 0.0, 0.0]))
-        g.add_between(11, 12, np.array([1.02, 0.0, 0.0]), info)
-        g.add_between(0, 12, np.array([12.0, 0.0, 0.0]), info, robust=True)  # the loop
-        g.optimize()
-        return g
-
-    eager, lazy = build(False), build(True)
+    eager, lazy = _lazy_loop_graph(False), _lazy_loop_graph(True)
     assert not eager.stale and lazy.stale
     stale = lazy.estimates(stale_ok=True)
     fresh = lazy.estimates()
