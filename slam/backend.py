@@ -102,7 +102,7 @@ class PoseGraph:
         self.full_estimates = 0
         self.partial_estimates = 0
         self._updates = 0  # iSAM2 updates so far (versions the output read-back)
-        self._current: tuple[int, FloatArray] | None = None
+        self._current: tuple[tuple[int, int], FloatArray] | None = None
         self.robust_kernel = robust_kernel
         self.robust_k = robust_k
         self.n_factors = 0
@@ -237,11 +237,14 @@ class PoseGraph:
         read left as they were) and changes nothing: neither what :meth:`estimates`
         returns nor when it next reads everything. So asking for the estimate does not
         change the later course of a caller that uses :meth:`estimates` (a SLAM front
-        end's loop search). Cached until the next :meth:`optimize`.
+        end's loop search). Cached until the next :meth:`optimize` or :meth:`add_pose`
+        (a pose not optimised yet is given at its initial value, as :meth:`estimates`
+        does).
         """
         if not self._keys:
             return np.zeros((0, 3))
-        if self._current is None or self._current[0] != self._updates:
+        version = (self._updates, len(self._keys))  # a buffered pose changes it too
+        if self._current is None or self._current[0] != version:
             values = self._isam.calculateEstimate()
             if self._sequential and values.size() == len(self._keys):
                 arr = np.asarray(gtsam.utilities.extractPose2(values)).reshape(-1, 3)
@@ -252,7 +255,7 @@ class PoseGraph:
                         for k in self._keys
                     ]
                 ).reshape(-1, 3)
-            self._current = (self._updates, np.array(arr, dtype=np.float64))
+            self._current = (version, np.array(arr, dtype=np.float64))
         return self._current[1].copy()
 
     def keys(self) -> list[int]:

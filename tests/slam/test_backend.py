@@ -149,3 +149,19 @@ def test_lazy_loop_reads_are_stale_until_asked_for():
     # the newest (tail) poses were fresh already, the older ones moved with the loop
     np.testing.assert_allclose(stale[-3:], fresh[-3:], atol=1e-9)
     assert np.abs(stale[5, 0] - fresh[5, 0]) > 1e-3
+
+
+def test_current_estimates_follow_insertion_order_for_unordered_keys():
+    """Keys added out of order (5, 3, 9) come back in insertion order, as estimates()
+    gives them, with a pose not yet optimised at its initial value."""
+    g = PoseGraph()
+    for k in (5, 3, 9):
+        g.add_pose(k, np.array([float(k), 0.0, 0.0]))
+    g.add_prior(5, np.array([5.0, 0.0, 0.0]), np.eye(3) * 100)
+    g.add_between(5, 3, np.array([-2.1, 0.0, 0.0]), np.eye(3) * 100)
+    g.add_between(3, 9, np.array([6.0, 0.0, 0.0]), np.eye(3) * 100)
+    g.optimize()
+    np.testing.assert_allclose(g.current_estimates(), g.estimates(), atol=1e-12)
+    assert g.current_estimates()[1, 0] < 3.0  # key 3 moved with its factor
+    g.add_pose(7, np.array([7.0, 1.0, 0.0]))  # buffered, not optimised yet
+    np.testing.assert_array_equal(g.current_estimates()[3], [7.0, 1.0, 0.0])
