@@ -13,6 +13,7 @@ frame. Every reader error is a :class:`LogReadError` naming the file (and line).
 
 from __future__ import annotations
 
+import dataclasses
 import gzip
 import json
 import logging
@@ -23,7 +24,7 @@ from pathlib import Path
 from typing import Protocol, runtime_checkable
 
 import numpy as np
-from numpy.typing import NDArray
+from numpy.typing import ArrayLike, NDArray
 
 from maslam.slam.errors import SlamError
 from maslam.slam.scan import LaserScan
@@ -100,6 +101,29 @@ def canonical_yaw(theta: float) -> float:
 
 def _f32(v: float) -> float:
     return float(np.float32(v))
+
+
+def as_logged(scan: LaserScan, odom: ArrayLike | None) -> tuple[LaserScan, FloatArray | None]:
+    """A scan and its odometry pose ``[x, y, yaw]`` (m, rad) as a bag holds them.
+
+    ``sensor_msgs/LaserScan`` stores its angles and range limits as float32, and a yaw
+    read back from a quaternion is put on the readers' grid (:func:`canonical_yaw`).
+    Feeding SLAM these values live (as ``maslam explore`` does) makes a recording of
+    the run (``eval.record``) replay to the live trajectory bit for bit. Ranges are
+    float32 already; an infinite ``range_max`` is kept.
+    """
+    rmax = scan.range_max
+    logged = dataclasses.replace(
+        scan,
+        angle_min=_f32(scan.angle_min),
+        angle_increment=_f32(scan.angle_increment),
+        range_min=_f32(scan.range_min),
+        range_max=_f32(rmax) if math.isfinite(rmax) else rmax,
+    )
+    if odom is None:
+        return logged, None
+    o = np.asarray(odom, dtype=np.float64).reshape(3)
+    return logged, np.array([o[0], o[1], canonical_yaw(float(o[2]))])
 
 
 def _half_circle(n: int) -> tuple[float, float]:

@@ -11,6 +11,7 @@ from maslam.slam.readers import (
     LogReader,
     LogReadError,
     RosbagReader,
+    as_logged,
     open_log,
     read_tum,
 )
@@ -110,6 +111,34 @@ def test_bag_round_trip(tmp_path, loop_drive, fmt):
         assert np.array_equal(a.scan.ranges, b.scan.ranges, equal_nan=True)
         assert np.allclose(a.odom, b.odom, atol=1e-12)
         assert np.isclose(a.scan.angle_increment, b.scan.angle_increment)
+
+
+@pytest.mark.parametrize("fmt", ["ros1", "ros2-mcap"])
+def test_logged_values_survive_a_bag_exactly(tmp_path, loop_drive, fmt):
+    """What as_logged gives is what a bag gives back, to the bit; the raw values of a
+    simulated sweep (float64 angles, headings off the readers' grid) are not."""
+    raw = _frames(loop_drive)
+    raw = [LogFrame(f.stamp_ns, scan=f.scan, odom=f.odom + np.array([0.0, 0.0, 1e-3])) for f in raw]
+    logged = [LogFrame(f.stamp_ns, *as_logged(f.scan, f.odom)) for f in raw]
+    for frames, name in ((raw, "raw"), (logged, "logged")):
+        out = tmp_path / (f"{name}.bag" if fmt == "ros1" else name)
+        write_bag(out, frames, fmt)
+        back = list(open_log(out))
+        same = all(
+            a.scan.angle_min == b.scan.angle_min
+            and a.scan.angle_increment == b.scan.angle_increment
+            and a.scan.range_min == b.scan.range_min
+            and a.scan.range_max == b.scan.range_max
+            and np.array_equal(a.scan.ranges, b.scan.ranges, equal_nan=True)
+            and np.array_equal(a.odom, b.odom)
+            for a, b in zip(frames, back, strict=True)
+        )
+        assert same == (name == "logged"), name
+    scan, odom = as_logged(raw[0].scan, raw[0].odom)
+    assert np.array_equal(scan.ranges, raw[0].scan.ranges) and scan.stamp_ns == raw[0].scan.stamp_ns
+    assert abs(scan.angle_increment - raw[0].scan.angle_increment) < 1e-7
+    assert np.array_equal(odom[:2], raw[0].odom[:2]) and abs(odom[2] - raw[0].odom[2]) < 1e-10
+    assert as_logged(raw[0].scan, None)[1] is None
 
 
 def _odom_only_bag(path):
