@@ -48,6 +48,7 @@ from maslam.sim.worlds import World
 from maslam.slam import pose2
 from maslam.slam.grid import OccupancyGrid
 from maslam.slam.pipeline import SlamPipeline
+from maslam.slam.readers import LogFrame, as_logged
 from maslam.structure.config import StructureParams
 from maslam.structure.state import StructureState
 
@@ -95,6 +96,9 @@ class RunRecord:
     paths: list[tuple[float | str, ...]] = field(default_factory=list)
     # the clairvoyant rest at completeness levels (maslam.eval.leftover; None: not probed)
     leftover: list[dict[str, Any]] | None = None
+    # SLAM's inputs, one frame per scan (the scan and the odometry pose at its time), when
+    # the run records them (``record_inputs``; eval.record writes them as a bag)
+    inputs: list[LogFrame] | None = None
 
 
 #: the columns of ``paths.csv`` (one row per followed path; positions in the SLAM frame,
@@ -164,6 +168,7 @@ class ExplorationRun:
         lidar_fov_rad: float = math.pi,
         lidar_range_m: float = 8.0,
         leftover: LeftoverProbe | None = None,
+        record_inputs: bool = False,
     ) -> None:
         if mode not in ("physics", "fast"):
             raise EvalError(f"mode must be physics or fast, got {mode!r}")
@@ -257,6 +262,8 @@ class ExplorationRun:
         self.leftover = leftover
         if leftover is not None:
             self.record.leftover = leftover.rows
+        if record_inputs:
+            self.record.inputs = []
         self._look_at: FloatArray | None = None
         self._plan_margin = self.margin_m  # safety margin of the current path (m)
 
@@ -266,10 +273,15 @@ class ExplorationRun:
         return self.robot.time_ns * 1e-9
 
     def _ingest(self, scans: list, odoms: list[FloatArray], gts: list[FloatArray]) -> None:
-        for scan, odom, gt in zip(scans, odoms, gts, strict=True):
+        for raw, odom_raw, gt in zip(scans, odoms, gts, strict=True):
+            # the values a bag of the run holds (float32 scan angles, the readers' yaw
+            # grid), so that a recording replays to this run bit for bit
+            scan, odom = as_logged(raw, odom_raw)
             self._est_scan = self.slam.process(scan, odom)
-            self._odom_scan = np.asarray(odom, dtype=np.float64).copy()
+            self._odom_scan = odom
             r = self.record
+            if r.inputs is not None:
+                r.inputs.append(LogFrame(int(scan.stamp_ns), scan=scan, odom=self._odom_scan))
             if r.gt_poses:
                 r.length_m += math.hypot(gt[0] - r.gt_poses[-1][0], gt[1] - r.gt_poses[-1][1])
             r.scan_times_ns.append(int(scan.stamp_ns))
