@@ -50,6 +50,13 @@ def explore(
             "(sim.robot_radius_m and planning.robot_radius_m)",
         ),
     ] = None,
+    record: Annotated[
+        str | None,
+        typer.Option(
+            help="also write SLAM's inputs (scans, wheel odometry) as a bag in the run folder: "
+            "ros1, ros2-mcap or ros2-sqlite3 (eval.record); replay it with maslam replay",
+        ),
+    ] = None,
     config: Annotated[Path | None, typer.Option("--config", "-c", help="YAML config")] = None,
 ) -> None:
     """Explore a world with SLAM in the loop; write metrics, maps, trajectories, plots."""
@@ -70,6 +77,12 @@ def explore(
         cfg = cfg.model_copy(
             update={"eval": cfg.eval.model_copy(update={"stop_at_completeness": stop_at})}
         )
+    if record is not None:
+        from maslam.slam.writers import BAG_FORMATS
+
+        if record not in BAG_FORMATS:
+            raise EvalError(f"--record must be one of {', '.join(BAG_FORMATS)}, got {record!r}")
+        cfg = cfg.model_copy(update={"eval": cfg.eval.model_copy(update={"record": record})})
     out = out or Path("runs") / f"explore-{Path(world).stem}-{method}-{seed}"
     metrics = run_explore_command(
         cfg,

@@ -113,6 +113,25 @@ class EvalConfig(StrictModel):
         "the world's truth, so only for simulated runs; each level costs one route plan",
     )
 
+    record: str = Field(
+        "",
+        description="also write the run's sensor inputs (the scans and the wheel odometry at "
+        "each scan, exactly as SLAM got them) as a bag in the run folder: ros1 "
+        "(recording.bag), ros2-mcap or ros2-sqlite3 (the folder recording/); '' is off. "
+        "`maslam replay` of it reruns the run's SLAM offline (under the same slam config "
+        "to the bit, or under another); `maslam eval ate` scores that against the run's "
+        "trajectory_ground_truth.tum",
+    )
+
+    @field_validator("record")
+    @classmethod
+    def _record_format(cls, v: str) -> str:
+        from maslam.slam.writers import BAG_FORMATS
+
+        if v and v not in BAG_FORMATS:
+            raise ValueError(f"record must be '' or one of {', '.join(BAG_FORMATS)}, got {v!r}")
+        return v
+
     @field_validator("leftover_at")
     @classmethod
     def _leftover_levels(cls, v: list[float]) -> list[float]:

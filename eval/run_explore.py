@@ -175,6 +175,7 @@ def run_explore_command(
         progress=progress,
         structure=cfg.structure,
         leftover=leftover,
+        record_inputs=bool(cfg.eval.record),
     )
     try:
         record = run.run()
@@ -197,8 +198,30 @@ def run_explore_command(
             local_firsts=int(getattr(explorer, "local_firsts", 0)),
             behind_firsts=int(getattr(explorer, "behind_firsts", 0)),
         )
+    if record.inputs is not None:
+        metrics["recording"] = write_recording(out, record, cfg.eval.record)
     write_outputs(out, record, slam, w, metrics)
     return metrics
+
+
+def write_recording(out: Path, record: Any, fmt: str) -> dict[str, Any]:
+    """Write the run's SLAM inputs (``record.inputs``) as a bag in the run folder
+    ``out``: ``recording.bag`` (ros1) or the folder ``recording`` (ros2-mcap,
+    ros2-sqlite3), LaserScan on /scan, the wheel odometry on /odom and /tf. An earlier
+    recording there is replaced. Returns what ``metrics.json`` says of it (its file
+    name, relative to the run folder, the format and the message counts)."""
+    import shutil
+
+    from maslam.slam.writers import write_bag
+
+    path = Path(out) / ("recording.bag" if fmt == "ros1" else "recording")
+    if path.is_dir():
+        shutil.rmtree(path)
+    elif path.exists():
+        path.unlink()
+    counts = write_bag(path, record.inputs, fmt)
+    log.info("recording: %d scans -> %s", counts["scans"], path)
+    return {"file": path.name, "format": fmt, "scans": counts["scans"], "odom": counts["odom"]}
 
 
 def _planned_to(cfg: MaslamConfig) -> float:

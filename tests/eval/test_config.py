@@ -35,6 +35,7 @@ def test_dump_round_trip(tmp_path):
         ("sim:\n  lidar_beemz: 3\n", "sim.lidar_beemz"),
         ("planning:\n  v_max: -1\n", "planning.v_max"),
         ("- a\n- b\n", "mapping"),
+        ("eval:\n  record: rosbag\n", "eval.record"),
     ],
 )
 def test_bad_config_names_file_and_field(tmp_path, text, match):
@@ -48,3 +49,9 @@ def test_bad_config_names_file_and_field(tmp_path, text, match):
 def test_missing_config_file(tmp_path):
     with pytest.raises(ConfigError, match="not found"):
         load_config(tmp_path / "nope.yaml", env={})
+
+
+def test_record_formats_are_the_bag_writers():
+    assert load_config(None, env={}).eval.record == ""  # off by default
+    for fmt in ("ros1", "ros2-mcap", "ros2-sqlite3"):
+        assert load_config(None, env={"MASLAM__EVAL__RECORD": fmt}).eval.record == fmt
