@@ -108,5 +108,5 @@ def test_a_recorded_run_replays_through_its_bag_to_the_bit(tmp_path):
         text=True,
         timeout=120,
     )
-    assert bad.returncode != 0 and "--record must be one of ros1" in bad.stderr
+    assert bad.returncode == 2 and "--record must be one of ros1" in bad.stderr
     assert not (tmp_path / "bad").exists()
