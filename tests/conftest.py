@@ -27,3 +27,12 @@ def box_grid() -> OccupancyGrid:
     d[[0, -1], :] = 100
     d[:, [0, -1]] = 100
     return OccupancyGrid(d, 0.1, np.array([-1.0, -2.0, 0.0]))
+
+
+@pytest.fixture(scope="session", autouse=True)
+def _sb3_logs_in_a_temporary_folder(tmp_path_factory: pytest.TempPathFactory):
+    """stable-baselines3 makes a folder ``$TMPDIR/SB3-<time>`` at each ``learn()``
+    without a logger; point it into pytest's own temporary tree instead."""
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setenv("SB3_LOGDIR", str(tmp_path_factory.mktemp("sb3")))
+        yield
