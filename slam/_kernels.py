@@ -493,3 +493,73 @@ def icp_loop(
         else:
             gate = max(min_gate, gate * gate_decay)
     return pose, h, sigma2, it, converged
+
+
+@njit(cache=True, nogil=True)
+def stamp_points(mask: np.ndarray, pts: np.ndarray, lo_x: float, lo_y: float, cell: float) -> None:
+    """Set ``mask[i, j]`` for the cell of each point (``i`` along x, ``j`` along y)."""
+    for k in range(pts.shape[0]):
+        i = int(np.floor((pts[k, 0] - lo_x) / cell))
+        j = int(np.floor((pts[k, 1] - lo_y) / cell))
+        if 0 <= i < mask.shape[0] and 0 <= j < mask.shape[1]:
+            mask[i, j] = True
+
+
+@njit(cache=True, nogil=True)
+def stamp_near(
+    mask: np.ndarray, pts: np.ndarray, lo_x: float, lo_y: float, cell: float, radius: float
+) -> None:
+    """Set ``mask`` for every cell whose centre lies within ``radius`` of a point."""
+    r = int(np.ceil(radius / cell))
+    r2 = radius * radius
+    for k in range(pts.shape[0]):
+        ci = int(np.floor((pts[k, 0] - lo_x) / cell))
+        cj = int(np.floor((pts[k, 1] - lo_y) / cell))
+        for i in range(max(0, ci - r), min(mask.shape[0], ci + r + 1)):
+            dx = lo_x + (i + 0.5) * cell - pts[k, 0]
+            for j in range(max(0, cj - r), min(mask.shape[1], cj + r + 1)):
+                dy = lo_y + (j + 0.5) * cell - pts[k, 1]
+                if dx * dx + dy * dy <= r2:
+                    mask[i, j] = True
+
+
+@njit(cache=True, nogil=True)
+def march_beams(
+    mask: np.ndarray,
+    origins: np.ndarray,
+    owner: np.ndarray,
+    ends: np.ndarray,
+    lo_x: float,
+    lo_y: float,
+    cell: float,
+    start: float,
+    margin: float,
+    mark: bool,
+) -> int:
+    """Walk each beam ``origins[owner[k]] -> ends[k]`` every half cell, from ``start``
+    to ``margin`` short of its end point (m).
+
+    With ``mark``, set ``mask`` on every cell walked and return 0; without, return how
+    many beams walk through at least one set cell.
+    """
+    crossing = 0
+    step = 0.5 * cell
+    for k in range(ends.shape[0]):
+        ox, oy = origins[owner[k], 0], origins[owner[k], 1]
+        dx, dy = ends[k, 0] - ox, ends[k, 1] - oy
+        length = np.sqrt(dx * dx + dy * dy)
+        if length <= start + margin:
+            continue
+        ux, uy = dx / length, dy / length
+        n = int(np.floor((length - margin - start) / step)) + 1
+        for s in range(n):
+            d = start + s * step
+            i = int(np.floor((ox + d * ux - lo_x) / cell))
+            j = int(np.floor((oy + d * uy - lo_y) / cell))
+            if 0 <= i < mask.shape[0] and 0 <= j < mask.shape[1]:
+                if mark:
+                    mask[i, j] = True
+                elif mask[i, j]:
+                    crossing += 1
+                    break
+    return crossing

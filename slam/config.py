@@ -96,6 +96,15 @@ class SlamConfig(StrictModel):
         description="loop confirmation: closures whose candidates lie within this travel (m) "
         "of each other on the old path speak for the same place",
     )
+    loop_free_space_max: float | None = Field(
+        None,
+        gt=0,
+        le=1,
+        description="loop closure: rejected when more than this share of the scan's beams "
+        "run through the submap's walls, or of its points lie where the submap's beams "
+        "passed (a wrong copy of a repetitive place fits walls but not free space; "
+        "maslam.slam.freespace). null: off",
+    )
     loop_every_keyframes: int = Field(
         2, ge=1, description="search loop closures at every k-th keyframe only"
     )

@@ -25,6 +25,7 @@ from numpy.typing import NDArray
 from maslam.slam import pose2
 from maslam.slam.backend import PoseGraph
 from maslam.slam.errors import ConfigError
+from maslam.slam.freespace import free_space_conflict
 from maslam.slam.grid import OccupancyGrid
 from maslam.slam.mapping import KeyframeMapper
 from maslam.slam.registration import (
@@ -181,6 +182,7 @@ class SlamPipeline:
         loop_confirm_tolerance_rad: float = 0.1,
         loop_confirm_keyframes: int = 40,
         loop_confirm_region_m: float = 10.0,
+        loop_free_space_max: float | None = None,
         loop_unique_above_m: float = 0.0,
         shaped_information: bool = True,
         loop_unique_offsets_m: tuple[float, ...] = (0.6,),
@@ -245,6 +247,11 @@ class SlamPipeline:
         self.loop_confirm_tol = (float(loop_confirm_tolerance_m), float(loop_confirm_tolerance_rad))
         self.loop_confirm_keyframes = int(loop_confirm_keyframes)
         self.loop_confirm_region = float(loop_confirm_region_m)
+        if loop_free_space_max is not None and not 0 < loop_free_space_max <= 1:
+            raise ConfigError(
+                f"loop_free_space_max must be in (0, 1] or None, got {loop_free_space_max}"
+            )
+        self.loop_free_space_max = loop_free_space_max
         # a large-correction closure waiting for a second one that agrees:
         # (candidate key, key, T_j_key, information, world correction [dx, dy, dyaw])
         self._pending: tuple[int, int, FloatArray, FloatArray, FloatArray] | None = None
@@ -296,6 +303,7 @@ class SlamPipeline:
             "loop_closures_ambiguous": 0,
             "loop_closures_inconsistent": 0,
             "loop_closures_implausible": 0,
+            "loop_closures_free_space": 0,
             "loop_closures_pending": 0,
             "loop_closures_confirmed": 0,
             "loop_closures_unconfirmed": 0,
@@ -584,14 +592,13 @@ class SlamPipeline:
             self.stats["loop_candidates_tested"] += 1
             lo, hi = max(0, j - self.loop_half), min(n_old, j + self.loop_half + 1)
             tj = pose2.inverse(est[j])
-            sub = [
-                pose2.transform_points(pose2.compose(tj, est[i]), self._kfs[i].points)
-                for i in range(lo, hi)
-            ]
+            rel = [pose2.compose(tj, est[i]) for i in range(lo, hi)]  # in j's frame
+            sub = [pose2.transform_points(t, self._kfs[lo + n].points) for n, t in enumerate(rel)]
             target = PointMap(voxel_downsample(np.vstack(sub), self.voxel_m))
             guess = pose2.between(est[j], pose)
             between = self._travel - self._kf_travel[int(j)]  # m of path from j to here
-            ok, res = self._verify_loop(src, target, guess, radius, between)
+            origins = np.array([t[:2] for t in rel])
+            ok, res = self._verify_loop(src, target, guess, radius, between, submap=(origins, sub))
             if not ok:
                 self.loop_log.append((int(j), key, res.pose.copy(), since, False))
                 self.stats["loop_closures_rejected"] += 1
@@ -708,6 +715,7 @@ class SlamPipeline:
         guess: FloatArray,
         radius: float,
         path_between: float,
+        submap: tuple[FloatArray, list[FloatArray]] | None = None,
     ) -> tuple[bool, RegistrationResult]:
         """Register a keyframe's scan ``src`` to a candidate's submap and judge the fit.
 
@@ -715,9 +723,11 @@ class SlamPipeline:
         radius (m), ``path_between`` the travel (m) from the candidate to the keyframe.
         The checks, in order: fit quality (inliers, RMSE), the correction within the
         radius, a non-degenerate constraint, the correction within
-        :meth:`loop_correction_limit`, then for large or half-constrained corrections
-        the ambiguity and the consistency re-checks. Counts the last three rejection
-        reasons in ``stats``.
+        :meth:`loop_correction_limit`, with ``submap`` (the sensor positions (K, 2) and
+        end points of the submap's scans, candidate frame) and ``loop_free_space_max``
+        the free-space conflict (:mod:`maslam.slam.freespace`), then for large or
+        half-constrained corrections the ambiguity and the consistency re-checks.
+        Counts the last four rejection reasons in ``stats``.
         """
         res = icp_2d(
             src,
@@ -739,6 +749,11 @@ class SlamPipeline:
         if ok and shift > self.loop_correction_limit(path_between):
             self.stats["loop_closures_implausible"] += 1
             ok = False
+        if ok and submap is not None and self.loop_free_space_max is not None:
+            conflict = free_space_conflict(src, res.pose, submap[0], submap[1])
+            if conflict.worst > self.loop_free_space_max:
+                self.stats["loop_closures_free_space"] += 1
+                ok = False
         well_posed = ev[0] >= self.loop_unique_skip_ratio * max(ev[1], 1e-12)
         big = shift >= self.loop_recheck_above or abs(corr[2]) >= self.loop_recheck_above_rad
         if ok and ((not well_posed and shift >= self.loop_unique_above) or big):

@@ -1,0 +1,134 @@
+"""Free-space consistency of a loop closure: a scan laid on the wrong copy of a
+repetitive place fits walls, but its beams run through the submap's walls and its
+walls stand where the submap saw empty space."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from maslam.slam import pose2
+from maslam.slam.config import SlamConfig
+from maslam.slam.errors import MaslamError, SlamError
+from maslam.slam.freespace import free_space_conflict
+from maslam.slam.pipeline import SlamPipeline
+from maslam.slam.registration import PointMap, voxel_downsample
+
+ANGLES = np.linspace(-np.pi / 2, np.pi / 2, 360)
+
+
+def _two_rooms() -> np.ndarray:
+    """Two 4 m x 4 m rooms side by side (x 0-4 and 4-8), a 1 m door in the shared wall."""
+    return np.asarray(
+        [
+            [0, 0, 8, 0],
+            [0, 4, 8, 4],
+            [0, 0, 0, 4],
+            [8, 0, 8, 4],
+            [4, 0, 4, 1.5],
+            [4, 2.5, 4, 4],
+        ],
+        dtype=np.float64,
+    )
+
+
+def _scan(raycast, segs: np.ndarray, pose: np.ndarray) -> np.ndarray:
+    """End points (sensor frame) of a 180-degree scan from ``pose``."""
+    r = raycast(segs, pose, ANGLES, 8.0).astype(np.float64)
+    ok = np.isfinite(r)
+    return np.column_stack([r[ok] * np.cos(ANGLES[ok]), r[ok] * np.sin(ANGLES[ok])])
+
+
+def _submap(raycast, segs: np.ndarray, poses: list[np.ndarray]):
+    origins = np.array([p[:2] for p in poses])
+    clouds = [pose2.transform_points(p, _scan(raycast, segs, p)) for p in poses]
+    return origins, clouds
+
+
+def test_a_scan_at_its_true_pose_has_no_conflict_and_one_room_over_has_many(raycast_fn):
+    segs = _two_rooms()
+    # the submap: the west room, seen from three poses inside it (looking east, north, south)
+    origins, clouds = _submap(
+        raycast_fn,
+        segs,
+        [np.array([1.0, 2.0, 0.0]), np.array([2.0, 1.0, 1.4]), np.array([2.5, 3.0, -1.5])],
+    )
+    truth = np.array([1.5, 2.2, 0.4])
+    scan = _scan(raycast_fn, segs, truth)
+    right = free_space_conflict(scan, truth, origins, clouds)
+    assert right.beams > 300
+    assert right.worst < 0.02
+    # laid 2 m east, the scan's west room straddles the shared wall: its beams run
+    # through the submap's walls and its own east wall stands in the submap's free space
+    wrong = free_space_conflict(scan, truth + np.array([2.0, 0.0, 0.0]), origins, clouds)
+    assert wrong.see_through > 0.2
+    assert wrong.in_free > 0.1
+    assert wrong.worst == max(wrong.see_through, wrong.in_free)
+    # a small error is not a conflict: cells near the other view's points never count
+    nudged = free_space_conflict(scan, truth + np.array([0.05, -0.05, 0.01]), origins, clouds)
+    assert nudged.worst < 0.05
+
+
+def test_the_submap_sees_only_what_its_beams_crossed(raycast_fn):
+    segs = _two_rooms()
+    origins, clouds = _submap(raycast_fn, segs, [np.array([1.0, 2.0, np.pi])])  # faces west
+    scan = _scan(raycast_fn, segs, np.array([1.0, 2.0, 0.0]))  # the east half, unseen
+    # laid 0.6 m west, the scan's east walls land where the submap never looked
+    shifted = free_space_conflict(scan, np.array([0.4, 2.0, 0.0]), origins, clouds)
+    assert shifted.in_free < 0.05
+
+
+def test_bad_arguments_are_clear_errors():
+    with pytest.raises(SlamError, match="2 submap origins for 1 clouds"):
+        free_space_conflict(np.zeros((3, 2)), np.zeros(3), np.zeros((2, 2)), [np.ones((4, 2))])
+    with pytest.raises(SlamError, match="must be > 0"):
+        free_space_conflict(
+            np.ones((3, 2)), np.zeros(3), np.zeros((1, 2)), [np.ones((4, 2))], cell_m=0.0
+        )
+    empty = free_space_conflict(np.zeros((0, 2)), np.zeros(3), np.zeros((1, 2)), [np.ones((4, 2))])
+    assert empty.worst == 0.0 and empty.beams == 0
+    with pytest.raises(MaslamError, match="loop_free_space_max"):
+        SlamPipeline(loop_free_space_max=1.5)
+    with pytest.raises(ValueError):
+        SlamConfig(loop_free_space_max=0.0)
+
+
+# A wrong closure recorded on session 44's corridor bed: generated office c41023, ma-slam,
+# seed 0, physics, replayed from its ros1 recording. Keyframe 538 (at 320 s) against
+# candidate keyframe 218 (120 s, 54 m of path back): the keyframe's scan (sensor frame),
+# the sensor positions and end points of the candidate's +-15 keyframes (the candidate's
+# frame), the graph's guess (0.27 m from the truth) and the true relative pose. The loop
+# ICP lays the scan 1.6 m from the truth on a parallel stretch of wall; the fit passes
+# every geometric check and a second closure confirmed it, which bent the map.
+BED_CLOSURE = Path(__file__).parent / "data" / "wrong_closure_corridor_bed_c41023.npz"
+
+
+def _bed_closure():
+    with np.load(BED_CLOSURE) as z:
+        d = {k: z[k].astype(np.float64) for k in z.files}
+    sizes = d.pop("cloud_sizes").astype(np.int64)
+    d["clouds"] = np.split(d["clouds"], np.cumsum(sizes)[:-1])
+    d["target"] = PointMap(voxel_downsample(np.vstack(d["clouds"]), 0.05))
+    return d
+
+
+def test_a_recorded_closure_one_room_over_fails_only_the_free_space_check():
+    z = _bed_closure()
+    between, radius = float(z["path_between_m"]), float(z["search_radius_m"])
+    submap = (z["origins"], z["clouds"])
+    off = SlamPipeline()  # loop_free_space_max None: the check is off
+    ok, res = off._verify_loop(z["scan"], z["target"], z["guess"], radius, between, submap=submap)
+    assert ok, "every other check passes this wrong closure"
+    assert np.hypot(*(res.pose[:2] - z["truth"][:2])) > 1.2
+    wrong = free_space_conflict(z["scan"], res.pose, *submap)
+    right = free_space_conflict(z["scan"], z["truth"], *submap)
+    assert wrong.worst > 0.25 and right.worst < 0.02
+    on = SlamPipeline(loop_free_space_max=0.1)
+    ok, _ = on._verify_loop(z["scan"], z["target"], z["guess"], radius, between, submap=submap)
+    assert not ok
+    assert on.stats["loop_closures_free_space"] == 1
+    # without the submap's beams the check cannot run, and the closure passes
+    ok, _ = on._verify_loop(z["scan"], z["target"], z["guess"], radius, between)
+    assert ok and on.stats["loop_closures_free_space"] == 1
