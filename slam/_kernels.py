@@ -496,13 +496,24 @@ def icp_loop(
 
 
 @njit(cache=True, nogil=True)
-def stamp_points(mask: np.ndarray, pts: np.ndarray, lo_x: float, lo_y: float, cell: float) -> None:
-    """Set ``mask[i, j]`` for the cell of each point (``i`` along x, ``j`` along y)."""
+def count_views(
+    counts: np.ndarray,
+    last: np.ndarray,
+    pts: np.ndarray,
+    owner: np.ndarray,
+    lo_x: float,
+    lo_y: float,
+    cell: float,
+) -> None:
+    """Add one to ``counts[i, j]`` (``i`` along x, ``j`` along y) for every scan
+    ``owner[k]`` with a point in the cell; ``last`` (int64, preset to -1) remembers the
+    last scan counted per cell, so points must come grouped by scan."""
     for k in range(pts.shape[0]):
         i = int(np.floor((pts[k, 0] - lo_x) / cell))
         j = int(np.floor((pts[k, 1] - lo_y) / cell))
-        if 0 <= i < mask.shape[0] and 0 <= j < mask.shape[1]:
-            mask[i, j] = True
+        if 0 <= i < counts.shape[0] and 0 <= j < counts.shape[1] and last[i, j] != owner[k]:
+            last[i, j] = owner[k]
+            counts[i, j] += 1
 
 
 @njit(cache=True, nogil=True)
@@ -526,6 +537,7 @@ def stamp_near(
 @njit(cache=True, nogil=True)
 def march_beams(
     mask: np.ndarray,
+    last: np.ndarray,
     origins: np.ndarray,
     owner: np.ndarray,
     ends: np.ndarray,
@@ -539,8 +551,9 @@ def march_beams(
     """Walk each beam ``origins[owner[k]] -> ends[k]`` every half cell, from ``start``
     to ``margin`` short of its end point (m).
 
-    With ``mark``, set ``mask`` on every cell walked and return 0; without, return how
-    many beams walk through at least one set cell.
+    With ``mark``, add one to ``mask`` (int) in every cell walked, once per scan
+    ``owner[k]`` (``last`` as in :func:`count_views`; beams grouped by scan), and return
+    0; without, return how many beams walk through at least one non-zero cell.
     """
     crossing = 0
     step = 0.5 * cell
@@ -558,7 +571,9 @@ def march_beams(
             j = int(np.floor((oy + d * uy - lo_y) / cell))
             if 0 <= i < mask.shape[0] and 0 <= j < mask.shape[1]:
                 if mark:
-                    mask[i, j] = True
+                    if last[i, j] != owner[k]:
+                        last[i, j] = owner[k]
+                        mask[i, j] += 1
                 elif mask[i, j]:
                     crossing += 1
                     break

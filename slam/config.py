@@ -97,7 +97,7 @@ class SlamConfig(StrictModel):
         "of each other on the old path speak for the same place",
     )
     loop_free_space_max: float | None = Field(
-        None,
+        0.12,
         gt=0,
         le=1,
         description="loop closure: rejected when more than this share of the scan's beams "

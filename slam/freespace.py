@@ -56,8 +56,9 @@ def free_space_conflict(
     *,
     cell_m: float = 0.1,
     margin_m: float = 0.3,
-    near_m: float = 0.25,
+    near_m: float = 0.35,
     start_m: float = 0.2,
+    min_views: int = 3,
 ) -> FreeSpaceConflict:
     """The free-space conflict of a scan at ``scan_pose`` with a submap (module docstring).
 
@@ -70,6 +71,9 @@ def free_space_conflict(
         cell_m: grid cell (m). margin_m: a beam is walked to this short of its end (m).
         near_m: cells within this of the other view's points never conflict (m).
         start_m: a beam is walked from this far past its sensor (m).
+        min_views: a submap cell counts as wall (as free) only when at least this many
+            of the submap's scans have a point in it (walk a beam through it): one scan
+            alone may have caught a person walking by.
     """
     src = np.ascontiguousarray(scan_points, dtype=np.float64).reshape(-1, 2)
     origins = np.ascontiguousarray(submap_origins, dtype=np.float64).reshape(-1, 2)
@@ -96,21 +100,33 @@ def free_space_conflict(
     # the scan's beams through the submap's walls, away from the scan's own walls
     near_scan = np.zeros(shape, dtype=np.bool_)
     _kernels.stamp_near(near_scan, placed, lx, ly, cell_m, near_m)
-    walls = np.zeros(shape, dtype=np.bool_)
-    _kernels.stamp_points(walls, tgt, lx, ly, cell_m)
-    walls &= ~near_scan
+    counts = np.zeros(shape, dtype=np.int32)
+    _kernels.count_views(counts, np.full(shape, -1, dtype=np.int64), tgt, owner, lx, ly, cell_m)
+    walls = (counts >= min_views) & ~near_scan
     owner0 = np.zeros(len(placed), dtype=np.int64)
+    unused = np.full((1, 1), -1, dtype=np.int64)
     crossing = _kernels.march_beams(
-        walls, here, owner0, placed, lx, ly, cell_m, start_m, margin_m, False
+        walls.astype(np.int32),
+        unused,
+        here,
+        owner0,
+        placed,
+        lx,
+        ly,
+        cell_m,
+        start_m,
+        margin_m,
+        False,
     )
     walked = int(np.count_nonzero(np.hypot(*(placed - here).T) > start_m + margin_m))
 
     # the scan's points in the submap's observed free space, away from the submap's walls
-    free = np.zeros(shape, dtype=np.bool_)
-    _kernels.march_beams(free, origins, owner, tgt, lx, ly, cell_m, start_m, margin_m, True)
+    passes = np.zeros(shape, dtype=np.int32)
+    last = np.full(shape, -1, dtype=np.int64)
+    _kernels.march_beams(passes, last, origins, owner, tgt, lx, ly, cell_m, start_m, margin_m, True)
     near_tgt = np.zeros(shape, dtype=np.bool_)
     _kernels.stamp_near(near_tgt, tgt, lx, ly, cell_m, near_m)
-    free &= ~near_tgt
+    free = (passes >= min_views) & ~near_tgt
     ij = np.floor((placed - lo) / cell_m).astype(np.int64)
     inside = free[ij[:, 0], ij[:, 1]]
     return FreeSpaceConflict(

@@ -182,7 +182,7 @@ class SlamPipeline:
         loop_confirm_tolerance_rad: float = 0.1,
         loop_confirm_keyframes: int = 40,
         loop_confirm_region_m: float = 10.0,
-        loop_free_space_max: float | None = None,
+        loop_free_space_max: float | None = 0.12,
         loop_unique_above_m: float = 0.0,
         shaped_information: bool = True,
         loop_unique_offsets_m: tuple[float, ...] = (0.6,),

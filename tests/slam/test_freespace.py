@@ -49,23 +49,22 @@ def _submap(raycast, segs: np.ndarray, poses: list[np.ndarray]):
 
 def test_a_scan_at_its_true_pose_has_no_conflict_and_one_room_over_has_many(raycast_fn):
     segs = _two_rooms()
-    # the submap: the west room, seen from three poses inside it (looking east, north, south)
-    origins, clouds = _submap(
-        raycast_fn,
-        segs,
-        [np.array([1.0, 2.0, 0.0]), np.array([2.0, 1.0, 1.4]), np.array([2.5, 3.0, -1.5])],
-    )
+    # the submap: the west room, seen from eight poses inside it, facing east and west
+    # (a cell needs three of its scans to count as wall or as free)
+    poses = [np.array([x, y, a]) for x in (1.0, 3.0) for y in (1.0, 3.0) for a in (0.0, np.pi)]
+    origins, clouds = _submap(raycast_fn, segs, poses)
     truth = np.array([1.5, 2.2, 0.4])
     scan = _scan(raycast_fn, segs, truth)
     right = free_space_conflict(scan, truth, origins, clouds)
     assert right.beams > 300
     assert right.worst < 0.02
-    # laid 2 m east, the scan's west room straddles the shared wall: its beams run
-    # through the submap's walls and its own east wall stands in the submap's free space
-    wrong = free_space_conflict(scan, truth + np.array([2.0, 0.0, 0.0]), origins, clouds)
-    assert wrong.see_through > 0.2
-    assert wrong.in_free > 0.1
-    assert wrong.worst == max(wrong.see_through, wrong.in_free)
+    # the scan faces east. Laid 2 m east, its beams run through the shared wall; laid
+    # 1.5 m west, its east wall stands in the middle of the room the submap saw empty
+    east = free_space_conflict(scan, truth + np.array([2.0, 0.0, 0.0]), origins, clouds)
+    assert east.see_through > 0.2
+    west = free_space_conflict(scan, truth - np.array([1.5, 0.0, 0.0]), origins, clouds)
+    assert west.in_free > 0.15
+    assert east.worst == max(east.see_through, east.in_free) > 0.2
     # a small error is not a conflict: cells near the other view's points never count
     nudged = free_space_conflict(scan, truth + np.array([0.05, -0.05, 0.01]), origins, clouds)
     assert nudged.worst < 0.05
@@ -73,11 +72,15 @@ def test_a_scan_at_its_true_pose_has_no_conflict_and_one_room_over_has_many(rayc
 
 def test_the_submap_sees_only_what_its_beams_crossed(raycast_fn):
     segs = _two_rooms()
-    origins, clouds = _submap(raycast_fn, segs, [np.array([1.0, 2.0, np.pi])])  # faces west
+    west = [np.array([1.0, y, np.pi]) for y in (1.5, 2.0, 2.5)]
+    origins, clouds = _submap(raycast_fn, segs, west)  # three scans facing west
     scan = _scan(raycast_fn, segs, np.array([1.0, 2.0, 0.0]))  # the east half, unseen
     # laid 0.6 m west, the scan's east walls land where the submap never looked
     shifted = free_space_conflict(scan, np.array([0.4, 2.0, 0.0]), origins, clouds)
     assert shifted.in_free < 0.05
+    # turned round at x = 3.5, its wall 3 m ahead lands at x = 0.5, which they saw empty
+    turned = free_space_conflict(scan, np.array([3.5, 2.0, np.pi]), origins, clouds)
+    assert turned.in_free > 0.15
 
 
 def test_bad_arguments_are_clear_errors():
@@ -118,7 +121,7 @@ def test_a_recorded_closure_one_room_over_fails_only_the_free_space_check():
     z = _bed_closure()
     between, radius = float(z["path_between_m"]), float(z["search_radius_m"])
     submap = (z["origins"], z["clouds"])
-    off = SlamPipeline()  # loop_free_space_max None: the check is off
+    off = SlamPipeline(loop_free_space_max=None)  # the check off
     ok, res = off._verify_loop(z["scan"], z["target"], z["guess"], radius, between, submap=submap)
     assert ok, "every other check passes this wrong closure"
     assert np.hypot(*(res.pose[:2] - z["truth"][:2])) > 1.2
