@@ -496,31 +496,11 @@ def icp_loop(
 
 
 @njit(cache=True, nogil=True)
-def count_views(
-    counts: np.ndarray,
-    last: np.ndarray,
-    pts: np.ndarray,
-    owner: np.ndarray,
-    lo_x: float,
-    lo_y: float,
-    cell: float,
-) -> None:
-    """Add one to ``counts[i, j]`` (``i`` along x, ``j`` along y) for every scan
-    ``owner[k]`` with a point in the cell; ``last`` (int64, preset to -1) remembers the
-    last scan counted per cell, so points must come grouped by scan."""
-    for k in range(pts.shape[0]):
-        i = int(np.floor((pts[k, 0] - lo_x) / cell))
-        j = int(np.floor((pts[k, 1] - lo_y) / cell))
-        if 0 <= i < counts.shape[0] and 0 <= j < counts.shape[1] and last[i, j] != owner[k]:
-            last[i, j] = owner[k]
-            counts[i, j] += 1
-
-
-@njit(cache=True, nogil=True)
 def stamp_near(
     mask: np.ndarray, pts: np.ndarray, lo_x: float, lo_y: float, cell: float, radius: float
 ) -> None:
-    """Set ``mask`` for every cell whose centre lies within ``radius`` of a point."""
+    """Set ``mask[i, j]`` (``i`` along x, ``j`` along y) for every cell whose centre lies
+    within ``radius`` of a point."""
     r = int(np.ceil(radius / cell))
     r2 = radius * radius
     for k in range(pts.shape[0]):
@@ -536,7 +516,7 @@ def stamp_near(
 
 @njit(cache=True, nogil=True)
 def march_beams(
-    mask: np.ndarray,
+    passes: np.ndarray,
     last: np.ndarray,
     origins: np.ndarray,
     owner: np.ndarray,
@@ -546,16 +526,12 @@ def march_beams(
     cell: float,
     start: float,
     margin: float,
-    mark: bool,
-) -> int:
+) -> None:
     """Walk each beam ``origins[owner[k]] -> ends[k]`` every half cell, from ``start``
-    to ``margin`` short of its end point (m).
-
-    With ``mark``, add one to ``mask`` (int) in every cell walked, once per scan
-    ``owner[k]`` (``last`` as in :func:`count_views`; beams grouped by scan), and return
-    0; without, return how many beams walk through at least one non-zero cell.
+    to ``margin`` short of its end point (m), and add one to ``passes[i, j]`` (``i``
+    along x, ``j`` along y) in every cell walked, once per scan ``owner[k]``: ``last``
+    (preset to -1) holds the last scan counted per cell, so beams come grouped by scan.
     """
-    crossing = 0
     step = 0.5 * cell
     for k in range(ends.shape[0]):
         ox, oy = origins[owner[k], 0], origins[owner[k], 1]
@@ -569,12 +545,6 @@ def march_beams(
             d = start + s * step
             i = int(np.floor((ox + d * ux - lo_x) / cell))
             j = int(np.floor((oy + d * uy - lo_y) / cell))
-            if 0 <= i < mask.shape[0] and 0 <= j < mask.shape[1]:
-                if mark:
-                    if last[i, j] != owner[k]:
-                        last[i, j] = owner[k]
-                        mask[i, j] += 1
-                elif mask[i, j]:
-                    crossing += 1
-                    break
-    return crossing
+            if 0 <= i < passes.shape[0] and 0 <= j < passes.shape[1] and last[i, j] != owner[k]:
+                last[i, j] = owner[k]
+                passes[i, j] += 1

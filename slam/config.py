@@ -97,12 +97,12 @@ class SlamConfig(StrictModel):
         "of each other on the old path speak for the same place",
     )
     loop_free_space_max: float | None = Field(
-        0.12,
+        0.08,
         gt=0,
         le=1,
-        description="loop closure: rejected when more than this share of the scan's beams "
-        "run through the submap's walls, or of its points lie where the submap's beams "
-        "passed (a wrong copy of a repetitive place fits walls but not free space; "
+        description="loop closure: rejected when more than this share of the scan's points, "
+        "laid at the fitted pose, lie where the beams of three of the submap's scans passed "
+        "(a wrong copy of a repetitive place fits walls but not free space; "
         "maslam.slam.freespace). null: off",
     )
     loop_every_keyframes: int = Field(

@@ -182,7 +182,7 @@ class SlamPipeline:
         loop_confirm_tolerance_rad: float = 0.1,
         loop_confirm_keyframes: int = 40,
         loop_confirm_region_m: float = 10.0,
-        loop_free_space_max: float | None = 0.12,
+        loop_free_space_max: float | None = 0.08,
         loop_unique_above_m: float = 0.0,
         shaped_information: bool = True,
         loop_unique_offsets_m: tuple[float, ...] = (0.6,),
@@ -751,7 +751,7 @@ class SlamPipeline:
             ok = False
         if ok and submap is not None and self.loop_free_space_max is not None:
             conflict = free_space_conflict(src, res.pose, submap[0], submap[1])
-            if conflict.worst > self.loop_free_space_max:
+            if conflict.in_free > self.loop_free_space_max:
                 self.stats["loop_closures_free_space"] += 1
                 ok = False
         well_posed = ev[0] >= self.loop_unique_skip_ratio * max(ev[1], 1e-12)

@@ -1,6 +1,5 @@
 """Free-space consistency of a loop closure: a scan laid on the wrong copy of a
-repetitive place fits walls, but its beams run through the submap's walls and its
-walls stand where the submap saw empty space."""
+repetitive place fits walls, but its walls stand where the submap saw empty space."""
 
 from __future__ import annotations
 
@@ -50,27 +49,24 @@ def _submap(raycast, segs: np.ndarray, poses: list[np.ndarray]):
 def test_a_scan_at_its_true_pose_has_no_conflict_and_one_room_over_has_many(raycast_fn):
     segs = _two_rooms()
     # the submap: the west room, seen from eight poses inside it, facing east and west
-    # (a cell needs three of its scans to count as wall or as free)
+    # (a cell is free only where the beams of three of its scans passed)
     poses = [np.array([x, y, a]) for x in (1.0, 3.0) for y in (1.0, 3.0) for a in (0.0, np.pi)]
     origins, clouds = _submap(raycast_fn, segs, poses)
     truth = np.array([1.5, 2.2, 0.4])
     scan = _scan(raycast_fn, segs, truth)
     right = free_space_conflict(scan, truth, origins, clouds)
-    assert right.beams > 300
-    assert right.worst < 0.02
-    # the scan faces east. Laid 2 m east, its beams run through the shared wall; laid
-    # 1.5 m west, its east wall stands in the middle of the room the submap saw empty
-    east = free_space_conflict(scan, truth + np.array([2.0, 0.0, 0.0]), origins, clouds)
-    assert east.see_through > 0.2
+    assert right.points == len(scan) > 300
+    assert right.in_free < 0.01
+    # the scan faces east: laid 1.5 m west, its east wall stands in the middle of the
+    # room the submap saw empty
     west = free_space_conflict(scan, truth - np.array([1.5, 0.0, 0.0]), origins, clouds)
     assert west.in_free > 0.15
-    assert east.worst == max(east.see_through, east.in_free) > 0.2
-    # a small error is not a conflict: cells near the other view's points never count
+    # a small error is not a conflict: cells near the submap's points never count
     nudged = free_space_conflict(scan, truth + np.array([0.05, -0.05, 0.01]), origins, clouds)
-    assert nudged.worst < 0.05
+    assert nudged.in_free < 0.01
 
 
-def test_the_submap_sees_only_what_its_beams_crossed(raycast_fn):
+def test_free_space_needs_several_submap_scans_to_agree(raycast_fn):
     segs = _two_rooms()
     west = [np.array([1.0, y, np.pi]) for y in (1.5, 2.0, 2.5)]
     origins, clouds = _submap(raycast_fn, segs, west)  # three scans facing west
@@ -81,6 +77,13 @@ def test_the_submap_sees_only_what_its_beams_crossed(raycast_fn):
     # turned round at x = 3.5, its wall 3 m ahead lands at x = 0.5, which they saw empty
     turned = free_space_conflict(scan, np.array([3.5, 2.0, np.pi]), origins, clouds)
     assert turned.in_free > 0.15
+    # ... but only if enough of them agree: one scan's view (a person walking by) is not
+    assert (
+        free_space_conflict(scan, np.array([3.5, 2.0, np.pi]), origins, clouds, min_views=4).in_free
+        == 0.0
+    )
+    one = free_space_conflict(scan, np.array([3.5, 2.0, np.pi]), origins[:1], clouds[:1])
+    assert one.in_free == 0.0
 
 
 def test_bad_arguments_are_clear_errors():
@@ -90,8 +93,12 @@ def test_bad_arguments_are_clear_errors():
         free_space_conflict(
             np.ones((3, 2)), np.zeros(3), np.zeros((1, 2)), [np.ones((4, 2))], cell_m=0.0
         )
+    with pytest.raises(SlamError, match="min_views >= 1"):
+        free_space_conflict(
+            np.ones((3, 2)), np.zeros(3), np.zeros((1, 2)), [np.ones((4, 2))], min_views=0
+        )
     empty = free_space_conflict(np.zeros((0, 2)), np.zeros(3), np.zeros((1, 2)), [np.ones((4, 2))])
-    assert empty.worst == 0.0 and empty.beams == 0
+    assert empty.in_free == 0.0 and empty.points == 0
     with pytest.raises(MaslamError, match="loop_free_space_max"):
         SlamPipeline(loop_free_space_max=1.5)
     with pytest.raises(ValueError):
@@ -99,12 +106,13 @@ def test_bad_arguments_are_clear_errors():
 
 
 # A wrong closure recorded on session 44's corridor bed: generated office c41023, ma-slam,
-# seed 0, physics, replayed from its ros1 recording. Keyframe 538 (at 320 s) against
+# seed 0, physics, replayed from its ros1 recording. Keyframe 536 (at 319 s) against
 # candidate keyframe 218 (120 s, 54 m of path back): the keyframe's scan (sensor frame),
 # the sensor positions and end points of the candidate's +-15 keyframes (the candidate's
-# frame), the graph's guess (0.27 m from the truth) and the true relative pose. The loop
-# ICP lays the scan 1.6 m from the truth on a parallel stretch of wall; the fit passes
-# every geometric check and a second closure confirmed it, which bent the map.
+# frame), the graph's guess (0.28 m off) and the true relative pose. The loop ICP lays
+# the scan 1.6 m from the truth on a parallel stretch of wall; the fit passes every
+# geometric check, and without the free-space check a second closure confirmed it,
+# which bent the map.
 BED_CLOSURE = Path(__file__).parent / "data" / "wrong_closure_corridor_bed_c41023.npz"
 
 
@@ -127,8 +135,8 @@ def test_a_recorded_closure_one_room_over_fails_only_the_free_space_check():
     assert np.hypot(*(res.pose[:2] - z["truth"][:2])) > 1.2
     wrong = free_space_conflict(z["scan"], res.pose, *submap)
     right = free_space_conflict(z["scan"], z["truth"], *submap)
-    assert wrong.worst > 0.25 and right.worst < 0.02
-    on = SlamPipeline(loop_free_space_max=0.1)
+    assert wrong.in_free > 0.1 and right.in_free == 0.0
+    on = SlamPipeline()  # on by default
     ok, _ = on._verify_loop(z["scan"], z["target"], z["guess"], radius, between, submap=submap)
     assert not ok
     assert on.stats["loop_closures_free_space"] == 1
