@@ -723,10 +723,12 @@ class SlamPipeline:
         radius (m), ``path_between`` the travel (m) from the candidate to the keyframe.
         The checks, in order: fit quality (inliers, RMSE), the correction within the
         radius, a non-degenerate constraint, the correction within
-        :meth:`loop_correction_limit`, with ``submap`` (the sensor positions (K, 2) and
-        end points of the submap's scans, candidate frame) and ``loop_free_space_max``
-        the free-space conflict (:mod:`maslam.slam.freespace`), then for large or
-        half-constrained corrections the ambiguity and the consistency re-checks.
+        :meth:`loop_correction_limit`; for corrections of at least
+        ``loop_recheck_above_m`` / ``_rad``, with ``submap`` (the sensor positions (K, 2)
+        and end points of the submap's scans, candidate frame) and
+        ``loop_free_space_max``, the free-space conflict (:mod:`maslam.slam.freespace`);
+        then for large or half-constrained corrections the ambiguity and the consistency
+        re-checks.
         Counts the last four rejection reasons in ``stats``.
         """
         res = icp_2d(
@@ -749,13 +751,13 @@ class SlamPipeline:
         if ok and shift > self.loop_correction_limit(path_between):
             self.stats["loop_closures_implausible"] += 1
             ok = False
-        if ok and submap is not None and self.loop_free_space_max is not None:
+        big = shift >= self.loop_recheck_above or abs(corr[2]) >= self.loop_recheck_above_rad
+        if ok and big and submap is not None and self.loop_free_space_max is not None:
             conflict = free_space_conflict(src, res.pose, submap[0], submap[1])
             if conflict.in_free > self.loop_free_space_max:
                 self.stats["loop_closures_free_space"] += 1
                 ok = False
         well_posed = ev[0] >= self.loop_unique_skip_ratio * max(ev[1], 1e-12)
-        big = shift >= self.loop_recheck_above or abs(corr[2]) >= self.loop_recheck_above_rad
         if ok and ((not well_posed and shift >= self.loop_unique_above) or big):
             ok = self._unique(src, target, res, radius)
         if ok and big:
