@@ -143,3 +143,11 @@ def test_a_recorded_closure_one_room_over_fails_only_the_free_space_check():
     # without the submap's beams the check cannot run, and the closure passes
     ok, _ = on._verify_loop(z["scan"], z["target"], z["guess"], radius, between)
     assert ok and on.stats["loop_closures_free_space"] == 1
+
+
+def test_the_config_reaches_the_pipeline():
+    from maslam.slam.replay import pipeline_from_config
+
+    assert pipeline_from_config(SlamConfig()).loop_free_space_max == 0.08
+    assert pipeline_from_config(SlamConfig(loop_free_space_max=0.2)).loop_free_space_max == 0.2
+    assert pipeline_from_config(SlamConfig(loop_free_space_max=None)).loop_free_space_max is None
