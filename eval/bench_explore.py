@@ -22,8 +22,9 @@ ratio of its mean to the baseline's mean on the same world. :func:`paired_ratios
 the ratio seed by seed (each run against the baseline's run of the same world and seed)
 with its mean and standard error, which says how much a batch's verdict rests on its
 seeds. ``OUT/summary.json`` holds everything (arguments, per-run values, the aggregate,
-the paired ratios), ``OUT/results.md`` both tables and ``OUT/ratios.png`` the paired
-ratios (with more than one method).
+the paired ratios, where along the run and how the path was driven:
+:mod:`maslam.eval.drive_stats`), ``OUT/results.md`` the tables and ``OUT/ratios.png``
+the paired ratios (with more than one method).
 """
 
 from __future__ import annotations
@@ -46,6 +47,7 @@ from typing import TYPE_CHECKING, Annotated, Any
 import numpy as np
 import typer
 
+from maslam.eval.drive_stats import drive_markdown, drive_stats, drive_table
 from maslam.eval.errors import EvalError
 from maslam.slam.errors import MaslamError
 from maslam.slam.plots import save_figure
@@ -876,6 +878,7 @@ def _record(spec: RunSpec, metrics: Mapping[str, Any], resumed: bool) -> dict[st
     rec["resumed"] = resumed
     rec["dir"] = str(spec.out)
     rec["reach"] = reach_levels(spec.out / "coverage.csv")
+    rec["drive"] = drive_stats(spec.out, metrics.get("length_to_93_m"))
     if metrics.get("leftover") is not None:  # eval.leftover_at
         rec["leftover"] = metrics["leftover"]
     return rec
@@ -1014,6 +1017,7 @@ def run_bench_explore(
         "groups": groups,
         "reach": reach,
         "leftover": leftover_table(runs, methods, labels),
+        "drive": drive_table(runs, methods, labels),
     }
     write_summary(out / "summary.json", _json_safe(summary))
     (out / "results.md").write_text(results_markdown(summary))
@@ -1164,6 +1168,7 @@ def results_markdown(summary: Mapping[str, Any]) -> str:
             else ""
         )
         + leftover_markdown(summary.get("leftover") or {})
+        + drive_markdown(summary.get("drive") or {})
     )
 
 

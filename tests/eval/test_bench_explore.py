@@ -31,6 +31,7 @@ from maslam.eval.bench_explore import (
     results_table,
     world_groups,
 )
+from maslam.eval.drive_stats import OUTCOMES as DRIVE_OUTCOMES
 from maslam.eval.errors import EvalError
 
 MASLAM = [sys.executable, "-m", "maslam.eval.cli"]
@@ -430,6 +431,12 @@ def test_two_methods_write_the_paired_table_and_figure(tmp_path):
     assert first[1] is not None and 0 < first[1] <= 5.0  # 5 % within the 5 s it ran
     assert early["n"] == (1 if run["stop_completeness"] >= 0.25 else 0)
     assert "Path length and robot time to each completeness" in (out / "results.md").read_text()
+    # how the run drove (eval/drive_stats.py): never at 93 %, so its whole path, on its legs
+    drive = summary["drive"]["env4"]["frontier"]
+    assert drive["n"] == 1 and drive["legs_arrived"] >= 1
+    on_legs = sum(drive[f"driven_m_{o}"] for o in (*DRIVE_OUTCOMES, "other"))
+    assert on_legs + drive["between_m"] == pytest.approx(run["stop_length_m"], abs=0.05)
+    assert "How the path to 93 % was driven" in (out / "results.md").read_text()
     one = tmp_path / "one"
     assert bench(one, *args, "--methods", "frontier").returncode == 0
     assert not (one / "ratios.png").exists()  # nothing to compare with one method
