@@ -151,6 +151,34 @@ def parse_names(text: str, what: str) -> list[str]:
     return names
 
 
+#: the file types a folder given to ``--worlds`` contributes (what ``load_world`` reads
+#: without a ``resolution``)
+FOLDER_WORLD_SUFFIXES = (".json", ".yaml", ".yml")
+
+
+def expand_worlds(worlds: Sequence[str]) -> list[str]:
+    """Each folder in ``worlds`` replaced by the world files directly in it (``.json``:
+    HouseExpo plans or world files; ``.yaml``: generated offices, map_server maps), in
+    name order; names and files unchanged. A folder with none raises
+    :class:`EvalError`. ``--worlds ../shared/data/floorplans/houseexpo`` is the 40 real
+    HouseExpo plans."""
+    out: list[str] = []
+    for w in worlds:
+        p = Path(w)
+        if not p.is_dir():
+            out.append(w)
+            continue
+        files = sorted(
+            str(f) for f in p.iterdir() if f.is_file() and f.suffix.lower() in FOLDER_WORLD_SUFFIXES
+        )
+        if not files:
+            raise EvalError(
+                f"world folder {w!r} holds no world files ({', '.join(FOLDER_WORLD_SUFFIXES)})"
+            )
+        out.extend(files)
+    return out
+
+
 def world_labels(worlds: Sequence[str]) -> list[str]:
     """The label of each world (built-in name, or a file's stem); unknown ones raise
     :class:`EvalError` listing the built-in worlds."""
@@ -935,6 +963,7 @@ def run_bench_explore(
     if not worlds or not seeds or not methods:
         raise EvalError("need at least one world, one seed and one method")
     worlds, seeds, methods = list(worlds), [int(s) for s in seeds], list(methods)
+    worlds = expand_worlds(worlds)
     labels = world_labels(worlds)
     check_methods(methods)
     env = dict(os.environ)
@@ -1273,7 +1302,11 @@ def register(app: typer.Typer, bench_app: typer.Typer) -> None:
     @bench_app.command("explore")
     def bench_explore(
         worlds: Annotated[
-            str, typer.Option(help="comma-separated built-in world names (or world files)")
+            str,
+            typer.Option(
+                help="comma-separated built-in world names, world files, or folders "
+                "(each folder: the .json / .yaml world files in it)"
+            ),
         ] = ",".join(DEFAULT_WORLDS),
         seeds: Annotated[str, typer.Option(help="seeds: a range '0-4' or a list '0,1,2'")] = (
             DEFAULT_SEEDS

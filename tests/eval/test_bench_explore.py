@@ -15,6 +15,7 @@ from maslam.eval.bench_explore import (
     _run_one,
     aggregate,
     check_methods,
+    expand_worlds,
     group_aggregate,
     group_table,
     paired_ratios,
@@ -30,6 +31,7 @@ from maslam.eval.bench_explore import (
     reach_table,
     results_table,
     world_groups,
+    world_labels,
 )
 from maslam.eval.drive_stats import OUTCOMES as DRIVE_OUTCOMES
 from maslam.eval.errors import EvalError
@@ -292,6 +294,23 @@ def test_parse_names():
     for bad in ("", "env2,", "env2,env2"):
         with pytest.raises(EvalError, match="--worlds"):
             parse_names(bad, "worlds")
+
+
+def test_a_world_folder_expands_into_its_world_files(tmp_path):
+    plans = tmp_path / "plans"
+    plans.mkdir()
+    for name in ("b.json", "a.yaml", "LICENSE", "notes.txt"):
+        (plans / name).write_text("{}")
+    (plans / "sub").mkdir()
+    (plans / "sub" / "c.json").write_text("{}")  # not recursive
+    got = expand_worlds(["env2", str(plans)])
+    assert got == ["env2", str(plans / "a.yaml"), str(plans / "b.json")]
+    assert world_labels(got) == ["env2", "a", "b"]
+    empty = tmp_path / "empty"
+    empty.mkdir()
+    (empty / "LICENSE").write_text("")
+    with pytest.raises(EvalError, match="holds no world files"):
+        expand_worlds([str(empty)])
 
 
 def test_runs_are_interleaved(tmp_path):
