@@ -94,6 +94,15 @@ class EvalConfig(StrictModel):
         "no contacts and every run at 93 % in issue 8's 180-run benchmark; see "
         "docs/explore.md)",
     )
+    explore_make_room_after: int = Field(
+        4,
+        ge=0,
+        description="physics mode: after this many paths in a row blocked before the robot "
+        "moved (wedged touching-close to a wall corner, where every new plan is blocked "
+        "the same way), back off up to 0.2 m straight behind, as far as the map shows "
+        "room (`room_backoffs` in metrics.json); 0: never (session 47: without it, "
+        "frontier stopped at 44-46 % on a HouseExpo plan, giving up every target)",
+    )
     explore_retire_view_fraction: float = Field(
         0.0,
         ge=0,

@@ -43,7 +43,12 @@ from maslam.eval.coverage import CoverageLog, CoverageScorer
 from maslam.eval.errors import EvalError
 from maslam.eval.leftover import LeftoverProbe, leftover_metrics
 from maslam.planning import Follower, Limits, plan, polyline_length, smooth
-from maslam.planning.follower import blocked_clearance, polyline_blockers
+from maslam.planning.follower import (
+    BLOCKED_NOISE_M,
+    blocked_clearance,
+    nearest_occupied_m,
+    polyline_blockers,
+)
 from maslam.sim.worlds import World
 from maslam.slam import pose2
 from maslam.slam.grid import OccupancyGrid
@@ -56,6 +61,18 @@ log = logging.getLogger(__name__)
 
 
 FloatArray = NDArray[np.float64]
+
+#: physics mode: a path blocked before the robot moved this far (m, odometry) was
+#: blocked at once; ``make_room_after`` of those in a row and the robot backs off
+AT_ONCE_M = 0.05
+#: backing off to make room: the map is checked for the footprint every this many m
+#: behind the robot, and the robot backs at this speed (m/s)
+MAKE_ROOM_STEP_M = 0.05
+MAKE_ROOM_SPEED_MPS = 0.1
+#: a trapped robot squeezes by ``squeeze_m``, then by twice that when that finds nothing,
+#: never below this share of its radius
+SQUEEZE_STEPS = 2
+MIN_SQUEEZED_SHARE = 0.5
 
 
 @dataclass
@@ -82,6 +99,7 @@ class RunRecord:
     collisions: int = 0
     look_arounds: int = 0  # turns made on arrival towards more unknown (look_around_m2)
     body_turns: int = 0  # in-place turns towards the path by the follower's body check
+    room_backoffs: int = 0  # backing off after paths blocked before the robot moved (physics)
     time_s: float = 0.0
     length_m: float = 0.0
     natural_stop: bool = False
@@ -159,6 +177,8 @@ class ExplorationRun:
         push_spacing_m: float = 0.25,
         body_radius_m: float = 0.25,
         body_check_m: float = 0.1,
+        make_room_after: int = 4,
+        make_room_m: float = 0.2,
         squeeze_m: float = 0.05,
         trapped_fraction: float = 0.1,
         squeeze_frontier_m: float = 2.0,
@@ -234,6 +254,16 @@ class ExplorationRun:
         # the follower's body check (physics mode): the true footprint, how far ahead
         self.body_radius_m = float(body_radius_m)
         self.body_check_m = float(body_check_m)
+        # physics mode: after this many paths in a row blocked before the robot moved
+        # (0.05 m by odometry), back off up to make_room_m along the heading (0: never)
+        if not (isinstance(make_room_after, int) and make_room_after >= 0 and make_room_m > 0):
+            raise EvalError(
+                "make_room_after must be an integer >= 0 and make_room_m > 0 m, got "
+                f"{make_room_after!r}, {make_room_m!r}"
+            )
+        self.make_room_after = make_room_after
+        self.make_room_m = float(make_room_m)
+        self._blocked_at_once = 0  # paths in a row blocked before the robot moved
         if not squeeze_m >= 0 or squeeze_m >= robot_radius_m:
             raise EvalError(f"squeeze must be in [0, robot radius) m, got {squeeze_m}")
         self.squeeze_m = squeeze_m
@@ -442,15 +472,25 @@ class ExplorationRun:
         if not hasattr(self.explorer, "robot_radius_m") or not self._trapped(grid, pose):
             return None
         r0 = self.explorer.robot_radius_m
-        self.explorer.robot_radius_m = max(r0 - self.squeeze_m, 0.01)
-        try:
-            decision = self.explorer.decide(grid, pose, self.state)
-        finally:
-            self.explorer.robot_radius_m = r0
-        if decision is not None:
-            self._radius_now = self.robot_radius_m - self.squeeze_m
-            self.record.squeezed += 1
-            log.debug("squeezed decision (footprint %.2f m): %s", self._radius_now, decision.target)
+        decision = None
+        # a second, deeper squeeze when the first finds nothing: on 0.1 m cells a door
+        # the robot drove through can read a cell narrower on each side
+        for k in range(1, SQUEEZE_STEPS + 1):
+            squeeze = k * self.squeeze_m
+            if self.robot_radius_m - squeeze < MIN_SQUEEZED_SHARE * self.robot_radius_m:
+                break
+            self.explorer.robot_radius_m = max(r0 - squeeze, 0.01)
+            try:
+                decision = self.explorer.decide(grid, pose, self.state)
+            finally:
+                self.explorer.robot_radius_m = r0
+            if decision is not None:
+                self._radius_now = self.robot_radius_m - squeeze
+                self.record.squeezed += 1
+                log.debug(
+                    "squeezed decision (footprint %.2f m): %s", self._radius_now, decision.target
+                )
+                break
         return decision
 
     def _trapped(self, grid: OccupancyGrid, pose: FloatArray) -> bool:
@@ -676,6 +716,44 @@ class ExplorationRun:
                 break  # blocked: not turning
         self.robot.apply_command(0.0, 0.0)
 
+    def _make_room(self, grid: OccupancyGrid) -> float:
+        """Back off, slowly and without turning, up to ``make_room_m`` straight behind
+        the robot, while ``grid`` shows that the footprint keeps the clearance it has now
+        (or its radius, less 3 cm of map noise) on the way there: the 180-degree lidar does not see
+        behind, the map does. Physics mode, after ``make_room_after`` paths in a row
+        were blocked before the robot moved: wedged touching-close to a wall corner,
+        where every new plan starts the same way and is blocked again, the run would
+        give up target after target. Returns the metres backed off (by odometry)."""
+        pose = self.pose_estimate()
+        back = -np.array([math.cos(pose[2]), math.sin(pose[2])])
+        r = self.body_radius_m
+        # map noise: a wall sampled between cells may read a few cm nearer on the way
+        need = min(r, nearest_occupied_m(grid, pose[:2], r)) - BLOCKED_NOISE_M
+        room = 0.0
+        for k in range(1, int(self.make_room_m / MAKE_ROOM_STEP_M + 1e-9) + 1):
+            xy = pose[:2] + k * MAKE_ROOM_STEP_M * back
+            if nearest_occupied_m(grid, xy, r) < need:
+                break
+            room = k * MAKE_ROOM_STEP_M
+        if room <= 0.0:
+            log.debug("wedged at %s: no room behind to back off into", pose[:2])
+            return 0.0
+        start = self.robot.odometry_pose().copy()
+        moved, last, still_since = 0.0, 0.0, self.time_s
+        while moved < room and self.time_s < self.max_time_s:
+            self._check_stop()
+            self.robot.apply_command(-MAKE_ROOM_SPEED_MPS, 0.0)
+            self._ingest_advance(self.robot.advance(self.dt))
+            moved = math.hypot(*(self.robot.odometry_pose()[:2] - start[:2]))
+            if moved > last + 0.005:
+                last, still_since = moved, self.time_s
+            elif self.time_s - still_since > 1.0:
+                break  # not moving: something behind the map did not show
+        self.robot.apply_command(0.0, 0.0)
+        self.record.room_backoffs += 1
+        log.debug("backed off %.2f m at %s to make room", moved, pose[:2])
+        return moved
+
     def explorer_reached(self, target: FloatArray) -> None:
         self.face_look_at()
         self.look_around()
@@ -716,6 +794,7 @@ class ExplorationRun:
                 if target is None or not np.allclose(nxt[0], target):
                     replans = 0  # blocked-replan count is per target
                 target, path = nxt
+                path_odom0 = self.robot.odometry_pose().copy()
                 limits = self.limits
                 lookahead = self.lookahead_m
                 if self._plan_margin < self.margin_m or self._radius_now < self.robot_radius_m:
@@ -759,6 +838,7 @@ class ExplorationRun:
             if cmd.status in ("arrived", "failed", "timeout", "blocked_replan"):
                 self._outcome(cmd.status)
             if cmd.status in ("arrived", "failed", "timeout"):
+                self._blocked_at_once = 0
                 if cmd.status == "arrived":
                     self.explorer_reached(target)
                 else:
@@ -774,6 +854,14 @@ class ExplorationRun:
                 if replans > 3:
                     self._give_up(target)
                     replans = 0
+                odom = self.robot.odometry_pose()
+                if math.hypot(*(odom[:2] - path_odom0[:2])) < AT_ONCE_M:
+                    self._blocked_at_once += 1
+                else:
+                    self._blocked_at_once = 0
+                if self.make_room_after and self._blocked_at_once >= self.make_room_after:
+                    self._blocked_at_once = 0
+                    self._make_room(grid_now)
                 continue
             if self.time_s >= next_check:
                 next_check = self.time_s + self.recheck_period_s
@@ -782,6 +870,7 @@ class ExplorationRun:
                 if self._done_by_coverage(cov):
                     return
                 if target is not None and not self._target_still_useful(grid, target):
+                    self._blocked_at_once = 0
                     self._outcome("target_explored")
                     self.robot.apply_command(0.0, 0.0)
                     self.explorer_reached(target)
@@ -834,6 +923,7 @@ def summarise(
         "squeezed_decisions": record.squeezed,
         "look_arounds": record.look_arounds,
         "body_turns": record.body_turns,
+        "room_backoffs": record.room_backoffs,
         "path_outcomes": dict(sorted(record.outcomes.items())),
         "decision_latency_ms_mean": float(lat.mean()),
         "decision_latency_ms_p95": float(np.percentile(lat, 95)),

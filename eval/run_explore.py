@@ -167,6 +167,7 @@ def run_explore_command(
         push_spacing_m=cfg.eval.explore_push_spacing_m,
         body_radius_m=cfg.sim.robot_radius_m,
         body_check_m=cfg.eval.explore_body_check_m,
+        make_room_after=cfg.eval.explore_make_room_after,
         retire_view_fraction=cfg.eval.explore_retire_view_fraction,
         look_around_m2=cfg.decision.look_around_m2,
         lidar_fov_rad=cfg.sim.lidar_fov_rad,

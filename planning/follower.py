@@ -422,6 +422,24 @@ class Follower:
         return self._emit(v, w, "following")
 
 
+def nearest_occupied_m(grid: OccupancyGrid, xy: ArrayLike, r_max: float) -> float:
+    """Distance (m) from ``xy`` ``[x, y]`` (the grid's frame, m) to the centre of the
+    nearest occupied cell of ``grid``, looking no further than ``r_max`` (m): ``r_max``
+    when none is that near. Cells beyond the grid count as not occupied."""
+    p = np.asarray(xy, dtype=np.float64).reshape(2)
+    rc = math.ceil(r_max / grid.resolution)
+    c = grid.world_to_cell(p[None])[0]
+    i0, i1 = max(c[0] - rc, 0), min(c[0] + rc + 1, grid.width)
+    j0, j1 = max(c[1] - rc, 0), min(c[1] + rc + 1, grid.height)
+    if i0 >= i1 or j0 >= j1:
+        return float(r_max)
+    jj, ii = np.nonzero(grid.occupied_mask()[j0:j1, i0:i1])
+    if not len(ii):
+        return float(r_max)
+    centres = grid.cell_to_world(np.column_stack([ii + i0, jj + j0]))
+    return float(min(r_max, np.hypot(*(centres - p).T).min()))
+
+
 def _occupied_near(grid: OccupancyGrid, xy: NDArray[np.float64], r: float) -> bool:
     rc = math.ceil(r / grid.resolution)
     c = grid.world_to_cell(xy[None])[0]

@@ -4,6 +4,7 @@ import numpy as np
 import pytest
 
 from maslam.decision.frontier import FrontierExplorer
+from maslam.eval import explore as explore_module
 from maslam.eval.errors import EvalError
 from maslam.eval.explore import ExplorationRun
 from maslam.sim.generator import generate_office
@@ -88,6 +89,21 @@ def test_a_large_room_with_a_long_frontier_behind_its_narrowed_door_squeezes():
         off = _run(grid, pose, **kw)
         assert not off._trapped(grid, np.asarray(pose))
         assert off._decide_and_plan() is None and off.record.squeezed == 0
+
+
+def test_a_door_narrowed_by_two_cells_a_side_takes_the_second_squeeze(monkeypatch):
+    # 0.4 m: too narrow for the first squeeze (0.20 m radius), wide enough for the
+    # second (0.15 m); on 0.1 m SLAM cells a door the robot came through can read so
+    grid = _two_rooms(1.5, 30.0, door_m=0.4)
+    pose = [0.85, 2.1, 0.0]
+    assert FrontierExplorer(robot_radius_m=0.20).decide(grid, np.asarray(pose)) is None
+    run = _run(grid, pose)
+    target, path = run._decide_and_plan()
+    assert target[0] > 1.7 and path[-1][0] > 1.7
+    assert run.record.squeezed == 1 and run._radius_now == pytest.approx(0.15)
+    # with one squeeze of 0.05 m only (the old loop) the robot stays shut in
+    monkeypatch.setattr(explore_module, "SQUEEZE_STEPS", 1)
+    assert _run(grid, pose)._decide_and_plan() is None
 
 
 def test_a_finished_exploration_does_not_squeeze_into_narrow_rooms():

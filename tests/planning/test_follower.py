@@ -189,3 +189,18 @@ def test_body_check_stops_when_facing_the_path_does_not_clear_the_body():
         Follower(tr, body_radius_m=0.0)
     with pytest.raises(PlanningError, match="body_align_rad"):
         Follower(tr, body_radius_m=0.2, body_align_rad=-0.1)
+
+
+def test_nearest_occupied_is_the_distance_to_the_nearest_wall_cell_centre():
+    from maslam.planning.follower import nearest_occupied_m
+
+    data = np.zeros((40, 40), dtype=np.int8)
+    data[20, 30] = 100  # one wall cell, centre (1.525, 1.025) m at 0.05 m cells
+    data[5, 5] = -1  # unknown cells are not walls
+    g = OccupancyGrid(data, 0.05, np.zeros(3))
+    centre = g.cell_to_world([[30, 20]])[0]
+    here = centre - np.array([0.2, 0.1])
+    assert nearest_occupied_m(g, here, 0.5) == pytest.approx(np.hypot(0.2, 0.1))
+    assert nearest_occupied_m(g, here, 0.1) == pytest.approx(0.1)  # nothing within r_max
+    assert nearest_occupied_m(g, g.cell_to_world([[5, 5]])[0], 0.3) == pytest.approx(0.3)
+    assert nearest_occupied_m(g, [-5.0, -5.0], 0.3) == pytest.approx(0.3)  # off the grid
