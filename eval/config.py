@@ -95,13 +95,15 @@ class EvalConfig(StrictModel):
         "docs/explore.md)",
     )
     explore_make_room_after: int = Field(
-        4,
+        8,
         ge=0,
         description="physics mode: after this many paths in a row blocked before the robot "
         "moved (wedged touching-close to a wall corner, where every new plan is blocked "
         "the same way), back off up to 0.2 m straight behind, as far as the map shows "
         "room (`room_backoffs` in metrics.json); 0: never (session 47: without it, "
-        "frontier stopped at 44-46 % on a HouseExpo plan, giving up every target)",
+        "frontier stopped at 44-46 % on a HouseExpo plan, giving up every target; 8, not "
+        "4: a robot blocked 7 times in a row on the corridor bed got out by itself, and "
+        "backing off there cost that run its 93 %)",
     )
     explore_retire_view_fraction: float = Field(
         0.0,

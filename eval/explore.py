@@ -177,7 +177,7 @@ class ExplorationRun:
         push_spacing_m: float = 0.25,
         body_radius_m: float = 0.25,
         body_check_m: float = 0.1,
-        make_room_after: int = 4,
+        make_room_after: int = 8,
         make_room_m: float = 0.2,
         squeeze_m: float = 0.05,
         trapped_fraction: float = 0.1,

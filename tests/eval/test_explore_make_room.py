@@ -104,6 +104,6 @@ def test_the_option_is_validated_and_reaches_the_run():
     for bad in ({"make_room_after": -1}, {"make_room_after": 1.5}, {"make_room_m": 0.0}):
         with pytest.raises(EvalError, match="make_room"):
             _run(grid, [1.0, 1.0, 0.0], **bad)
-    assert MaslamConfig().eval.explore_make_room_after == 4
+    assert MaslamConfig().eval.explore_make_room_after == 8
     with pytest.raises(ValueError):
         MaslamConfig.model_validate({"eval": {"explore_make_room_after": -1}})
