@@ -395,6 +395,8 @@ def reach_markdown(table: Mapping[str, Mapping[str, Mapping[str, Mapping[str, An
     return "".join(lines)
 
 
+#: ``ratios.png`` writes its world names upright (cut to 10 characters) beyond this many
+RATIO_TICKS_FLAT = 8
 #: ``reach.png`` pools worlds by floor-plan flavour beyond this many worlds
 REACH_MAX_COLUMNS = 8
 
@@ -679,7 +681,13 @@ def plot_ratios(
 
     worlds = list(paired)
     methods = list(dict.fromkeys(m for cells in paired.values() for m in cells))
-    fig, axes = plt.subplots(1, 2, figsize=(10.0, 4.0), dpi=120, sharey=False)
+    many = len(worlds) > RATIO_TICKS_FLAT
+    # many worlds (a folder of floor plans): wider, names cut short and turned upright
+    ticks = [w if len(w) <= 10 else w[:8] + ".." for w in worlds] if many else worlds
+    if many:  # time above length, as wide as the worlds need
+        fig, axes = plt.subplots(2, 1, figsize=(max(10.0, 0.3 * len(worlds) + 2.0), 8.0), dpi=120)
+    else:
+        fig, axes = plt.subplots(1, 2, figsize=(10.0, 4.0), dpi=120)
     colours = plt.rcParams["axes.prop_cycle"].by_key()["color"]
     width = 0.8 / max(1, len(methods))
     for ax, key, label, margin in (
@@ -704,7 +712,9 @@ def plot_ratios(
         ax.axhline(1.0, color="k", lw=0.8)
         if margin is not None:
             ax.axhline(margin, color="tab:red", lw=0.8, ls="--", label=f"margin {margin:.2f}x")
-        ax.set_xticks(range(len(worlds)), worlds)
+        ax.set_xticks(range(len(worlds)), ticks, rotation=90 if many else 0)
+        if many:
+            ax.tick_params(axis="x", labelsize=7)
         ax.set_ylabel(f"{label}, ratio to {baseline} (same seed)")
         ax.grid(True, axis="y", alpha=0.3)
         ax.legend(fontsize=7)

@@ -192,6 +192,15 @@ def test_plot_ratios_writes_a_png(runs, tmp_path):
     assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     bare = plot_ratios(p, tmp_path / "bare.png", baseline="frontier", margins=None)
     assert bare.stat().st_size > 0
+    # a folder of floor plans: more worlds than fit side by side -> time above length
+    cell = next(iter(p.values()))
+    many = {f"houseexpo-{k:02d}-0123456789": cell for k in range(12)}
+    big = plot_ratios(many, tmp_path / "many.png", baseline="frontier")
+    from PIL import Image
+
+    w_few, h_few = Image.open(out).size
+    w_many, h_many = Image.open(big).size
+    assert h_many == 2 * h_few and w_many >= w_few
 
 
 def write_coverage(path, rows):
