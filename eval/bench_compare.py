@@ -70,8 +70,9 @@ def load_bench_runs(source: Path) -> dict[RunKey, dict[str, Any]]:
     """The finished runs of a ``maslam bench explore`` output folder, or of a
     ``summary.json`` / reference file of the same shape (``docs/reference/``).
 
-    Keys are (method folder name, world, seed), the world and seed as the run's
-    ``metrics.json`` records them; interrupted (partial) runs and unreadable files are
+    Keys are (method folder name, world, seed): the world as the benchmark labels it (the
+    run folder ``<world>-<seed>``, as ``summary.json`` lists it) and the seed as the run's
+    ``metrics.json`` records it; interrupted (partial) runs and unreadable files are
     skipped with a warning. A folder without any ``metrics.json`` is read through its
     ``summary.json``. Raises :class:`EvalError` when ``source`` is neither, or holds no
     run at all.
@@ -99,8 +100,13 @@ def load_bench_runs(source: Path) -> dict[RunKey, dict[str, Any]]:
         if "world" not in metrics or "seed" not in metrics:
             log.warning("%s: no world or seed; skipped", path)
             continue
-        key = (path.parent.parent.name, str(metrics["world"]), int(metrics["seed"]))
-        runs[key] = metrics
+        seed = int(metrics["seed"])
+        # the world as the benchmark labels it, as a summary.json lists it: the run
+        # folder's name without "-<seed>" (a world file's stem; the world's own name,
+        # e.g. "houseexpo-<id>" for a HouseExpo plan, can differ from it)
+        label, sep, tail = path.parent.name.rpartition("-")
+        world = label if sep and tail == str(seed) else str(metrics["world"])
+        runs[(path.parent.parent.name, world, seed)] = metrics
     if not runs and (folder / "summary.json").is_file():
         return load_bench_runs(folder / "summary.json")
     if not runs:

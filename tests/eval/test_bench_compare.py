@@ -141,3 +141,19 @@ def test_plot_compare_writes_a_png(two_batches, tmp_path):
     failed = {("m", "env2", 0): _metrics("env2", 0, 1.0, 1.0, reached=False)}
     with pytest.raises(EvalError, match="nothing to plot"):
         plot_compare(failed, failed, tmp_path / "none.png")
+
+
+def test_a_world_file_whose_name_is_not_its_stem_pairs_with_its_summary(tmp_path):
+    # a HouseExpo plan: the benchmark labels it by the file's stem ("0a47"), its run
+    # writes the world's own name ("houseexpo-0a47") into metrics.json
+    folder = tmp_path / "batch"
+    m = _metrics("houseexpo-0a47", 1, 70.0, 380.0)
+    d = folder / "frontier" / "0a47-1"
+    d.mkdir(parents=True)
+    (d / "metrics.json").write_text(json.dumps(m))
+    summary = tmp_path / "summary.json"
+    run = {**m, "world": "0a47", "dir": str(d)}
+    summary.write_text(json.dumps({"runs": [run]}))
+    assert set(load_bench_runs(folder)) == {("frontier", "0a47", 1)}
+    res = compare_runs(load_bench_runs(summary), load_bench_runs(folder))
+    assert (res["pairs"], res["same"]) == (1, 1)
