@@ -5,6 +5,7 @@ import math
 
 import numpy as np
 import pytest
+from loop_fakes import FixedGridSlam
 
 from maslam.decision.frontier import FrontierExplorer
 from maslam.eval.config import MaslamConfig
@@ -21,14 +22,6 @@ def _box(x0: float, x1: float) -> OccupancyGrid:
     data = np.full((round(2.4 / RES), round(4.0 / RES)), 100, dtype=np.int8)
     data[round(0.2 / RES) : round(2.2 / RES), round(x0 / RES) : round(x1 / RES)] = 0
     return OccupancyGrid(data, RES, np.array([0.0, -0.2, 0.0]))
-
-
-class _Slam:
-    def __init__(self, grid):
-        self._grid = grid
-
-    def grid(self):
-        return self._grid
 
 
 class _Robot:
@@ -60,7 +53,7 @@ def _run(grid, pose, **kw):
         generate_office(1, target_area_m2=40, flavour="rooms"),
         FrontierExplorer(robot_radius_m=0.25),
         robot,
-        _Slam(grid),
+        FixedGridSlam(grid),
         mode="physics",
         **kw,
     )

@@ -2,6 +2,7 @@
 
 import numpy as np
 import pytest
+from loop_fakes import FixedGridSlam
 
 from maslam.decision.frontier import FrontierExplorer
 from maslam.eval import explore as explore_module
@@ -30,14 +31,6 @@ def _two_rooms(small_w_m: float, big_w_m: float, door_m: float) -> OccupancyGrid
     return OccupancyGrid(data, RES, np.zeros(3))
 
 
-class _Slam:
-    def __init__(self, grid):
-        self._grid = grid
-
-    def grid(self):
-        return self._grid
-
-
 class _Robot:
     time_ns = 0
     collisions = 0
@@ -51,7 +44,7 @@ def _run(grid, pose, **kw):
         generate_office(1, target_area_m2=40, flavour="rooms"),
         FrontierExplorer(robot_radius_m=0.25),
         _Robot(),
-        _Slam(grid),
+        FixedGridSlam(grid),
         mode="fast",
         planner="grid",
         **kw,
