@@ -106,13 +106,15 @@ class EvalConfig(StrictModel):
         "backing off there cost that run its 93 %)",
     )
     explore_retire_view_fraction: float = Field(
-        0.0,
+        0.3,
         ge=0,
         lt=1,
         description="also retire a target on the way (re-decide) once the unknown area "
         "visible from it has fallen below this fraction of what it was when chosen (the "
         "view it was chosen for has mostly been seen); 0: only when no unknown cell is "
-        "left within 1 m of it (ours, session 22)",
+        "left within 1 m of it (ours, session 22; 0.3 by default since session 48: "
+        "shorter and faster runs for both explorers on issue 8's worlds, the real "
+        "HouseExpo homes and the corridor bed, docs/explore.md)",
     )
 
     leftover_at: list[float] = Field(

@@ -183,7 +183,7 @@ class ExplorationRun:
         trapped_fraction: float = 0.1,
         squeeze_frontier_m: float = 2.0,
         structure: StructureParams | None = None,
-        retire_view_fraction: float = 0.0,
+        retire_view_fraction: float = 0.3,
         look_around_m2: float = 0.0,
         lidar_fov_rad: float = math.pi,
         lidar_range_m: float = 8.0,

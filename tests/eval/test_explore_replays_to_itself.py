@@ -37,7 +37,7 @@ def test_a_live_run_replays_to_its_own_trajectory(tmp_path, monkeypatch):
         cfg,
         world=str(world),
         method="frontier",
-        seed=1,
+        seed=0,  # a run with loop closures in its 150 s (seed 1 has none since session 48)
         out=tmp_path / "run",
         mode="fast",
         max_time_s=150.0,

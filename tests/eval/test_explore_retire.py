@@ -206,7 +206,8 @@ def test_a_target_whose_view_was_seen_is_retired_with_the_view_fraction():
     run, robot, _ = _run(1.0, _SliverSlam, retire_view_fraction=0.3)
     assert run._target_view0_m2 > 1.0  # the strip, seen from the target
     assert run.record.outcomes == {"target_explored": 1} and robot.distance_m == 1.0
-    run, robot, _ = _run(1.0, _SliverSlam)  # off: the sliver keeps the target to the end
+    # off: the sliver keeps the target to the end
+    run, robot, _ = _run(1.0, _SliverSlam, retire_view_fraction=0.0)
     assert run.record.outcomes == {"arrived": 1} and robot.distance_m > 3.5
 
 
