@@ -211,6 +211,20 @@ def test_a_target_whose_view_was_seen_is_retired_with_the_view_fraction():
     assert run.record.outcomes == {"arrived": 1} and robot.distance_m > 3.5
 
 
+def test_targets_are_retired_by_their_view_by_default():
+    """Since session 48 the loop and the config both default to a fraction of 0.3."""
+    import inspect
+
+    from maslam.eval.config import MaslamConfig
+    from maslam.eval.explore import ExplorationRun
+
+    run, robot, _ = _run(1.0, _SliverSlam)  # no fraction given: the default's
+    assert run.retire_view_fraction == 0.3
+    assert run.record.outcomes == {"target_explored": 1} and robot.distance_m == 1.0
+    default = inspect.signature(ExplorationRun).parameters["retire_view_fraction"].default
+    assert MaslamConfig().eval.explore_retire_view_fraction == default == 0.3
+
+
 def test_retire_view_fraction_is_checked():
     import pytest
 
