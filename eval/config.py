@@ -113,8 +113,9 @@ class EvalConfig(StrictModel):
         "visible from it has fallen below this fraction of what it was when chosen (the "
         "view it was chosen for has mostly been seen); 0: only when no unknown cell is "
         "left within 1 m of it (ours, session 22; 0.3 by default since session 48: "
-        "shorter and faster runs for both explorers on issue 8's worlds, the real "
-        "HouseExpo homes and the corridor bed, docs/explore.md)",
+        "shorter or level and faster runs for both explorers on issue 8's worlds, the "
+        "real HouseExpo homes and the corridor bed, but ma-slam timed out at 91.8 % on "
+        "one corridor office, 2 of 120 bed runs; docs/explore.md)",
     )
 
     leftover_at: list[float] = Field(
