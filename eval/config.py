@@ -117,6 +117,14 @@ class EvalConfig(StrictModel):
         "real HouseExpo homes and the corridor bed, but ma-slam timed out at 91.8 % on "
         "one corridor office, 2 of 120 bed runs; docs/explore.md)",
     )
+    explore_retire_view_min_m2: float = Field(
+        0.0,
+        ge=0,
+        description="with explore_retire_view_fraction: a target whose visible unknown "
+        "area was below this (m^2) when chosen is never retired by its view, only by the "
+        "1 m test (a remnant's small view is mostly seen before the robot gets there); "
+        "0: every target can be",
+    )
 
     leftover_at: list[float] = Field(
         default_factory=list,

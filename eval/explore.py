@@ -184,6 +184,7 @@ class ExplorationRun:
         squeeze_frontier_m: float = 2.0,
         structure: StructureParams | None = None,
         retire_view_fraction: float = 0.3,
+        retire_view_min_m2: float = 0.0,
         look_around_m2: float = 0.0,
         lidar_fov_rad: float = math.pi,
         lidar_range_m: float = 8.0,
@@ -210,6 +211,11 @@ class ExplorationRun:
         if not 0.0 <= retire_view_fraction < 1.0:
             raise EvalError(f"retire_view_fraction must be in [0, 1), got {retire_view_fraction}")
         self.retire_view_fraction = float(retire_view_fraction)
+        # ... but never by its view when that view was below this area (m^2) when chosen:
+        # a remnant's small view is mostly seen long before the robot gets there
+        if retire_view_min_m2 < 0:
+            raise EvalError(f"retire_view_min_m2 must be >= 0, got {retire_view_min_m2}")
+        self.retire_view_min_m2 = float(retire_view_min_m2)
         self._target_view0_m2 = 0.0  # the current target's visible unknown area when chosen
         self._hold = False  # the current target is held (Decision.hold): never retired
         self._look_around_now: float | None = None  # the current decision's look-round
@@ -768,12 +774,14 @@ class ExplorationRun:
     def _target_still_useful(self, grid: OccupancyGrid, target: FloatArray) -> bool:
         """True while the target is held (:attr:`Decision.hold`), or while unknown cells
         remain within ~1 m of it and (with ``retire_view_fraction``) the unknown area
-        visible from it is at least that fraction of what it was when it was chosen."""
+        visible from it is at least that fraction of what it was when it was chosen (a
+        target chosen with a view under ``retire_view_min_m2`` keeps only the 1 m test)."""
         if self._hold:
             return True  # the explorer asked to drive there whatever the map shows
         if not unknown_near(grid, target, self.retire_radius_m):
             return False
-        if self.retire_view_fraction > 0 and self._target_view0_m2 > 0:
+        view0 = self._target_view0_m2
+        if self.retire_view_fraction > 0 and view0 > 0 and view0 >= self.retire_view_min_m2:
             now = self._target_view_m2(grid, target)
             return now >= self.retire_view_fraction * self._target_view0_m2
         return True

@@ -169,6 +169,7 @@ def run_explore_command(
         body_check_m=cfg.eval.explore_body_check_m,
         make_room_after=cfg.eval.explore_make_room_after,
         retire_view_fraction=cfg.eval.explore_retire_view_fraction,
+        retire_view_min_m2=cfg.eval.explore_retire_view_min_m2,
         look_around_m2=cfg.decision.look_around_m2,
         lidar_fov_rad=cfg.sim.lidar_fov_rad,
         lidar_range_m=cfg.sim.lidar_range_m,

@@ -211,6 +211,21 @@ def test_a_target_whose_view_was_seen_is_retired_with_the_view_fraction():
     assert run.record.outcomes == {"arrived": 1} and robot.distance_m > 3.5
 
 
+def test_a_target_chosen_for_a_small_view_keeps_only_the_1m_test():
+    """``retire_view_min_m2``: a target whose view was below it when chosen is not
+    retired by its view (a remnant); one whose view was at least that still is."""
+    run, _, _ = _run(1.0, _SliverSlam, retire_view_fraction=0.3)
+    view0 = run._target_view0_m2
+    run, robot, _ = _run(1.0, _SliverSlam, retire_view_fraction=0.3, retire_view_min_m2=view0 + 0.1)
+    assert run._target_view0_m2 == view0
+    assert run.record.outcomes == {"arrived": 1} and robot.distance_m > 3.5
+    run, robot, _ = _run(1.0, _SliverSlam, retire_view_fraction=0.3, retire_view_min_m2=view0 - 0.1)
+    assert run.record.outcomes == {"target_explored": 1} and robot.distance_m == 1.0
+    # the 1 m test still retires a small-view target once nothing is left near it
+    run, robot, _ = _run(1.0, _Slam, retire_view_fraction=0.3, retire_view_min_m2=1e6)
+    assert run.record.outcomes == {"target_explored": 1} and robot.distance_m == 1.0
+
+
 def test_targets_are_retired_by_their_view_by_default():
     """Since session 48 the loop and the config both default to a fraction of 0.3."""
     import inspect
@@ -233,6 +248,8 @@ def test_retire_view_fraction_is_checked():
     robot = _Robot()
     with pytest.raises(EvalError, match="retire_view_fraction"):
         _fast_run(robot, _Slam(robot, 1.0), retire_view_fraction=1.0)
+    with pytest.raises(EvalError, match="retire_view_min_m2"):
+        _fast_run(robot, _Slam(robot, 1.0), retire_view_min_m2=-1.0)
 
 
 class _TurningRobot(_Robot):
