@@ -123,7 +123,9 @@ class EvalConfig(StrictModel):
         description="with explore_retire_view_fraction: a target whose visible unknown "
         "area was below this (m^2) when chosen is never retired by its view, only by the "
         "1 m test (a remnant's small view is mostly seen before the robot gets there); "
-        "0: every target can be",
+        "0: every target can be (session 49, 5 m^2: ma-slam +8.5 m a run on the corridor "
+        "bed and +1.6 m on the HouseExpo homes, failures moved, not removed; "
+        "docs/explore.md)",
     )
 
     leftover_at: list[float] = Field(
