@@ -783,7 +783,7 @@ class ExplorationRun:
         view0 = self._target_view0_m2
         if self.retire_view_fraction > 0 and view0 > 0 and view0 >= self.retire_view_min_m2:
             now = self._target_view_m2(grid, target)
-            return now >= self.retire_view_fraction * self._target_view0_m2
+            return now >= self.retire_view_fraction * view0
         return True
 
     def _run_physics(self) -> None:

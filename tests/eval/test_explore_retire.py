@@ -231,7 +231,6 @@ def test_targets_are_retired_by_their_view_by_default():
     import inspect
 
     from maslam.eval.config import MaslamConfig
-    from maslam.eval.explore import ExplorationRun
 
     run, robot, _ = _run(1.0, _SliverSlam)  # no fraction given: the default's
     assert run.retire_view_fraction == 0.3
