@@ -89,7 +89,10 @@ class RunRecord:
     gt_poses: list[FloatArray] = field(default_factory=list)
     odom_poses: list[FloatArray] = field(default_factory=list)
     targets: list[FloatArray] = field(default_factory=list)
-    unreachable: int = 0
+    unreachable: int = 0  # targets given up with no plan found
+    # targets given up on the way after a plan was found: blocked again and again, the
+    # follower failed or timed out (physics), or blocked before the robot moved (fast)
+    abandoned: int = 0
     squeezed: int = 0  # decisions made with the squeezed footprint
     # how each followed path ended: arrived, target_explored (no unknown left near it),
     # blocked_replan, failed, timeout (physics); arrived or stopped_short (fast mode)
@@ -410,7 +413,7 @@ class ExplorationRun:
                 return np.asarray(decision.target, dtype=np.float64), res.path
             log.debug("target %s unreachable (%s)", decision.target, res.reason)
             self.record.unreachable += 1
-            self._give_up(decision.target)
+            self._give_up(decision.target, planned=False)
             failures += 1
         self.record.stop_reason = "too many planning failures"
         return None
@@ -533,8 +536,11 @@ class ExplorationRun:
         _, sizes = frontier_clusters(grid)
         return bool(len(sizes) and sizes.max() >= self.squeeze_frontier_m)
 
-    def _give_up(self, target: FloatArray) -> None:
-        """``target`` could not be reached: the explorer and the exclusion set Q learn it."""
+    def _give_up(self, target: FloatArray, *, planned: bool = True) -> None:
+        """``target`` could not be reached: the explorer and the exclusion set Q learn it.
+        ``planned``: a path to it had been found (the record counts it as abandoned)."""
+        if planned:
+            self.record.abandoned += 1
         self.explorer.report_unreachable(target)
         self.state.exclude(target)
 
@@ -585,10 +591,24 @@ class ExplorationRun:
         self.record.time_s = self.time_s
         self.record.collisions = int(self.robot.collisions)
         self.record.wall_s = time.perf_counter() - t_wall
-        if not self.record.stop_reason:
-            self.record.stop_reason = "natural stop" if self.record.natural_stop else "time limit"
+        self._set_stop_reason()
         self._close_path("run_end")
         return self.record
+
+    def _set_stop_reason(self) -> None:
+        """The record's stop reason where the run loop set none: the natural stop (with
+        the targets given up on the way, if any) or the time limit."""
+        if self.record.stop_reason:
+            return
+        rec = self.record
+        rec.stop_reason = "natural stop" if rec.natural_stop else "time limit"
+        if rec.natural_stop and rec.unreachable + rec.abandoned:
+            # nothing left to explore but targets given up: what is unexplored may lie
+            # behind them (a door too narrow in the map, a wedge)
+            rec.stop_reason += (
+                f" ({rec.unreachable} targets unreachable, {rec.abandoned} abandoned on the way)"
+            )
+            log.info("%s", rec.stop_reason)
 
     def _start(self) -> None:
         # A first scan at rest: SLAM's frame is the robot's pose now.
@@ -928,6 +948,7 @@ def summarise(
         "collisions": record.collisions,
         "decisions": record.decisions,
         "unreachable_targets": record.unreachable,
+        "abandoned_targets": record.abandoned,
         "squeezed_decisions": record.squeezed,
         "look_arounds": record.look_arounds,
         "body_turns": record.body_turns,

@@ -345,3 +345,37 @@ def test_a_decision_can_set_its_own_look_round_threshold():
     assert run._decide_and_plan() is not None
     run.explorer_reached(np.array([4.8, 1.6]))
     assert run.record.look_arounds == 1 and len(robot.turns) == 1  # the decision's 2 m^2
+
+
+class _StuckRobot(_Robot):
+    """Cannot move: every path part ends at once, not completed."""
+
+    def follow_path_in_parts(self, path, part_m, *, scan_at_start=True):
+        yield PathResult([], np.zeros((0, 3)), np.zeros((0, 3)), 0.0, 0.0, False)
+
+    def back_off(self):
+        return PathResult([], np.zeros((0, 3)), np.zeros((0, 3)), 0.0, 0.0, True)
+
+
+def test_a_natural_stop_after_an_abandoned_target_says_so():
+    """The one target is planned but the robot cannot move towards it: it is given up,
+    counted as abandoned (not as unreachable: a plan was found), and the natural stop
+    that follows names it, so a run that gave up its way on does not read as done."""
+    robot = _StuckRobot()
+    run = _fast_run(robot, _Slam(robot, 1e9), planner="grid")
+    run._run_fast()
+    run._set_stop_reason()
+    record = run.record
+    assert record.natural_stop and record.unreachable == 0
+    assert record.abandoned == 1
+    assert record.stop_reason == "natural stop (0 targets unreachable, 1 abandoned on the way)"
+
+
+def test_a_plain_natural_stop_names_nothing_given_up():
+    robot = _Robot()
+    run = _fast_run(robot, _Slam(robot, 0.5), planner="grid")
+    run._run_fast()
+    run._set_stop_reason()
+    record = run.record
+    assert record.natural_stop and record.abandoned == 0 and record.unreachable == 0
+    assert record.stop_reason == "natural stop"
