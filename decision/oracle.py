@@ -454,14 +454,18 @@ class OracleExplorer:
     of unknown cells longer than ``gap_m``, or of wall cells longer than ``wall_m``), at
     the farthest point of that stretch the run loop's planner can reach on the map (bare
     footprint); such targets are held (not retired on the way, :attr:`Decision.hold`).
-    When that makes no headway (the way on unseen, or the same target three times in a
-    row) the frontier explorer makes the decision; after three such stalls, or two
-    failed plans, the viewpoint is passed over, as it is once its view shows under
-    ``seen_m2`` of unknown area on the map. When the route is done and the map (scored
-    against the truth) still holds less than ``coverage``, a new route is planned over
-    what is unseen, from where the robot is, at most ``max_replans`` times; then
-    frontier finishes. On arrival the robot looks round (``look_around_m2``, m^2): the
-    route counts 360-degree views at its stops, and turning costs no path.
+    When that makes no headway (the way on unseen, a target within ``near_m`` of the
+    robot short of the viewpoint, or the same target twice in a row: the planner, which
+    keeps a margin, stops short of it) the frontier explorer makes the decision, if its
+    target lies within ``local_m`` of the robot (a frontier that may open the way on);
+    a farther one would take the robot off the route and back, so the viewpoint is
+    passed over instead. After three such stalls, or two failed plans, the viewpoint is
+    passed over too, as it is once its view shows under ``seen_m2`` of unknown area on
+    the map. When the route is done and the map (scored against the truth) still holds
+    less than ``coverage``, a new route is planned over what is unseen, from where the
+    robot is, at most ``max_replans`` times; then frontier finishes. On arrival the
+    robot looks round (``look_around_m2``, m^2): the route counts 360-degree views at
+    its stops, and turning costs no path.
     ``map_to_world``: the SLAM map frame's pose in the world (default: the world's
     start, where the SLAM map is anchored).
     """
@@ -480,9 +484,11 @@ class OracleExplorer:
         stand_off_m: float = 0.3,
         seen_m2: float = 1.0,
         look_around_m2: float = 0.5,
-        max_replans: int = 3,
+        max_replans: int = 10,
         gap_m: float = 0.25,
         wall_m: float = 0.15,
+        near_m: float = 0.45,
+        local_m: float = 3.0,
     ) -> None:
         if world is None:
             raise DecisionError(
@@ -510,6 +516,10 @@ class OracleExplorer:
         self.look_around_m2 = float(look_around_m2)
         self.gap_m = float(gap_m)
         self.wall_m = float(wall_m)
+        if not (near_m > 0 and local_m > 0):
+            raise DecisionError(f"near_m and local_m must be > 0, got {near_m}, {local_m}")
+        self.near_m = float(near_m)
+        self.local_m = float(local_m)
         self.frontier = FrontierExplorer(robot_radius_m=robot_radius_m)
         self.reset()
 
@@ -519,15 +529,15 @@ class OracleExplorer:
         self.replans = 0
         self._next = 0  # index of the current viewpoint in self.route
         self._fails = 0
-        self._repeats = 0
         self._stalls = 0
-        self._last: FloatArray | None = None
+        self._last: FloatArray | None = None  # the last target and the robot then (m)
+        self._replan_xy: FloatArray | None = None  # where the last re-plan was made (m)
         self.on_route = True
         self.passed_over = 0
 
     def _pass_over(self) -> None:
         self._next += 1
-        self._fails = self._repeats = self._stalls = 0
+        self._fails = self._stalls = 0
         self.passed_over += 1
 
     def report_unreachable(self, target: FloatArray) -> None:
@@ -552,31 +562,33 @@ class OracleExplorer:
                 self._pass_over()  # already seen: nothing left to go there for
                 continue
             way = self._way_on(view, pose, v_world)
-            near = way.target is not None and math.hypot(*(way.target - pose[:2])) < 0.3
-            if way.target is not None and not (near and not way.last_leg):
-                if self._last is not None and math.hypot(*(way.target - self._last)) < 0.3:
-                    self._repeats += 1
-                else:
-                    self._repeats = 0
-                self._last = way.target
-            if (near and way.walled_in) or self._repeats >= 3:
+            near = way.target is not None and math.hypot(*(way.target - pose[:2])) < self.near_m
+            if near and way.walled_in:
                 # the map shows the way on but the planner cannot take it (a door
-                # narrower in the map than in the truth), or no headway: no decision
-                # here opens it; a re-plan comes back for what the viewpoint would see
+                # narrower in the map than in the truth): no decision here opens it; a
+                # re-plan comes back for what the viewpoint would see
                 self._pass_over()
                 self._last = None
                 continue
-            if way.target is None or (near and not way.last_leg):
-                # the way on is not seen yet: frontier opens one; after three such
-                # decisions the viewpoint is passed over
+            repeat = (  # the same target again, from where the robot was given it
+                way.target is not None
+                and self._last is not None
+                and math.hypot(*(way.target - self._last[:2])) < 0.3
+                and math.hypot(*(pose[:2] - self._last[2:])) < 0.3
+            )
+            if way.target is None or (near and not way.last_leg) or repeat:
+                # no headway: the way on is not seen yet, or the planner stops short of
+                # it; a frontier near the robot may open it, a far one leads off the
+                # route (and back), so then, or after three stalls, pass the viewpoint
                 self._stalls += 1
-                self._repeats = 0
                 self._last = None
-                if self._stalls > 3:
+                d = self.frontier.decide(grid, pose, context) if self._stalls <= 3 else None
+                if d is None or math.hypot(*(d.target - pose[:2])) > self.local_m:
                     self._pass_over()
                     continue
                 self.on_route = False
-                return self.frontier.decide(grid, pose, context)
+                return d
+            self._last = np.concatenate([way.target, pose[:2]])
             if way.last_leg:
                 self._next += 1  # the last leg: the viewpoint itself
                 self._fails = self._stalls = 0
@@ -588,7 +600,11 @@ class OracleExplorer:
                 look_around_m2=self.look_around_m2,
                 info={"oracle_viewpoint": self._next, "oracle_replans": self.replans},
             )
-        if self.replans < self.max_replans and self._replan(grid, pose):
+        moved = self._replan_xy is None or math.hypot(*(pose[:2] - self._replan_xy)) > 1.0
+        if self.replans < self.max_replans and moved and self._replan(grid, pose):
+            # (not again from where the last re-plan was made: its route had no way on
+            # from here either, and frontier takes the robot elsewhere first)
+            self._replan_xy = pose[:2].copy()
             return self.decide(grid, pose, context)
         self.on_route = False
         return self.frontier.decide(grid, pose, context)
@@ -645,7 +661,7 @@ class OracleExplorer:
         self.replans += 1
         here = pose2.transform_points(self._t, np.asarray(pose, dtype=np.float64)[None, :2])[0]
         self.route = self._rest.plan(seen, here)
-        self._next = self._fails = self._repeats = self._stalls = 0
+        self._next = self._fails = self._stalls = 0
         self._last = None
         n = len(self.route.points)
         log.debug("oracle: re-planned %d viewpoints with %.3f seen", n, seen.mean())

@@ -136,3 +136,29 @@ def test_the_rest_of_a_run_is_planned_from_what_was_seen(office, route):
     assert ex.seen_mask(OccupancyGrid(g.data.copy(), g.resolution, g.origin)).all()
     blank = OccupancyGrid(np.full_like(g.data, -1), g.resolution, g.origin)
     assert not ex.seen_mask(blank).any()
+
+
+def test_the_same_target_from_the_same_spot_is_not_given_again(office):
+    """No headway (the planner stops short of a held target): the oracle does not ask
+    for the same place a second time from where it stands."""
+    ex = OracleExplorer(world=office, coverage=0.93, map_to_world=np.zeros(3))
+    g = office.grid
+    start = np.asarray(office.start, dtype=np.float64)
+    jj, ii = np.mgrid[0 : g.data.shape[0], 0 : g.data.shape[1]]
+    xy = g.cell_to_world(np.column_stack([ii.ravel(), jj.ravel()])).reshape(*ii.shape, 2)
+    near = np.hypot(*(xy - start[:2]).transpose(2, 0, 1)) < 2.0
+    data = np.full_like(g.data, -1)
+    data[near] = g.data[near]
+    known = OccupancyGrid(data, g.resolution, g.origin)
+    first = ex.decide(known, start)
+    assert first is not None and first.hold
+    again = ex.decide(known, start)  # the robot did not move, the map did not change
+    assert again is None or not again.hold or np.hypot(*(again.target - first.target)) >= 0.3
+    assert ex._stalls == 1 or ex.passed_over >= 1
+
+
+def test_bad_driving_arguments_raise(office):
+    with pytest.raises(DecisionError, match="near_m and local_m"):
+        OracleExplorer(world=office, near_m=0.0)
+    with pytest.raises(DecisionError, match="near_m and local_m"):
+        OracleExplorer(world=office, local_m=-1.0)
