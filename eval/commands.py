@@ -98,8 +98,9 @@ def explore(
     t93 = metrics["time_to_93_s"]
     typer.echo(
         f"{metrics['world']} / {metrics['method']} / seed {seed}: "
-        f"{100 * metrics['stop_completeness']:.1f} % at {metrics['stop_time_s']:.0f} s, "
-        f"93 % at {'never' if t93 is None else f'{t93:.0f} s'}; outputs: {out.resolve()}"
+        f"{100 * metrics['stop_completeness']:.1f} % at {metrics['stop_time_s']:.0f} s "
+        f"({metrics['stop_reason']}), 93 % at {'never' if t93 is None else f'{t93:.0f} s'}; "
+        f"outputs: {out.resolve()}"
     )
     if metrics["partial"]:
         raise typer.Exit(130)

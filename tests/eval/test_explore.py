@@ -329,6 +329,7 @@ def test_stop_at_ends_the_run_at_that_completeness(small_world, run_a, tmp_path)
     assert r.returncode == 0, r.stderr[-2000:]
     m = json.loads((tmp_path / "metrics.json").read_text())
     assert m["stop_reason"] == "stop at 75.0 % completeness" and not m["natural_stop"]
+    assert "(stop at 75.0 % completeness)" in r.stdout  # the summary line says why it ended
     assert 0.75 <= m["stop_completeness"] < full["stop_completeness"]
     assert m["stop_time_s"] < full["stop_time_s"]
     # fast mode repeats exactly: the same run up to the stop
