@@ -163,22 +163,33 @@ class _TrueViews:
 class _TruePaths:
     """Shortest paths on the truth's traversable cells, one Dijkstra sweep per goal."""
 
+    #: extra clearances (m) :meth:`centred_path` tries first, widest first
+    CENTRED_EXTRA_M = (0.15, 0.08)
+
     def __init__(self, grid: OccupancyGrid, robot_radius_m: float, margin_m: float) -> None:
         self.grid = grid
-        self.traversable = Costmap.from_grid(
-            grid, robot_radius_m=robot_radius_m, margin_m=margin_m
-        ).traversable
-        self._sweeps: dict[tuple[int, int], tuple[FloatArray, IntArray]] = {}
+        costmap = Costmap.from_grid(grid, robot_radius_m=robot_radius_m, margin_m=margin_m)
+        self.traversable = costmap.traversable
+        inflation = robot_radius_m + margin_m
+        self._roomy = [
+            self.traversable & (costmap.clearance_m >= inflation + extra)
+            for extra in self.CENTRED_EXTRA_M
+        ]
+        self._sweeps: dict[tuple[int, int, int], tuple[FloatArray, IntArray]] = {}
 
     def _cell(self, xy: FloatArray) -> tuple[int, int]:
         i, j = self.grid.world_to_cell(np.asarray(xy, dtype=np.float64).reshape(1, 2))[0]
         return int(i), int(j)
 
-    def sweep(self, goal_xy: FloatArray) -> tuple[FloatArray, IntArray]:
-        key = self._cell(goal_xy)
+    def sweep(self, goal_xy: FloatArray, level: int = -1) -> tuple[FloatArray, IntArray]:
+        """Costs (m) and predecessors towards ``goal_xy`` over the traversable cells
+        (``level`` -1), or over those with ``CENTRED_EXTRA_M[level]`` more clearance."""
+        i, j = self._cell(goal_xy)
+        key = (i, j, level)
         if key not in self._sweeps:
+            trav = self.traversable if level < 0 else self._roomy[level]
             self._sweeps[key] = planning_kernels.grid_dijkstra(
-                self.traversable, key[0], key[1], self.grid.resolution, -1, -1, np.inf
+                trav, i, j, self.grid.resolution, -1, -1, np.inf
             )
         return self._sweeps[key]
 
@@ -200,10 +211,41 @@ class _TruePaths:
         i, j = self._cell(a_xy)
         return float(d[j, i])
 
-    def path(self, a_xy: FloatArray, b_xy: FloatArray) -> FloatArray:
+    def centred_path(self, a_xy: FloatArray, b_xy: FloatArray, snap_m: float = 0.5) -> FloatArray:
+        """Like :meth:`path`, but kept clear of the walls where the truth leaves room:
+        over the cells with ``CENTRED_EXTRA_M`` more clearance (widest first) when both
+        ends lie within ``snap_m`` of such a cell connected to the other and the path is
+        at most 10 % (or 1 m) longer, else :meth:`path`. The shortest path hugs every
+        corner at the footprint's clearance, where a SLAM map that draws a wall a cell
+        thicker shows no way on."""
+        ai, aj = self._cell(a_xy)
+        bi, bj = self._cell(b_xy)
+        r = max(1, round(snap_m / self.grid.resolution))
+        plain = self.path(a_xy, b_xy)
+        for level, roomy in enumerate(self._roomy):
+            near_b = roomy[max(0, bj - r) : bj + r + 1, max(0, bi - r) : bi + r + 1]
+            if not near_b.any():
+                continue
+            jj, ii = np.nonzero(near_b)
+            ii, jj = ii + max(0, bi - r), jj + max(0, bj - r)
+            k = int(np.argmin((ii - bi) ** 2 + (jj - bj) ** 2))
+            goal = self.grid.cell_to_world(np.array([[ii[k], jj[k]]], dtype=np.int64))[0]
+            d, _ = self.sweep(goal, level)
+            box = d[max(0, aj - r) : aj + r + 1, max(0, ai - r) : ai + r + 1]
+            if not np.isfinite(box).any():
+                continue
+            middle = self.path(a_xy, goal, level)
+            tail = self.path(goal, b_xy)
+            centred = np.vstack([middle, tail[1:]])
+            if _length(centred) <= max(1.1 * _length(plain), _length(plain) + 1.0):
+                return centred  # (not round by a longer way: a door too narrow for it)
+        return plain
+
+    def path(self, a_xy: FloatArray, b_xy: FloatArray, level: int = -1) -> FloatArray:
         """Cell centres (N, 2) from ``a`` to ``b`` (world m); ``a`` moved to the nearest
-        cell ``b`` is reachable from when its own is not (inside the inflation)."""
-        d, pred = self.sweep(b_xy)
+        cell ``b`` is reachable from when its own is not (inside the inflation).
+        ``level``: as in :meth:`sweep`."""
+        d, pred = self.sweep(b_xy, level)
         h, w = d.shape
         ai, aj = self._cell(a_xy)
         inside = 0 <= ai < w and 0 <= aj < h
@@ -389,6 +431,11 @@ class RestPlanner:
         )
 
 
+def _length(path: FloatArray) -> float:
+    """Length (m) of the polyline ``path`` (N, 2)."""
+    return float(np.hypot(*np.diff(path, axis=0).T).sum()) if len(path) > 1 else 0.0
+
+
 def _first_long_run(mask: NDArray[np.bool_], n: int) -> int | None:
     """Index of the first element of the first run of at least ``n`` True values in
     ``mask`` (1-D), or None."""
@@ -465,7 +512,9 @@ class OracleExplorer:
     less than ``coverage``, a new route is planned over what is unseen, from where the
     robot is, at most ``max_replans`` times; then frontier finishes. On arrival the
     robot looks round (``look_around_m2``, m^2): the route counts 360-degree views at
-    its stops, and turning costs no path.
+    its stops, and turning costs no path. ``centred``: follow the truth's path kept
+    clear of corners where it costs little (:meth:`_TruePaths.centred_path`), not the
+    shortest one, which hugs them.
     ``map_to_world``: the SLAM map frame's pose in the world (default: the world's
     start, where the SLAM map is anchored).
     """
@@ -489,6 +538,7 @@ class OracleExplorer:
         wall_m: float = 0.15,
         near_m: float = 0.45,
         local_m: float = 3.0,
+        centred: bool = True,
     ) -> None:
         if world is None:
             raise DecisionError(
@@ -520,6 +570,7 @@ class OracleExplorer:
             raise DecisionError(f"near_m and local_m must be > 0, got {near_m}, {local_m}")
         self.near_m = float(near_m)
         self.local_m = float(local_m)
+        self.centred = bool(centred)
         self.frontier = FrontierExplorer(robot_radius_m=robot_radius_m)
         self.reset()
 
@@ -622,7 +673,8 @@ class OracleExplorer:
         res = view.grid.resolution
         robot_world = pose2.transform_points(self._t, pose[None, :2])[0]
         path = pose2.transform_points(
-            pose2.inverse(self._t), self._paths.path(robot_world, v_world)
+            pose2.inverse(self._t),
+            (self._paths.centred_path if self.centred else self._paths.path)(robot_world, v_world),
         )
         unseen, walled, reach = view.along(path)
         near_robot = np.hypot(*(path - pose[:2]).T) < 0.4  # its own (maybe unseen) cells

@@ -162,3 +162,50 @@ def test_bad_driving_arguments_raise(office):
         OracleExplorer(world=office, near_m=0.0)
     with pytest.raises(DecisionError, match="near_m and local_m"):
         OracleExplorer(world=office, local_m=-1.0)
+
+
+def test_the_way_on_follows_a_path_clear_of_corners():
+    """Round the end of a wall the shortest path hugs the corner at the footprint's
+    clearance; the centred path the explorer follows keeps the room the truth leaves."""
+    from maslam.decision.oracle import _TruePaths
+
+    res = 0.05
+    data = np.zeros((100, 100), dtype=np.int8)  # 5 x 5 m, walled round
+    data[0, :] = data[-1, :] = data[:, 0] = data[:, -1] = 100
+    data[: round(3.0 / res), round(2.5 / res)] = 100  # a divider open at the north end
+    grid = OccupancyGrid(data, res, np.zeros(3))
+    paths = _TruePaths(grid, robot_radius_m=0.25, margin_m=0.05)
+    clearance = Costmap.from_grid(grid, robot_radius_m=0.25, margin_m=0.0).clearance_m
+
+    def least_clearance(path):
+        ij = grid.world_to_cell(path)
+        return float(clearance[ij[:, 1], ij[:, 0]].min())
+
+    a, b = np.array([1.0, 1.0]), np.array([4.0, 1.0])
+    plain, centred = paths.path(a, b), paths.centred_path(a, b)
+    np.testing.assert_allclose(plain[0], a, atol=res)
+    np.testing.assert_allclose(centred[-1], b, atol=res)
+    assert least_clearance(plain) < 0.3 + 0.08  # round the divider's end at 0.3 m
+    assert least_clearance(centred) >= 0.3 + 0.15 - res  # the widest extra clearance
+    # a start beside the divider is moved at most 0.5 m to the roomier cells
+    tight = np.array([2.2, 1.0])  # 0.3 m from the divider
+    start = paths.centred_path(tight, b)[0]
+    assert 0.0 < np.hypot(*(start - tight)) <= 0.5 * math.sqrt(2)
+    # no room anywhere (a corridor 0.7 m wide): the plain path
+    narrow = np.full((40, 100), 100, dtype=np.int8)
+    narrow[13:27, 2:-2] = 0
+    g2 = OccupancyGrid(narrow, res, np.zeros(3))
+    p2 = _TruePaths(g2, robot_radius_m=0.25, margin_m=0.05)
+    a2, b2 = np.array([0.5, 1.0]), np.array([4.5, 1.0])
+    np.testing.assert_allclose(p2.centred_path(a2, b2), p2.path(a2, b2))
+    # room only by a long way round (a door 0.7 m wide, or a wide gap far east): the
+    # door, by the plain path
+    split = np.zeros((100, 100), dtype=np.int8)
+    split[0, :] = split[-1, :] = split[:, 0] = split[:, -1] = 100
+    split[50, :] = 100
+    split[50, round(1.0 / res) : round(1.7 / res)] = 0  # the door
+    split[50, round(3.8 / res) : -1] = 0  # the wide gap
+    p3 = _TruePaths(OccupancyGrid(split, res, np.zeros(3)), robot_radius_m=0.25, margin_m=0.05)
+    a3, b3 = np.array([1.35, 1.0]), np.array([1.35, 4.0])
+    np.testing.assert_allclose(p3.centred_path(a3, b3), p3.path(a3, b3))
+    assert np.hypot(*np.diff(p3.path(a3, b3), axis=0).T).sum() < 3.5
