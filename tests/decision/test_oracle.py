@@ -91,18 +91,25 @@ def test_bad_arguments_raise(office):
     assert "oracle" in explorer_names()
 
 
+def _known_near_start(world, radius_m=2.0):
+    """A SLAM map stand-in: ``world``'s truth within ``radius_m`` of its start, unknown
+    elsewhere (the map frame taken as the world frame)."""
+    g = world.grid
+    start = np.asarray(world.start, dtype=np.float64)
+    jj, ii = np.mgrid[0 : g.data.shape[0], 0 : g.data.shape[1]]
+    xy = g.cell_to_world(np.column_stack([ii.ravel(), jj.ravel()])).reshape(*ii.shape, 2)
+    near = np.hypot(*(xy - start[:2]).transpose(2, 0, 1)) < radius_m
+    data = np.full_like(g.data, -1)
+    data[near] = g.data[near]
+    return OccupancyGrid(data, g.resolution, g.origin)
+
+
 def test_the_explorer_heads_along_the_route_within_the_known_map(office, route):
     # the SLAM map frame taken as the world frame (map_to_world identity)
     ex = OracleExplorer(world=office, coverage=0.93, map_to_world=np.zeros(3))
     g = office.grid
     start = np.asarray(office.start, dtype=np.float64)
-    # the map: the truth within 2 m of the start, unknown elsewhere
-    jj, ii = np.mgrid[0 : g.data.shape[0], 0 : g.data.shape[1]]
-    xy = g.cell_to_world(np.column_stack([ii.ravel(), jj.ravel()])).reshape(*ii.shape, 2)
-    near = np.hypot(*(xy - start[:2]).transpose(2, 0, 1)) < 2.0
-    data = np.full_like(g.data, -1)
-    data[near] = g.data[near]
-    known = OccupancyGrid(data, g.resolution, g.origin)
+    known = _known_near_start(office)
     d = ex.decide(known, start)
     assert d is not None and d.hold and d.look_around_m2 == ex.look_around_m2
     assert np.hypot(*(d.target - start[:2])) < 2.0
@@ -142,14 +149,8 @@ def test_the_same_target_from_the_same_spot_is_not_given_again(office):
     """No headway (the planner stops short of a held target): the oracle does not ask
     for the same place a second time from where it stands."""
     ex = OracleExplorer(world=office, coverage=0.93, map_to_world=np.zeros(3))
-    g = office.grid
     start = np.asarray(office.start, dtype=np.float64)
-    jj, ii = np.mgrid[0 : g.data.shape[0], 0 : g.data.shape[1]]
-    xy = g.cell_to_world(np.column_stack([ii.ravel(), jj.ravel()])).reshape(*ii.shape, 2)
-    near = np.hypot(*(xy - start[:2]).transpose(2, 0, 1)) < 2.0
-    data = np.full_like(g.data, -1)
-    data[near] = g.data[near]
-    known = OccupancyGrid(data, g.resolution, g.origin)
+    known = _known_near_start(office)
     first = ex.decide(known, start)
     assert first is not None and first.hold
     again = ex.decide(known, start)  # the robot did not move, the map did not change
