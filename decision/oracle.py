@@ -42,6 +42,7 @@ from maslam.decision.errors import DecisionError
 from maslam.decision.explorer import Decision, register_explorer
 from maslam.decision.frontier import FrontierExplorer, path_cost_field
 from maslam.planning import _kernels as planning_kernels
+from maslam.planning import polyline_length
 from maslam.planning.costmap import Costmap
 from maslam.sim.raycast import GridRaycaster
 from maslam.sim.worlds import World
@@ -237,7 +238,8 @@ class _TruePaths:
             middle = self.path(a_xy, goal, level)
             tail = self.path(goal, b_xy)
             centred = np.vstack([middle, tail[1:]])
-            if _length(centred) <= max(1.1 * _length(plain), _length(plain) + 1.0):
+            longest = max(1.1 * polyline_length(plain), polyline_length(plain) + 1.0)
+            if polyline_length(centred) <= longest:
                 return centred  # (not round by a longer way: a door too narrow for it)
         return plain
 
@@ -429,11 +431,6 @@ class RestPlanner:
             paths=self.paths,
             **self.options,
         )
-
-
-def _length(path: FloatArray) -> float:
-    """Length (m) of the polyline ``path`` (N, 2)."""
-    return float(np.hypot(*np.diff(path, axis=0).T).sum()) if len(path) > 1 else 0.0
 
 
 def _first_long_run(mask: NDArray[np.bool_], n: int) -> int | None:
