@@ -412,7 +412,6 @@ class ExplorationRun:
                 self._open_path(pose, decision.target, res.path)
                 return np.asarray(decision.target, dtype=np.float64), res.path
             log.debug("target %s unreachable (%s)", decision.target, res.reason)
-            self.record.unreachable += 1
             self._give_up(decision.target, planned=False)
             failures += 1
         self.record.stop_reason = "too many planning failures"
@@ -538,9 +537,12 @@ class ExplorationRun:
 
     def _give_up(self, target: FloatArray, *, planned: bool = True) -> None:
         """``target`` could not be reached: the explorer and the exclusion set Q learn it.
-        ``planned``: a path to it had been found (the record counts it as abandoned)."""
+        ``planned``: a path to it had been found (the record counts it as abandoned, else
+        as unreachable)."""
         if planned:
             self.record.abandoned += 1
+        else:
+            self.record.unreachable += 1
         self.explorer.report_unreachable(target)
         self.state.exclude(target)
 
@@ -598,9 +600,9 @@ class ExplorationRun:
     def _set_stop_reason(self) -> None:
         """The record's stop reason where the run loop set none: the natural stop (with
         the targets given up on the way, if any) or the time limit."""
-        if self.record.stop_reason:
-            return
         rec = self.record
+        if rec.stop_reason:
+            return
         rec.stop_reason = "natural stop" if rec.natural_stop else "time limit"
         if rec.natural_stop and rec.unreachable + rec.abandoned:
             # nothing left to explore but targets given up: what is unexplored may lie
