@@ -117,6 +117,14 @@ class EvalConfig(StrictModel):
         "real HouseExpo homes and the corridor bed, but ma-slam timed out at 91.8 % on "
         "one corridor office, 2 of 120 bed runs; docs/explore.md)",
     )
+    explore_recheck_period_s: float = Field(
+        1.0,
+        gt=0,
+        description="physics mode: robot seconds between the loop's looks at the map "
+        "while a path is followed (coverage sampled, the target's retirement tested, the "
+        "follower's map refreshed); the time and length to each completeness are read at "
+        "these looks (docs/explore.md)",
+    )
     explore_retire_view_min_m2: float = Field(
         0.0,
         ge=0,

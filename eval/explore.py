@@ -205,7 +205,9 @@ class ExplorationRun:
         self.seed = seed
         self.max_time_s = max_time_s
         self.dt = 1.0 / control_rate_hz
-        self.recheck_period_s = recheck_period_s
+        if not recheck_period_s > 0:
+            raise EvalError(f"recheck_period_s must be > 0 s, got {recheck_period_s}")
+        self.recheck_period_s = float(recheck_period_s)
         # a target whose surroundings (this radius) hold no unknown cell is retired on
         # the way: checked every recheck period (physics) or path part (fast)
         self.retire_radius_m = float(retire_radius_m)

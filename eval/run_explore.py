@@ -170,6 +170,7 @@ def run_explore_command(
         make_room_after=cfg.eval.explore_make_room_after,
         retire_view_fraction=cfg.eval.explore_retire_view_fraction,
         retire_view_min_m2=cfg.eval.explore_retire_view_min_m2,
+        recheck_period_s=cfg.eval.explore_recheck_period_s,
         look_around_m2=cfg.decision.look_around_m2,
         lidar_fov_rad=cfg.sim.lidar_fov_rad,
         lidar_range_m=cfg.sim.lidar_range_m,
