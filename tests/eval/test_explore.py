@@ -413,3 +413,39 @@ def test_the_oracle_explores_with_the_truth(small_world, tmp_path):
     m = json.loads((tmp_path / "metrics.json").read_text())
     assert m["method"] == "oracle" and m["time_to_93_s"] is not None
     assert m["length_to_93_m"] > 0 and m["decisions"] > 0
+
+
+def test_recheck_period_sets_how_often_a_physics_run_looks_at_the_map(
+    small_world, tmp_path, built_runs
+):
+    from maslam.eval.config import MaslamConfig, load_config
+    from maslam.eval.errors import EvalError
+    from maslam.eval.explore import ExplorationRun
+    from maslam.eval.run_explore import run_explore_command
+
+    cfg = load_config(None)
+    assert cfg.eval.explore_recheck_period_s == 1.0
+    looks = {}
+    for period in (1.0, 0.25):
+        run_cfg = cfg.model_copy(
+            update={"eval": cfg.eval.model_copy(update={"explore_recheck_period_s": period})}
+        )
+        run_explore_command(
+            run_cfg,
+            world=str(small_world),
+            method="frontier",
+            seed=0,
+            out=tmp_path / str(period),
+            mode="physics",
+            max_time_s=20.0,
+        )
+        run = built_runs[-1]
+        assert run.recheck_period_s == period
+        t = np.asarray(run.record.coverage.times_s)
+        # coverage is sampled at each look while a path is followed (and at decisions)
+        looks[period] = int((np.diff(t) >= 0.9 * period).sum())
+    assert looks[0.25] >= 2.5 * looks[1.0] > 0
+    with pytest.raises(ValueError):
+        MaslamConfig.model_validate({"eval": {"explore_recheck_period_s": 0}})
+    with pytest.raises(EvalError, match="recheck_period_s"):
+        ExplorationRun(None, None, None, None, mode="physics", recheck_period_s=0.0)
