@@ -223,6 +223,8 @@ class _TruePaths:
         bi, bj = self._cell(b_xy)
         r = max(1, round(snap_m / self.grid.resolution))
         plain = self.path(a_xy, b_xy)
+        plain_m = polyline_length(plain)
+        longest = max(1.1 * plain_m, plain_m + 1.0)
         for level, roomy in enumerate(self._roomy):
             near_b = roomy[max(0, bj - r) : bj + r + 1, max(0, bi - r) : bi + r + 1]
             if not near_b.any():
@@ -238,7 +240,6 @@ class _TruePaths:
             middle = self.path(a_xy, goal, level)
             tail = self.path(goal, b_xy)
             centred = np.vstack([middle, tail[1:]])
-            longest = max(1.1 * polyline_length(plain), polyline_length(plain) + 1.0)
             if polyline_length(centred) <= longest:
                 return centred  # (not round by a longer way: a door too narrow for it)
         return plain
