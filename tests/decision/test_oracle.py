@@ -8,6 +8,7 @@ import pytest
 from maslam.decision.errors import DecisionError
 from maslam.decision.explorer import explorer_names, make_explorer
 from maslam.decision.oracle import OracleExplorer, _TrueViews, open_tour, plan_oracle_route
+from maslam.planning import polyline_length
 from maslam.planning.costmap import Costmap
 from maslam.sim.generator import generate_office
 from maslam.slam.grid import OccupancyGrid
@@ -209,4 +210,4 @@ def test_the_way_on_follows_a_path_clear_of_corners():
     p3 = _TruePaths(OccupancyGrid(split, res, np.zeros(3)), robot_radius_m=0.25, margin_m=0.05)
     a3, b3 = np.array([1.35, 1.0]), np.array([1.35, 4.0])
     np.testing.assert_allclose(p3.centred_path(a3, b3), p3.path(a3, b3))
-    assert np.hypot(*np.diff(p3.path(a3, b3), axis=0).T).sum() < 3.5
+    assert polyline_length(p3.path(a3, b3)) < 3.5
