@@ -75,6 +75,8 @@ RUN_KEYS = (
     "time_to_93_s",
     "length_to_93_m",
     "stop_completeness",
+    "stop_completeness_aligned",
+    "map_turn_deg",
     "stop_time_s",
     "stop_length_m",
     "stop_reason",
@@ -1208,7 +1210,41 @@ def results_markdown(summary: Mapping[str, Any]) -> str:
         )
         + leftover_markdown(summary.get("leftover") or {})
         + drive_markdown(summary.get("drive") or {})
+        + failures_markdown(summary.get("runs") or [])
     )
+
+
+def failures_markdown(runs: Sequence[Mapping[str, Any]]) -> str:
+    """A table of the runs that never reached 93 %: completeness at the stop, scored in
+    the start frame (the benchmark's) and where the SLAM trajectory fits the truth
+    best (``stop_completeness_aligned``), the turn of that fit, and why the run
+    stopped. Empty when every run got there."""
+    short = [r for r in runs if r.get("failure")]
+    if not short:
+        return ""
+
+    def pct(v: Any) -> str:
+        return "n/a" if v is None else f"{100 * float(v):.1f} %"
+
+    def deg(v: Any) -> str:
+        return "n/a" if v is None else f"{float(v):+.1f}"
+
+    lines = [
+        "",
+        "Runs short of 93 %: completeness at the stop in the start frame (the "
+        "benchmark's) and where the SLAM trajectory fits the truth best (aligned); a run "
+        "that is short only in the start frame drew the world and turned it as a whole:",
+        "",
+        "| world | method | seed | completeness | aligned | map turned (deg) | stop |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for r in short:
+        lines.append(
+            f"| {r.get('world')} | {r.get('method')} | {r.get('seed')} "
+            f"| {pct(r.get('stop_completeness'))} | {pct(r.get('stop_completeness_aligned'))} "
+            f"| {deg(r.get('map_turn_deg'))} | {r.get('stop_reason') or ''} |"
+        )
+    return "\n".join(lines) + "\n"
 
 
 def leftover_table(

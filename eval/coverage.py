@@ -5,6 +5,12 @@ the start for the robot's footprint, from the ground truth) that the SLAM map ma
 as known. The SLAM map lives in the SLAM frame (the frame of the first pose); the
 ground truth in the world frame; ``map_to_world`` is the pose of the SLAM frame in the
 world (the start pose when SLAM starts at the origin), used only for scoring.
+
+:func:`aligned_coverage` scores a map in a second frame: the one in which the SLAM
+trajectory best fits the ground truth (the ATE's alignment). A map that is right in shape
+but turned as a whole about the start (a heading error no scan could have corrected,
+e.g. a first turn where no wall is in range) loses coverage in the start frame and not in
+that one, so the two together tell such a run from one that left the world unseen.
 """
 
 from __future__ import annotations
@@ -15,6 +21,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from maslam.eval.errors import EvalError
+from maslam.eval.trajectory_metrics import align_se2, match_times
 from maslam.slam import pose2
 from maslam.slam.grid import OccupancyGrid
 
@@ -68,6 +75,40 @@ class CoverageScorer:
         """Fraction in [0, 1] of explorable cells that ``slam_grid`` marks as known."""
         rows, cols, _ = self._cells(slam_grid)
         return float(np.count_nonzero(slam_grid.data[rows, cols] >= 0)) / self.n_cells
+
+
+def aligned_coverage(
+    truth: OccupancyGrid,
+    explorable_mask: NDArray[np.bool_],
+    slam_grid: OccupancyGrid,
+    est_times_ns: NDArray[np.int64],
+    est_world: NDArray[np.float64],
+    ref_times_ns: NDArray[np.int64],
+    ref_poses: NDArray[np.float64],
+    map_to_world: NDArray[np.float64],
+    *,
+    tol_ns: int = 1_000_000,
+) -> tuple[float, NDArray[np.float64]]:
+    """Coverage of ``slam_grid`` (SLAM frame) scored where its trajectory fits best.
+
+    ``est_world`` (N, 3) is the SLAM trajectory put in the world through
+    ``map_to_world`` (the start frame coverage is normally scored in), ``ref_poses`` the
+    ground truth (world frame); times are integer nanoseconds, matched within
+    ``tol_ns``. The SE(2) least-squares fit of the estimate's positions onto the truth's
+    (:func:`maslam.eval.trajectory_metrics.align_se2`, as the ATE aligns) moves the SLAM
+    frame to ``align o map_to_world``, and the map is scored there. Returns the coverage
+    in [0, 1] and ``align`` ``[x, y, yaw]`` (m, rad): how far the fit moved the map."""
+    order = np.argsort(ref_times_ns, kind="stable")
+    rt = np.asarray(ref_times_ns, dtype=np.int64)[order]
+    rp = np.asarray(ref_poses, dtype=np.float64).reshape(-1, 3)[order]
+    idx = match_times(np.asarray(est_times_ns, dtype=np.int64), rt, tol_ns)
+    ok = idx >= 0
+    if ok.sum() < 2:
+        raise EvalError(f"only {int(ok.sum())} estimated poses match a ground-truth time")
+    e = np.asarray(est_world, dtype=np.float64).reshape(-1, 3)[ok]
+    align = align_se2(e[:, :2], rp[idx[ok], :2])
+    frame = pose2.compose(align, np.asarray(map_to_world, dtype=np.float64))
+    return CoverageScorer(truth, explorable_mask, frame).coverage(slam_grid), align
 
 
 @dataclass

@@ -39,7 +39,7 @@ from maslam.decision.explorer import (
     Explorer,
     unknown_near,
 )
-from maslam.eval.coverage import CoverageLog, CoverageScorer
+from maslam.eval.coverage import CoverageLog, CoverageScorer, aligned_coverage
 from maslam.eval.errors import EvalError
 from maslam.eval.leftover import LeftoverProbe, leftover_metrics
 from maslam.planning import Follower, Limits, plan, polyline_length, smooth
@@ -914,8 +914,15 @@ def summarise(
     slam: SlamPipeline,
     map_to_world: FloatArray,
     thresholds: tuple[float, float] = (0.75, 0.93),
+    world: World | None = None,
 ) -> dict[str, Any]:
-    """The ``metrics.json`` object (keys as the paper's measurements)."""
+    """The ``metrics.json`` object (keys as the paper's measurements).
+
+    With ``world`` (the ground truth) it also keeps ``stop_completeness_aligned``: the
+    final map's coverage scored where the SLAM trajectory best fits the truth
+    (:func:`maslam.eval.coverage.aligned_coverage`), and ``map_turn_deg``, how far that
+    fit turns the map about the start. A run short of 93 % whose aligned completeness is
+    not short drew the world right and turned as a whole."""
     from maslam.eval.trajectory_metrics import ate
 
     t75, l75 = record.coverage.first_reaching(thresholds[0])
@@ -933,6 +940,22 @@ def summarise(
         # the same trajectory unaligned: the frame coverage is scored in (the SLAM frame
         # anchored at the start), where a map turned about the start loses coverage
         anchored = ate(times, est_world, gt_t, gt, align=False)
+    aligned: dict[str, Any] = {}
+    if world is not None and len(times) >= 2 and len(gt_t) >= 2:
+        cov_a, fit = aligned_coverage(
+            world.grid,
+            world.explorable_mask,
+            slam.grid(),
+            times,
+            est_world,
+            gt_t,
+            gt,
+            map_to_world,
+        )
+        aligned = {
+            "stop_completeness_aligned": cov_a,
+            "map_turn_deg": float(np.degrees(fit[2])),
+        }
     lat = np.asarray(record.decision_ms) if record.decision_ms else np.zeros(1)
     cov = record.coverage.coverage
     return {
@@ -946,6 +969,7 @@ def summarise(
         "time_to_93_s": t93,
         "length_to_93_m": l93,
         "stop_completeness": cov[-1] if cov else 0.0,
+        **aligned,
         "stop_time_s": record.time_s,
         "stop_length_m": record.length_m,
         "failure": t93 is None,

@@ -188,7 +188,7 @@ def run_explore_command(
         close = getattr(robot, "close", None)
         if close is not None:
             close()
-    metrics = summarise(record, slam, w.start, tuple(cfg.eval.coverage_thresholds))
+    metrics = summarise(record, slam, w.start, tuple(cfg.eval.coverage_thresholds), world=w)
     aou = getattr(explorer, "aou", None)
     if aou is not None:  # the learned explorer: how often the AOU replaced the policy
         metrics.update(

@@ -16,6 +16,7 @@ from maslam.eval.bench_explore import (
     aggregate,
     check_methods,
     expand_worlds,
+    failures_markdown,
     group_aggregate,
     group_table,
     paired_ratios,
@@ -288,6 +289,21 @@ def test_aggregate_orders_by_first_appearance():
     assert agg["table"]["env4"]["frontier"]["time_ratio"] == pytest.approx(2.0)
 
 
+def test_failures_table_lists_the_runs_short_of_93_percent():
+    short = m("env2", "ma-slam", 1, None, None) | {
+        "stop_completeness": 0.869,
+        "stop_completeness_aligned": 0.951,
+        "map_turn_deg": -12.96,
+        "stop_reason": "natural stop",
+    }
+    old = m("env3", "frontier", 4, None, None) | {"stop_completeness": 0.5}  # before the keys
+    text = failures_markdown([m("env2", "frontier", 0, 100.0, 20.0), short, old])
+    assert "| env2 | ma-slam | 1 | 86.9 % | 95.1 % | -13.0 | natural stop |" in text
+    assert "| env3 | frontier | 4 | 50.0 % | n/a | n/a |  |" in text
+    assert "| env2 | frontier | 0 " not in text  # it reached 93 %
+    assert failures_markdown([m("env2", "frontier", 0, 100.0, 20.0)]) == ""
+
+
 def test_parse_seeds():
     assert parse_seeds("0-4") == [0, 1, 2, 3, 4]
     assert parse_seeds("1,3") == [1, 3]
@@ -432,7 +448,16 @@ def test_tiny_run_end_to_end_and_resume(tmp_path):
     assert summary["args"]["max_time_s"] == 5.0 and summary["args"]["seeds"] == [0]
     assert summary["runs"][0]["resumed"] is False
     assert summary["args"]["ray_threads"] == 1  # benchmark default unless the user sets it
-    assert "| env4 | frontier |" in (out / "results.md").read_text()
+    results = (out / "results.md").read_text()
+    assert "| env4 | frontier |" in results
+    # the failed run is listed with its completeness in both frames
+    got = json.loads(metrics.read_text())
+    assert 0.0 < got["stop_completeness_aligned"] < 0.93
+    assert abs(got["map_turn_deg"]) < 5.0  # 5 s of fast mode cannot turn a map far
+    row = summary["runs"][0]
+    assert row["stop_completeness_aligned"] == got["stop_completeness_aligned"]
+    assert "Runs short of 93 %" in results
+    assert f"| env4 | frontier | 0 | {100 * got['stop_completeness']:.1f} % |" in results
     mtime = metrics.stat().st_mtime_ns
     again = bench(out, *args, "--max-time", "5")
     assert again.returncode == 0, again.stderr[-2000:]
