@@ -175,10 +175,19 @@ def frontier_clusters(
     return labels, np.asarray(sizes, dtype=np.float64).reshape(n)
 
 
-def frontier_points(grid: OccupancyGrid, connectivity: int = 8) -> NDArray[np.float64]:
-    """World coordinates ``(M, 2)`` (m) of the centres of the frontier cells."""
-    j, i = np.nonzero(frontier_mask(grid, connectivity))
+def frontier_points(
+    grid: OccupancyGrid, connectivity: int = 8, *, min_unknown_m2: float = 0.0
+) -> NDArray[np.float64]:
+    """World coordinates ``(M, 2)`` (m) of the centres of the frontier cells
+    (``min_unknown_m2``: see :func:`frontier_mask`)."""
+    j, i = np.nonzero(frontier_mask(grid, connectivity, min_unknown_m2=min_unknown_m2))
     return grid.cell_to_world(np.column_stack([i, j]))
+
+
+def _direct_points(grid: OccupancyGrid, p: StructureParams) -> NDArray[np.float64]:
+    """The direct extraction's candidate cells L': frontier cells by
+    ``p.frontier_connectivity``, pockets under ``p.direct_min_unknown_m2`` left out."""
+    return frontier_points(grid, p.frontier_connectivity, min_unknown_m2=p.direct_min_unknown_m2)
 
 
 def direct_boundary_sets(
@@ -186,9 +195,10 @@ def direct_boundary_sets(
     params: StructureParams | None = None,
     state: StructureState | None = None,
 ) -> BoundarySets:
-    """The direct-extraction baseline: frontier cells + the same screening and MeanShift."""
+    """The direct-extraction baseline: frontier cells (those next to enclosed pockets
+    under ``direct_min_unknown_m2`` left out) + the same screening and MeanShift."""
     p = params if params is not None else StructureParams()
-    return process_boundary_points(frontier_points(grid, p.frontier_connectivity), p, state)
+    return process_boundary_points(_direct_points(grid, p), p, state)
 
 
 def direct_boundary_cells(
@@ -199,7 +209,7 @@ def direct_boundary_cells(
     """The direct set's screened frontier cells not in Q (its ``L_b``), ``(M, 2)`` world
     metres, without its MeanShift."""
     p = params if params is not None else StructureParams()
-    return screened_points(frontier_points(grid, p.frontier_connectivity), p, state)
+    return screened_points(_direct_points(grid, p), p, state)
 
 
 def direct_boundary_points(

@@ -48,6 +48,14 @@ class StructureConfig(StrictModel):
         description="direct baseline: a free cell is a frontier cell if one of its 4 or 8 "
         "neighbours is unknown",
     )
+    direct_min_unknown_m2: float = Field(
+        0.25,
+        ge=0,
+        description="direct extraction: unknown cells in enclosed pockets smaller than "
+        "this (m^2; the unseen inside of a wall or of furniture) make no frontier cells, as "
+        "for the frontier explorer's min_unknown_m2; 0 counts every unknown neighbour "
+        "(before session 55: the ma-slam explorer's fallback then never ran empty)",
+    )
     bandwidth_quantile: float = Field(
         0.1,
         gt=0,

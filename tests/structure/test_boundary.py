@@ -229,3 +229,31 @@ def test_enclosed_unknown_pockets_make_no_frontier():
     assert not (screened & ~plain).any()  # screening only removes frontier cells
     big = frontier_mask(g, min_unknown_m2=0.2)  # now the 0.16 m^2 room is a pocket too
     assert not big[30, 4] and big[24, 45]
+
+
+def test_the_direct_extraction_leaves_out_the_inside_of_walls():
+    """``direct_min_unknown_m2`` (default 0.25 m^2, the frontier explorer's value): a
+    fully seen room whose wall has an unseen inside gives the direct set no point, so an
+    explorer falling back on it can stop; 0 brings the wall's inside back."""
+    d = np.zeros((40, 60), np.int8)
+    d[[0, 1, -2, -1], :] = W
+    d[:, [0, 1, -2, -1]] = W
+    d[0, 5:55] = U  # the north wall's outer face, unseen: open to the grid's edge
+    d[[-2, -1], :] = W
+    d[-3:, 10:40] = W  # a thick south wall ...
+    d[-2, 12:30] = U  # ... with an unseen inside (19 cells with the next: 0.19 m^2)
+    d[-3, 20] = U  # reaching its free face
+    g = OccupancyGrid(d, 0.1)
+    assert frontier_mask(g)[-4, 20]  # a frontier cell of the plain definition
+    assert len(direct_boundary_points(g)) == 0
+    assert len(direct_boundary_cells(g)) == 0
+    old = StructureParams(direct_min_unknown_m2=0.0)
+    assert len(direct_boundary_cells(g, old)) >= 3 and len(direct_boundary_points(g, old)) >= 1
+    # a room not seen yet behind a door still counts, however small its door
+    d2 = d.copy()
+    d2[15:25, 58:] = U  # the east wall opens onto the unknown beyond the grid's edge
+    d2[15:25, 55:58] = F
+    g2 = OccupancyGrid(d2, 0.1)
+    assert len(direct_boundary_points(g2)) >= 1
+    with pytest.raises(ValueError):
+        StructureParams(direct_min_unknown_m2=-1.0)
