@@ -224,6 +224,15 @@ class DecisionConfig(StrictModel):
         description="behind_first_m: the most the candidates behind may show as a share of "
         "those ahead (a larger share is a wing whose entrance alone is seen, not a remnant)",
     )
+    stop_min_view_m2: float = Field(
+        1.0,
+        ge=0,
+        description="the ma-slam explorer's natural stop (ours, session 55): it stops when no "
+        "candidate (a feasible point of L, or of the full-resolution L in the end-game) "
+        "shows this much unknown area (m^2) from its approach cell, as the frontier "
+        "explorer drops frontiers under 0.75 m; 0: only when L is empty (before session 55: "
+        "speckles of unknown kept L alive for hundreds of metres after the map was done)",
+    )
     point_channels: int = Field(8, ge=4, description="point head: per-cell embedding width")
     point_log_std: float = Field(
         -2.0, description="point head: initial log std of the Gaussian action noise"

@@ -280,8 +280,17 @@ class MaSlamExplorer(BoundaryTargetBook):
         behind_first_min_view_m2: float = 12.0,
         behind_first_max_m2: float = 40.0,
         behind_first_share: float = 0.25,
+        stop_min_view_m2: float = 1.0,
         **_: Any,
     ) -> None:
+        if not stop_min_view_m2 >= 0:
+            raise DecisionError(
+                f"stop_min_view_m2 must be >= 0 m^2 (0: stop only when L is empty), "
+                f"got {stop_min_view_m2}"
+            )
+        #: the natural stop: no candidate shows this much unknown area (m^2;
+        #: ``decision.stop_min_view_m2``; 0: only when L is empty)
+        self.stop_min_view_m2 = float(stop_min_view_m2)
         if not local_first_m >= 0:
             raise DecisionError(f"local_first_m must be >= 0 m (0: off), got {local_first_m}")
         if local_first_m > 0:
@@ -451,6 +460,7 @@ class MaSlamExplorer(BoundaryTargetBook):
         self.branch_firsts = 0  # decisions the branch test took over from the policy
         self.local_firsts = 0  # decisions that fetched a pocket left behind first
         self.behind_firsts = 0  # decisions that finished the side behind first
+        self.view_stops = 0  # natural stops because no candidate showed stop_min_view_m2
         if seed is not None:
             import torch
 
@@ -562,8 +572,10 @@ class MaSlamExplorer(BoundaryTargetBook):
         branch = self.branch_model
         local = self.local_first
         behind = self.behind_first
+        stop_view = self.stop_min_view_m2
         if (
             self.max_candidates
+            or stop_view > 0
             or endgame > 0
             or repair > 0
             or branch is not None
@@ -585,6 +597,7 @@ class MaSlamExplorer(BoundaryTargetBook):
                 cells=full.cells if repair > 0 else None,
                 min_view_m2=endgame,
                 view=self.candidate_scores
+                or stop_view > 0
                 or endgame > 0
                 or branch is not None
                 or local is not None
@@ -593,6 +606,12 @@ class MaSlamExplorer(BoundaryTargetBook):
                 hidden_view=self.hidden_view,
             )
         self.last_candidates = cands
+        if stop_view > 0 and cands is not None and len(cands):
+            if not bool((cands.view_m2 >= stop_view).any()):
+                # what is left are speckles: nothing a trip would show (frontier's
+                # explorer drops its short frontiers the same way)
+                self.view_stops += 1
+                return None
         obs = self.observation(sm, grid, cands)
         action, self.lstm_state = self.model.predict(
             obs,

@@ -325,3 +325,30 @@ def test_geodesic_features_feed_the_path_distances_and_save_with_the_policy(
     a1, _ = model.predict(obs, deterministic=True)
     a2, _ = back.predict(obs, deterministic=True)
     np.testing.assert_allclose(a1, a2, atol=1e-6)
+
+
+def test_natural_stop_when_no_candidate_shows_the_minimum_view(trained: Path) -> None:
+    """``stop_min_view_m2``: a seen room whose only boundary is a strip of unseen cells
+    (0.12 m^2) is done; with 0 the explorer still drives to it (before session 55, the
+    runs that went on for hundreds of metres after their map was complete)."""
+    from maslam.structure.structured_map import StructuredMap
+
+    d = np.zeros((40, 100), np.int8)
+    d[[0, -1], :] = 100
+    d[:, [0, -1]] = 100
+    d[20, 40:52] = -1  # a speckle strip the lidar missed
+    g = OccupancyGrid(d, 0.1, np.array([0.0, 0.0, 0.0]))
+    assert len(StructuredMap.from_grid(g, POSE, StructureParams(), None).boundary_points) >= 1
+    done = MaSlamExplorer(weights=trained / "model.zip")
+    assert done.stop_min_view_m2 == 1.0  # the default
+    assert done.decide(g, POSE, StructureState()) is None and done.view_stops == 1
+    keen = MaSlamExplorer(weights=trained / "model.zip", stop_min_view_m2=0.0)
+    dec = keen.decide(g, POSE, StructureState())
+    assert dec is not None and keen.view_stops == 0
+    assert dec.look_at is not None and abs(dec.look_at[1] - 2.05) < 0.5  # at the strip
+    # a real frontier shows far more than 1 m^2: no stop
+    open_ = MaSlamExplorer(weights=trained / "model.zip")
+    assert open_.decide(half_known_grid(50), POSE, StructureState()) is not None
+    assert open_.view_stops == 0
+    with pytest.raises(DecisionError, match="stop_min_view_m2"):
+        MaSlamExplorer(weights=trained / "model.zip", stop_min_view_m2=-1.0)
