@@ -233,6 +233,15 @@ class DecisionConfig(StrictModel):
         "explorer drops frontiers under 0.75 m; 0: only when L is empty (before session 55: "
         "speckles of unknown kept L alive for hundreds of metres after the map was done)",
     )
+    endgame_nearest_view_m2: float = Field(
+        0.0,
+        ge=0,
+        description="the ma-slam explorer's end-game order (ours, session 56): when no "
+        "candidate shows this much unknown area (m^2) from its approach cell, only remnants "
+        "are left, and it takes the nearest by path among those that show "
+        "stop_min_view_m2, as the frontier explorer does; 0: off (the policy's choice to "
+        "the end)",
+    )
     point_channels: int = Field(8, ge=4, description="point head: per-cell embedding width")
     point_log_std: float = Field(
         -2.0, description="point head: initial log std of the Gaussian action noise"

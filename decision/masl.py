@@ -281,6 +281,7 @@ class MaSlamExplorer(BoundaryTargetBook):
         behind_first_max_m2: float = 40.0,
         behind_first_share: float = 0.25,
         stop_min_view_m2: float = 1.0,
+        endgame_nearest_view_m2: float = 0.0,
         **_: Any,
     ) -> None:
         if not stop_min_view_m2 >= 0:
@@ -291,6 +292,12 @@ class MaSlamExplorer(BoundaryTargetBook):
         #: the natural stop: no candidate shows this much unknown area (m^2;
         #: ``decision.stop_min_view_m2``; 0: only when L is empty)
         self.stop_min_view_m2 = float(stop_min_view_m2)
+        if not endgame_nearest_view_m2 >= 0:
+            raise DecisionError(
+                f"endgame_nearest_view_m2 must be >= 0 m^2 (0: off), got {endgame_nearest_view_m2}"
+            )
+        #: below this largest candidate view (m^2) the nearest candidate goes first
+        self.endgame_nearest_view_m2 = float(endgame_nearest_view_m2)
         if not local_first_m >= 0:
             raise DecisionError(f"local_first_m must be >= 0 m (0: off), got {local_first_m}")
         if local_first_m > 0:
@@ -461,6 +468,7 @@ class MaSlamExplorer(BoundaryTargetBook):
         self.local_firsts = 0  # decisions that fetched a pocket left behind first
         self.behind_firsts = 0  # decisions that finished the side behind first
         self.view_stops = 0  # natural stops because no candidate showed stop_min_view_m2
+        self.nearest_firsts = 0  # end-game choices changed to the nearest candidate
         if seed is not None:
             import torch
 
@@ -573,9 +581,11 @@ class MaSlamExplorer(BoundaryTargetBook):
         local = self.local_first
         behind = self.behind_first
         stop_view = self.stop_min_view_m2
+        nearest_view = self.endgame_nearest_view_m2
         if (
             self.max_candidates
             or stop_view > 0
+            or nearest_view > 0
             or endgame > 0
             or repair > 0
             or branch is not None
@@ -598,6 +608,7 @@ class MaSlamExplorer(BoundaryTargetBook):
                 min_view_m2=endgame,
                 view=self.candidate_scores
                 or stop_view > 0
+                or nearest_view > 0
                 or endgame > 0
                 or branch is not None
                 or local is not None
@@ -630,6 +641,19 @@ class MaSlamExplorer(BoundaryTargetBook):
             # the candidate head chose a listed point: aim at it, not at its action
             # clipped to the box (beyond the action radius that may snap elsewhere)
             raw = chosen
+        nearest_first = False
+        if nearest_view > 0 and cands is not None and len(cands):
+            views = np.asarray(cands.view_m2, dtype=np.float64)
+            if float(views.max()) < nearest_view:
+                # only remnants are left: the policy ranks them by the view it learned
+                # to trade against distance; the nearest goes first (frontier's end-game)
+                ok = views >= stop_view
+                if ok.any():
+                    path = np.where(ok, np.asarray(cands.path_m, dtype=np.float64), np.inf)
+                    k = int(np.argmin(path))
+                    nearest_first = not np.array_equal(cands.points[k], raw)
+                    raw = np.asarray(cands.points[k], dtype=np.float64)
+                    self.nearest_firsts += nearest_first
         branch_first = False
         if branch is not None and cands is not None and len(cands):
             marked = branch.marked(grid, cands)
@@ -700,5 +724,6 @@ class MaSlamExplorer(BoundaryTargetBook):
                 "branch_first": branch_first,
                 "local_first": local_first,
                 "behind_first": behind_first,
+                "nearest_first": nearest_first,
             },
         )

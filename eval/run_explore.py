@@ -93,6 +93,7 @@ def run_explore_command(
             behind_first_share=cfg.decision.behind_first_share,
             hidden_view=cfg.decision.hidden_view,
             stop_min_view_m2=cfg.decision.stop_min_view_m2,
+            endgame_nearest_view_m2=cfg.decision.endgame_nearest_view_m2,
         )
     elif explorer_accepts(method, "repair_m"):
         kwargs["repair_m"] = cfg.decision.boundary_repair_m
@@ -200,6 +201,7 @@ def run_explore_command(
             aou_refined=int(getattr(explorer, "refined", 0)),
             branch_firsts=int(getattr(explorer, "branch_firsts", 0)),
             view_stops=int(getattr(explorer, "view_stops", 0)),
+            nearest_firsts=int(getattr(explorer, "nearest_firsts", 0)),
             local_firsts=int(getattr(explorer, "local_firsts", 0)),
             behind_firsts=int(getattr(explorer, "behind_firsts", 0)),
         )

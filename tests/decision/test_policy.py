@@ -352,3 +352,31 @@ def test_natural_stop_when_no_candidate_shows_the_minimum_view(trained: Path) ->
     assert open_.view_stops == 0
     with pytest.raises(DecisionError, match="stop_min_view_m2"):
         MaSlamExplorer(weights=trained / "model.zip", stop_min_view_m2=-1.0)
+
+
+def test_endgame_nearest_takes_the_nearest_remnant_by_path(trained: Path) -> None:
+    """``endgame_nearest_view_m2``: when no candidate shows that much unknown area, the
+    nearest candidate by path (among those that show ``stop_min_view_m2``) is the
+    target, whatever the policy chose; with the largest view above it, the policy's."""
+    d = np.zeros((40, 140), np.int8)
+    d[[0, -1], :] = 100
+    d[:, [0, -1]] = 100
+    d[25:39, 35:50] = -1  # a pocket by the north wall, 2.5 m east of the robot
+    d[25:39, 110:125] = -1  # and one 9.5 m east
+    g = OccupancyGrid(d, 0.1, np.array([0.0, 0.0, 0.0]))
+    ex = MaSlamExplorer(weights=trained / "model.zip", endgame_nearest_view_m2=1e4)
+    dec = ex.decide(g, POSE, StructureState())
+    assert dec is not None
+    c = ex.last_candidates
+    assert c is not None and len(c) >= 2
+    ok = c.view_m2 >= ex.stop_min_view_m2
+    k = int(np.argmin(np.where(ok, c.path_m, np.inf)))
+    assert np.allclose(dec.look_at, c.points[k])
+    assert dec.look_at[0] < 7.0  # the near pocket, not the far one
+    assert ex.nearest_firsts == int(dec.info["nearest_first"])
+    # the largest view above the threshold: the policy's choice stands
+    keep = MaSlamExplorer(weights=trained / "model.zip", endgame_nearest_view_m2=1e-3)
+    dk = keep.decide(g, POSE, StructureState())
+    assert dk is not None and not dk.info["nearest_first"] and keep.nearest_firsts == 0
+    with pytest.raises(DecisionError, match="endgame_nearest_view_m2"):
+        MaSlamExplorer(weights=trained / "model.zip", endgame_nearest_view_m2=-1.0)
