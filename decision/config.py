@@ -233,6 +233,14 @@ class DecisionConfig(StrictModel):
         "explorer drops frontiers under 0.75 m; 0: only when L is empty (before session 55: "
         "speckles of unknown kept L alive for hundreds of metres after the map was done)",
     )
+    stop_view_per_m: float = Field(
+        0.1,
+        ge=0,
+        description="the natural stop weighs the trip (ours, session 56): a candidate counts "
+        "as worth it when its view is at least stop_min_view_m2 plus this many m^2 per "
+        "metre of its path (0.1: a 50 m trip must show 6 m^2); 0: the view alone "
+        "(session 55; ma-slam then drove 1.6x frontier's total on env2 to its stop)",
+    )
     endgame_nearest_view_m2: float = Field(
         0.0,
         ge=0,

@@ -281,6 +281,7 @@ class MaSlamExplorer(BoundaryTargetBook):
         behind_first_max_m2: float = 40.0,
         behind_first_share: float = 0.25,
         stop_min_view_m2: float = 1.0,
+        stop_view_per_m: float = 0.1,
         endgame_nearest_view_m2: float = 0.0,
         **_: Any,
     ) -> None:
@@ -292,6 +293,10 @@ class MaSlamExplorer(BoundaryTargetBook):
         #: the natural stop: no candidate shows this much unknown area (m^2;
         #: ``decision.stop_min_view_m2``; 0: only when L is empty)
         self.stop_min_view_m2 = float(stop_min_view_m2)
+        if not stop_view_per_m >= 0:
+            raise DecisionError(f"stop_view_per_m must be >= 0 m^2/m, got {stop_view_per_m}")
+        #: ... plus this much view per metre of the candidate's path (m^2 / m)
+        self.stop_view_per_m = float(stop_view_per_m)
         if not endgame_nearest_view_m2 >= 0:
             raise DecisionError(
                 f"endgame_nearest_view_m2 must be >= 0 m^2 (0: off), got {endgame_nearest_view_m2}"
@@ -618,7 +623,8 @@ class MaSlamExplorer(BoundaryTargetBook):
             )
         self.last_candidates = cands
         if stop_view > 0 and cands is not None and len(cands):
-            if not bool((cands.view_m2 >= stop_view).any()):
+            need = stop_view + self.stop_view_per_m * np.asarray(cands.path_m, dtype=np.float64)
+            if not bool((cands.view_m2 >= need).any()):
                 # what is left are speckles: nothing a trip would show (frontier's
                 # explorer drops its short frontiers the same way)
                 self.view_stops += 1

@@ -93,6 +93,7 @@ def run_explore_command(
             behind_first_share=cfg.decision.behind_first_share,
             hidden_view=cfg.decision.hidden_view,
             stop_min_view_m2=cfg.decision.stop_min_view_m2,
+            stop_view_per_m=cfg.decision.stop_view_per_m,
             endgame_nearest_view_m2=cfg.decision.endgame_nearest_view_m2,
         )
     elif explorer_accepts(method, "repair_m"):

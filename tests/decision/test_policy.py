@@ -354,16 +354,40 @@ def test_natural_stop_when_no_candidate_shows_the_minimum_view(trained: Path) ->
         MaSlamExplorer(weights=trained / "model.zip", stop_min_view_m2=-1.0)
 
 
+def _two_pockets() -> OccupancyGrid:
+    """A known 14 m x 4 m hall with two unseen pockets by its north wall, 2.5 m and
+    9.5 m east of ``POSE``."""
+    d = np.zeros((40, 140), np.int8)
+    d[[0, -1], :] = 100
+    d[:, [0, -1]] = 100
+    d[25:39, 35:50] = -1
+    d[25:39, 110:125] = -1
+    return OccupancyGrid(d, 0.1, np.array([0.0, 0.0, 0.0]))
+
+
+def test_the_natural_stop_weighs_each_view_against_its_trip(trained: Path) -> None:
+    """``stop_view_per_m``: a candidate is worth the trip when its view reaches
+    ``stop_min_view_m2`` plus this much per metre of its path; when none is, a stop."""
+    g = _two_pockets()
+    assert MaSlamExplorer(weights=trained / "model.zip").stop_view_per_m == 0.1  # the default
+    ex = MaSlamExplorer(weights=trained / "model.zip", stop_view_per_m=0.0)
+    assert ex.decide(g, POSE, StructureState()) is not None
+    c = ex.last_candidates
+    assert c is not None and len(c) >= 2 and (c.view_m2 >= 1.0).all()
+    best = float(np.max((c.view_m2 - 1.0) / c.path_m))  # m^2 per m the best one affords
+    far = MaSlamExplorer(weights=trained / "model.zip", stop_view_per_m=best + 0.05)
+    assert far.decide(g, POSE, StructureState()) is None and far.view_stops == 1
+    near = MaSlamExplorer(weights=trained / "model.zip", stop_view_per_m=best - 0.05)
+    assert near.decide(g, POSE, StructureState()) is not None and near.view_stops == 0
+    with pytest.raises(DecisionError, match="stop_view_per_m"):
+        MaSlamExplorer(weights=trained / "model.zip", stop_view_per_m=-0.1)
+
+
 def test_endgame_nearest_takes_the_nearest_remnant_by_path(trained: Path) -> None:
     """``endgame_nearest_view_m2``: when no candidate shows that much unknown area, the
     nearest candidate by path (among those that show ``stop_min_view_m2``) is the
     target, whatever the policy chose; with the largest view above it, the policy's."""
-    d = np.zeros((40, 140), np.int8)
-    d[[0, -1], :] = 100
-    d[:, [0, -1]] = 100
-    d[25:39, 35:50] = -1  # a pocket by the north wall, 2.5 m east of the robot
-    d[25:39, 110:125] = -1  # and one 9.5 m east
-    g = OccupancyGrid(d, 0.1, np.array([0.0, 0.0, 0.0]))
+    g = _two_pockets()
     ex = MaSlamExplorer(weights=trained / "model.zip", endgame_nearest_view_m2=1e4)
     dec = ex.decide(g, POSE, StructureState())
     assert dec is not None
