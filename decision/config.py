@@ -229,8 +229,9 @@ class DecisionConfig(StrictModel):
         ge=0,
         description="the ma-slam explorer's natural stop (ours, session 55): it stops when no "
         "candidate (a feasible point of L, or of the full-resolution L in the end-game) "
-        "shows this much unknown area (m^2) from its approach cell, as the frontier "
-        "explorer drops frontiers under 0.75 m; 0: only when L is empty (before session 55: "
+        "shows this much unknown area (m^2) from its approach cell (plus stop_view_per_m "
+        "per metre of its path), as the frontier explorer drops frontiers under 0.75 m; 0: "
+        "only when L is empty (before session 55: "
         "speckles of unknown kept L alive for hundreds of metres after the map was done)",
     )
     stop_view_per_m: float = Field(
@@ -246,8 +247,8 @@ class DecisionConfig(StrictModel):
         ge=0,
         description="the ma-slam explorer's end-game order (ours, session 56): when no "
         "candidate shows this much unknown area (m^2) from its approach cell, only remnants "
-        "are left, and it takes the nearest by path among those that show "
-        "stop_min_view_m2, as the frontier explorer does; 0: off (the policy's choice to "
+        "are left, and it takes the nearest by path among those worth their trip (see "
+        "stop_view_per_m), as the frontier explorer does; 0: off (the policy's choice to "
         "the end)",
     )
     point_channels: int = Field(8, ge=4, description="point head: per-cell embedding width")

@@ -472,7 +472,7 @@ class MaSlamExplorer(BoundaryTargetBook):
         self.branch_firsts = 0  # decisions the branch test took over from the policy
         self.local_firsts = 0  # decisions that fetched a pocket left behind first
         self.behind_firsts = 0  # decisions that finished the side behind first
-        self.view_stops = 0  # natural stops because no candidate showed stop_min_view_m2
+        self.view_stops = 0  # natural stops because no candidate was worth its trip
         self.nearest_firsts = 0  # end-game choices changed to the nearest candidate
         if seed is not None:
             import torch
@@ -512,6 +512,12 @@ class MaSlamExplorer(BoundaryTargetBook):
         best = near[got[0]].copy()
         self.refined += not np.array_equal(best, point)
         return best
+
+    def _worth_a_trip(self, cands: Candidates) -> NDArray[np.bool_]:
+        """Per candidate: its view reaches ``stop_min_view_m2`` plus ``stop_view_per_m``
+        per metre of its path (what the natural stop and the end-game order count)."""
+        path = np.asarray(cands.path_m, dtype=np.float64)
+        return np.asarray(cands.view_m2) >= self.stop_min_view_m2 + self.stop_view_per_m * path
 
     def _chosen_candidate(self, cands: Candidates | None) -> NDArray[np.float64] | None:
         """The world point (m) of the candidate-table row the policy's last
@@ -622,13 +628,12 @@ class MaSlamExplorer(BoundaryTargetBook):
                 hidden_view=self.hidden_view,
             )
         self.last_candidates = cands
-        if stop_view > 0 and cands is not None and len(cands):
-            need = stop_view + self.stop_view_per_m * np.asarray(cands.path_m, dtype=np.float64)
-            if not bool((cands.view_m2 >= need).any()):
-                # what is left are speckles: nothing a trip would show (frontier's
-                # explorer drops its short frontiers the same way)
-                self.view_stops += 1
-                return None
+        worth = None if cands is None else self._worth_a_trip(cands)
+        if stop_view > 0 and worth is not None and len(worth) and not worth.any():
+            # what is left are speckles, or remnants too small for their trips: the
+            # natural stop (frontier's explorer drops its short frontiers the same way)
+            self.view_stops += 1
+            return None
         obs = self.observation(sm, grid, cands)
         action, self.lstm_state = self.model.predict(
             obs,
@@ -648,14 +653,13 @@ class MaSlamExplorer(BoundaryTargetBook):
             # clipped to the box (beyond the action radius that may snap elsewhere)
             raw = chosen
         nearest_first = False
-        if nearest_view > 0 and cands is not None and len(cands):
+        if nearest_view > 0 and cands is not None and worth is not None and len(cands):
             views = np.asarray(cands.view_m2, dtype=np.float64)
             if float(views.max()) < nearest_view:
                 # only remnants are left: the policy ranks them by the view it learned
                 # to trade against distance; the nearest goes first (frontier's end-game)
-                ok = views >= stop_view
-                if ok.any():
-                    path = np.where(ok, np.asarray(cands.path_m, dtype=np.float64), np.inf)
+                if worth.any():
+                    path = np.where(worth, np.asarray(cands.path_m, dtype=np.float64), np.inf)
                     k = int(np.argmin(path))
                     nearest_first = not np.array_equal(cands.points[k], raw)
                     raw = np.asarray(cands.points[k], dtype=np.float64)

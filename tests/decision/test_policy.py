@@ -393,7 +393,7 @@ def test_endgame_nearest_takes_the_nearest_remnant_by_path(trained: Path) -> Non
     assert dec is not None
     c = ex.last_candidates
     assert c is not None and len(c) >= 2
-    ok = c.view_m2 >= ex.stop_min_view_m2
+    ok = c.view_m2 >= ex.stop_min_view_m2 + ex.stop_view_per_m * c.path_m
     k = int(np.argmin(np.where(ok, c.path_m, np.inf)))
     assert np.allclose(dec.look_at, c.points[k])
     assert dec.look_at[0] < 7.0  # the near pocket, not the far one
